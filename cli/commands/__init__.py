@@ -1,0 +1,1 @@
+"""The command groups of the dhkit CLI; each module has ``register(app)``."""

@@ -1,0 +1,157 @@
+"""``dhkit robots``, ``show``, ``fk``, ``urdf``: inspect robots from D-H files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import numpy as np
+import typer
+from rich.table import Table
+
+from dhkit_cli.common import console, errors_to_exit, fmt, load, print_json
+
+RobotArg = Annotated[str, typer.Argument(help="A shipped robot name (knuckle, scara, youbot) or a path to a robot XML file.")]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON (SI units: m, rad) for scripts.")]
+
+
+def _unit(robot, joint) -> str:
+    return robot.spec.angle_unit if joint.revolute else robot.spec.length_unit
+
+
+def _joint_rows(robot, chain):
+    """D-H rows in the file's units: (name, type, theta, d, a, alpha, min, max, velocity)."""
+    ang, length = 1.0 / robot.angle_scale, 1.0 / robot.length_scale
+    for j in chain.joints:
+        var = ang if j.revolute else length
+        yield j, (j.theta * ang, j.d * length, j.a * length, j.alpha * ang, j.lower * var, j.upper * var,
+                  j.velocity * var)
+
+
+def show_json(robot) -> dict:
+    def joints(chain):
+        return [{"name": j.name, "type": j.type, "theta": j.theta, "d": j.d, "a": j.a, "alpha": j.alpha,
+                 "lower": j.lower, "upper": j.upper, "velocity": j.velocity} for j in chain.joints]
+
+    out = {"name": robot.name, "description": robot.description, "source": robot.source,
+           "convention": robot.convention,
+           "units": {"angle": robot.spec.angle_unit, "length": robot.spec.length_unit},
+           "joints": joints(robot), "base": robot.base, "tool": robot.tool,
+           "workspace": {"lower": robot.workspace.lower, "upper": robot.workspace.upper,
+                         "reach": robot.workspace.reach}}
+    ee = robot.end_effector
+    out["end_effector"] = None if ee is None else {
+        "name": ee.name, "attach": ee.attach, "orientation": ee.orientation, "joints": joints(ee),
+        "base": ee.base, "tool": ee.tool}
+    return out
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("robots")
+    @errors_to_exit
+    def robots_cmd(json_out: JsonOpt = False) -> None:
+        """List the shipped robots: DOF, joint types, reach and where their numbers come from."""
+        from dhkit import load_robot, shipped_robots
+
+        rows = []
+        for name in shipped_robots():
+            r = load_robot(name)
+            types = "".join("R" if j.revolute else "P" for j in r.joints)
+            sub = f"+ {r.end_effector.name} ({r.end_effector.n})" if r.end_effector else ""
+            rows.append({"name": name, "dof": r.n, "joints": types, "end_effector": sub or None,
+                         "convention": r.convention, "reach": r.workspace.reach, "source": r.source})
+        if json_out:
+            print_json(rows)
+            return
+        table = Table(title="Shipped robots", title_justify="left")
+        for col in ("name", "DOF", "joints", "end effector", "D-H", "reach [m]", "source"):
+            table.add_column(col, overflow="fold")
+        for row in rows:
+            table.add_row(row["name"], str(row["dof"]), row["joints"], row["end_effector"] or "-",
+                          row["convention"], f"{row['reach']:.3f}", row["source"][:90] + "…")
+        console.print(table)
+
+    @app.command("show")
+    @errors_to_exit
+    def show_cmd(robot: RobotArg, json_out: JsonOpt = False) -> None:
+        """Show a robot's D-H table and limits, in the file's units."""
+        r = load(robot)
+        if json_out:
+            print_json(show_json(r))
+            return
+        console.print(f"[bold]{r.name}[/]: {r.description}")
+        console.print(f"[dim]source:[/] {r.source}", highlight=False)
+        console.print(f"D-H convention: [bold]{r.convention}[/] "
+                      + ("(T = Rz(θ) Tz(d) Tx(a) Rx(α))" if r.convention == "standard"
+                         else "(Craig: T = Tx(a) Rx(α) Rz(θ) Tz(d))"))
+        chains = [("arm", r)] + ([(f"end effector '{r.end_effector.name}' (attached to "
+                                   f"{r.end_effector.attach}, orientation {r.end_effector.orientation})",
+                                   r.end_effector)] if r.end_effector else [])
+        au, lu = r.spec.angle_unit, r.spec.length_unit
+        for title, chain in chains:
+            table = Table(title=title, title_justify="left")
+            for col in ("joint", "type", f"θ [{au}]", f"d [{lu}]", f"a [{lu}]", f"α [{au}]", "min", "max",
+                        "velocity"):
+                table.add_column(col, justify="right" if col not in ("joint", "type") else "left")
+            for j, vals in _joint_rows(r, chain):
+                u = _unit(r, j)
+                table.add_row(j.name, j.type, *(f"{v:g}" for v in vals[:4]), f"{vals[4]:g} {u}",
+                              f"{vals[5]:g} {u}", f"{vals[6]:g} {u}/s")
+            console.print(table)
+        ws = r.workspace
+        console.print(f"workspace box \\[m]: {fmt(ws.lower, 3)} .. {fmt(ws.upper, 3)}, reach {ws.reach:.3f} m")
+
+    @app.command("fk", context_settings={"ignore_unknown_options": True})
+    @errors_to_exit
+    def fk_cmd(robot: RobotArg,
+               q: Annotated[list[float], typer.Argument(help="Joint values in the robot file's units (deg or rad, m or mm); negative values work.")],
+               json_out: JsonOpt = False) -> None:
+        """Forward kinematics: the tool point's position and orientation for joint values Q."""
+        from dhkit.model.dh import matrix_rpy
+        from dhkit.errors import InvalidConfigurationError
+
+        r = load(robot)
+        if len(q) != r.n:
+            raise InvalidConfigurationError(
+                f"{r.name} has {r.n} joints ({', '.join(r.joint_names)}); got {len(q)} values")
+        q_si = r.from_file_units(q)
+        t = r.fk(q_si)
+        outside = [j.name for j, v in zip(r.joints, q_si) if not j.lower - 1e-12 <= v <= j.upper + 1e-12]
+        if json_out:
+            print_json({"q": q_si, "position": t[:3, 3], "rotation": t[:3, :3], "rpy": matrix_rpy(t[:3, :3]),
+                        "within_limits": not outside})
+            return
+        rpy = np.degrees(matrix_rpy(t[:3, :3]))
+        console.print(f"tool position \\[m]: {fmt(t[:3, 3])}")
+        console.print(f"tool roll-pitch-yaw \\[deg]: {fmt(rpy, 2)}")
+        console.print("rotation:\n" + "\n".join("  " + fmt(row) for row in t[:3, :3]))
+        if outside:
+            console.print(f"[yellow]warning:[/] outside the joint limits: {', '.join(outside)}")
+
+    @app.command("urdf")
+    @errors_to_exit
+    def urdf_cmd(robot: RobotArg,
+                 output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Write to this file instead of stdout.")] = None) -> None:
+        """Export the arm as a URDF (for ROS/RViz, Pinocchio, Placo, ...)."""
+        r = load(robot)
+        text = r.to_urdf()
+        if output is None:
+            typer.echo(text, nl=False)
+        else:
+            output.write_text(text)
+            console.print(f"wrote {output} ({len(text)} bytes)")
+
+
+def register_demo(app: typer.Typer) -> None:
+    @app.command("demo")
+    @errors_to_exit
+    def demo_cmd() -> None:
+        """The embedded demo: the shipped robots, their D-H tables and FK at a few poses."""
+        from dhkit import load_robot, shipped_robots
+
+        for name in shipped_robots():
+            r = load_robot(name)
+            console.rule(f"[bold]{r.name}[/] — {r.n} joints, {r.convention} D-H")
+            for label, q in (("home", r.home), ("quarter", r.lower + 0.25 * (r.upper - r.lower))):
+                console.print(f"  {label:>9}: q \\[{r.spec.angle_unit}/{r.spec.length_unit}] = "
+                              f"{fmt(r.to_file_units(q), 2)} → tool {fmt(r.position(q), 3)} m")

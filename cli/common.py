@@ -1,0 +1,70 @@
+"""What every command shares: consoles, the error boundary, robot lookup, JSON output."""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from typing import Any
+
+import numpy as np
+import typer
+from rich.console import Console
+
+from dhkit.errors import DHKitError
+
+console = Console()
+err_console = Console(stderr=True)
+
+
+def fail(message: str) -> None:
+    """One red line on stderr and exit code 1: the CLI's way of reporting a user's mistake."""
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(1)
+
+
+def errors_to_exit(fn):
+    """Decorator: a :class:`DHKitError` becomes one red line and exit 1, never a traceback."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except DHKitError as exc:
+            fail(str(exc))
+
+    return wrapper
+
+
+def load(robot: str):
+    """A robot by shipped name or path, with errors turned into one red line."""
+    from dhkit import load_robot
+
+    try:
+        return load_robot(robot)
+    except DHKitError as exc:
+        fail(str(exc))
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return _plain(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def print_json(obj: Any) -> None:
+    """JSON to stdout for scripts: SI units, no colour, no wrapping."""
+    typer.echo(json.dumps(_plain(obj), indent=2))
+
+
+def fmt(values, digits: int = 4) -> str:
+    """A compact, aligned list of numbers for tables."""
+    return "[" + ", ".join(f"{v:.{digits}f}" for v in np.asarray(values, dtype=float).ravel()) + "]"

@@ -1,0 +1,263 @@
+"""The :class:`Robot`: a D-H table with limits, and everything derived from it.
+
+One source of truth: the Pinocchio model, the vectorised numpy FK, the URDF, the viewer geometry and
+the workspace are all built from the same factorised chain (see :mod:`dhkit.model.dh`)::
+
+    world_T_tool(q) = C_0 · J_1(q_1) · C_1 · J_2(q_2) ··· J_n(q_n) · C_n
+
+``C_0`` holds the base placement, ``C_n`` the tool transform. All values are SI (m, rad).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from dhkit.errors import InvalidConfigurationError, RobotNotFoundError
+from dhkit.model.dh import DHJoint, chain_constants, joint_motion_batch
+from dhkit.model.robotfile import RobotSpec, SubChainSpec, parse_robot, read_robot_file
+
+
+def _check_q(q, n: int, what: str = "q") -> np.ndarray:
+    arr = np.asarray(q, dtype=float)
+    if arr.shape != (n,):
+        raise InvalidConfigurationError(f"{what} has shape {arr.shape}; expected ({n},)")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidConfigurationError(f"{what} has a non-finite value: {arr.tolist()}")
+    return arr
+
+
+class Chain:
+    """A serial D-H chain: numpy FK (single and batched) and position Jacobians."""
+
+    def __init__(self, joints: tuple[DHJoint, ...], convention: str, base: np.ndarray, tool: np.ndarray):
+        self.joints = joints
+        self.convention = convention
+        self.base = np.array(base, dtype=float)
+        self.tool = np.array(tool, dtype=float)
+        self.n = len(joints)
+        self.consts, self.frame_after = chain_constants(joints, convention, self.base, self.tool)
+        self.revolute = np.array([j.revolute for j in joints])
+        self.lower = np.array([j.lower for j in joints])
+        self.upper = np.array([j.upper for j in joints])
+        self.velocity_limit = np.array([j.velocity for j in joints])
+        for arr in (self.consts, self.frame_after, self.revolute, self.lower, self.upper, self.velocity_limit):
+            arr.setflags(write=False)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    def fk_batch_transforms(self, qs: np.ndarray) -> np.ndarray:
+        """Tool placements ``(N, 4, 4)`` for joint vectors ``(N, n)``."""
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        t = np.broadcast_to(self.consts[0], (qs.shape[0], 4, 4))
+        for i in range(self.n):
+            t = self._apply_joint(t, qs[:, i], i) @ self.consts[i + 1]
+        return t
+
+    def _apply_joint(self, t: np.ndarray, q: np.ndarray, i: int) -> np.ndarray:
+        """``t · J_i(q)`` without building J: a z rotation mixes columns 0 and 1, a slide moves column 3."""
+        out = np.array(t, dtype=float, copy=True)
+        if self.revolute[i]:
+            c, s = np.cos(q)[:, None], np.sin(q)[:, None]
+            x, y = t[..., :3, 0], t[..., :3, 1]
+            out[..., :3, 0] = c * x + s * y
+            out[..., :3, 1] = c * y - s * x
+        else:
+            out[..., :3, 3] = t[..., :3, 3] + t[..., :3, 2] * q[:, None]
+        return out
+
+    def fk_batch(self, qs: np.ndarray) -> np.ndarray:
+        """Tool positions ``(N, 3)`` [m] for joint vectors ``(N, n)``."""
+        return self.fk_batch_transforms(qs)[:, :3, 3]
+
+    def joint_frames_batch(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(frames, tool)``: joint i's moving frame ``(N, n, 4, 4)`` and the tool ``(N, 4, 4)``."""
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        n_cfg = qs.shape[0]
+        frames = np.empty((n_cfg, self.n, 4, 4))
+        t = np.broadcast_to(self.consts[0], (n_cfg, 4, 4))
+        for i in range(self.n):
+            t = self._apply_joint(t, qs[:, i], i)
+            frames[:, i] = t
+            t = t @ self.consts[i + 1]
+        return frames, t
+
+    def position_jacobian_batch(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(p, J)``: tool positions ``(N, 3)`` and world-frame position Jacobians ``(N, 3, n)``."""
+        frames, tool = self.joint_frames_batch(qs)
+        p = tool[:, :3, 3]
+        z = frames[:, :, :3, 2]  # joint axes in the world frame, (N, n, 3)
+        o = frames[:, :, :3, 3]
+        jac = np.where(self.revolute[None, :, None], np.cross(z, p[:, None, :] - o), z)
+        return p, np.transpose(jac, (0, 2, 1))
+
+    def dh_frames(self, q: np.ndarray) -> np.ndarray:
+        """The D-H frames ``(n + 2, 4, 4)`` in the world: frame 0 (base), frames 1..n, then the tool."""
+        frames, tool = self.joint_frames_batch(np.asarray(q, dtype=float)[None, :])
+        out = np.empty((self.n + 2, 4, 4))
+        out[0] = self.base
+        out[1:-1] = frames[0] @ self.frame_after
+        out[-1] = tool[0]
+        return out
+
+
+@dataclass(frozen=True)
+class SubChainPose:
+    """The end-effector sub-chain's frames ``(m + 2, 4, 4)`` (attachment, D-H frames, tool) in the world."""
+
+    frames: np.ndarray
+
+    @property
+    def tool_position(self) -> np.ndarray:
+        return self.frames[-1, :3, 3]
+
+
+class SubChain(Chain):
+    """An end-effector sub-chain (crane winch, gripper) commanded separately from the arm."""
+
+    def __init__(self, spec: SubChainSpec, convention: str):
+        super().__init__(spec.joints, convention, spec.base, spec.tool)
+        self.name, self.attach, self.orientation = spec.name, spec.attach, spec.orientation
+
+    def attachment(self, robot: "Robot", q_arm: np.ndarray) -> np.ndarray:
+        """World placement ``(4, 4)`` the sub-chain hangs from, for arm joints ``q_arm``."""
+        frames = robot.dh_frames(q_arm)
+        index = -1 if self.attach == "tool" else 1 + robot.joint_names.index(self.attach)
+        place = frames[index].copy()
+        if self.orientation == "world":  # hangs with gravity: keep the point, drop the rotation
+            place[:3, :3] = robot.base[:3, :3]
+        return place
+
+    def pose(self, robot: "Robot", q_arm, q_sub) -> SubChainPose:
+        q_sub = _check_q(q_sub, self.n, "q_sub")
+        attach = self.attachment(robot, _check_q(q_arm, robot.n))
+        frames = attach @ self.dh_frames(q_sub)
+        return SubChainPose(np.concatenate([attach[None], frames]))
+
+
+class Robot(Chain):
+    """A manipulator from a D-H file: FK, Jacobian, limits, Pinocchio model, URDF and workspace."""
+
+    def __init__(self, spec: RobotSpec):
+        super().__init__(spec.joints, spec.convention, spec.base, spec.tool)
+        self.spec = spec
+        self.name = spec.name
+        self.description = spec.description
+        self.source = spec.source
+        self.path = spec.path
+        self.end_effector = SubChain(spec.end_effector, spec.convention) if spec.end_effector else None
+        self.angle_scale = 1.0 if spec.angle_unit == "rad" else np.pi / 180.0
+        self.length_scale = 1.0 if spec.length_unit == "m" else 1e-3
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, {self.n} joints, {self.convention} D-H)"
+
+    # ---- limits and units -------------------------------------------------------------------
+    def check_q(self, q) -> np.ndarray:
+        """``q`` as a float array of shape ``(n,)``, or :class:`InvalidConfigurationError`."""
+        return _check_q(q, self.n)
+
+    def clamp(self, q) -> np.ndarray:
+        return np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
+
+    def within_limits(self, q, tol: float = 1e-9) -> bool:
+        q = np.asarray(q, dtype=float)
+        return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
+
+    def file_scale(self, chain: Chain | None = None) -> np.ndarray:
+        """Per-joint factor from the file's units to SI (deg→rad, mm→m)."""
+        chain = chain or self
+        return np.where(chain.revolute, self.angle_scale, self.length_scale)
+
+    def from_file_units(self, q) -> np.ndarray:
+        return np.asarray(q, dtype=float) * self.file_scale()
+
+    def to_file_units(self, q) -> np.ndarray:
+        return np.asarray(q, dtype=float) / self.file_scale()
+
+    @property
+    def home(self) -> np.ndarray:
+        """A neutral configuration: zero where the limits allow it, else the mid-range."""
+        mid = 0.5 * (self.lower + self.upper)
+        return np.where((self.lower <= 0) & (self.upper >= 0), 0.0, mid)
+
+    # ---- kinematics via Pinocchio -----------------------------------------------------------
+    @cached_property
+    def _pin(self):
+        from dhkit.model.pinocchio_model import build_model
+
+        model = build_model(self)
+        return model, model.createData(), model.getFrameId("tool")
+
+    def to_pinocchio(self):
+        """The Pinocchio ``Model`` (one RZ/PZ joint per D-H row, a frame per D-H frame and ``tool``)."""
+        return self._pin[0]
+
+    def fk(self, q) -> np.ndarray:
+        """World placement of the tool point ``(4, 4)``, computed by Pinocchio."""
+        import pinocchio as pin
+
+        model, data, tool = self._pin
+        pin.forwardKinematics(model, data, self.check_q(q))
+        return pin.updateFramePlacement(model, data, tool).homogeneous
+
+    def position(self, q) -> np.ndarray:
+        """Tool position ``(3,)`` [m] (Pinocchio)."""
+        return self.fk(q)[:3, 3]
+
+    def jacobian(self, q) -> np.ndarray:
+        """Tool Jacobian ``(6, n)``: rows (v, omega) in world-aligned axes at the tool point."""
+        import pinocchio as pin
+
+        model, data, tool = self._pin
+        return pin.computeFrameJacobian(model, data, self.check_q(q), tool, pin.LOCAL_WORLD_ALIGNED)
+
+    # ---- derived artefacts --------------------------------------------------------------------
+    def to_urdf(self) -> str:
+        """A URDF of the arm (fixed base) that Pinocchio and Placo load with the same FK."""
+        from dhkit.model.urdf import robot_to_urdf
+
+        return robot_to_urdf(self)
+
+    @cached_property
+    def workspace(self):
+        """The tool's reachable bounding box and the GA's normalisation (seeded, cached)."""
+        from dhkit.model.workspace import compute_workspace
+
+        return compute_workspace(self)
+
+    @cached_property
+    def reach(self) -> float:
+        """Largest distance from the base origin to a reachable tool point [m]."""
+        ws = self.workspace
+        return float(ws.reach)
+
+
+def shipped_robots() -> list[str]:
+    """Names of the robots that ship with dhkit."""
+    folder = resources.files("dhkit.robots")
+    return sorted(p.name[:-4] for p in folder.iterdir() if p.name.endswith(".xml"))
+
+
+def load_robot(name_or_path: str | Path) -> Robot:
+    """A shipped robot by name (``"knuckle"``, ``"knuckle.xml"``) or a robot file by path."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return Robot(read_robot_file(path))
+    stem = path.name[:-4] if path.name.endswith(".xml") else path.name
+    if path.parent == Path(".") and stem in shipped_robots():
+        ref = resources.files("dhkit.robots") / f"{stem}.xml"
+        return Robot(parse_robot(ref.read_bytes(), f"robots/{stem}.xml"))
+    raise RobotNotFoundError(f"'{name_or_path}' is neither a robot file nor a shipped robot; "
+                             f"shipped: {', '.join(shipped_robots())}")
+
+
+def robot_from_string(xml: str, path: str = "<string>") -> Robot:
+    """A robot from robot-file content (tests, generated files)."""
+    return Robot(parse_robot(xml, path))

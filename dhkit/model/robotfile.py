@@ -1,0 +1,305 @@
+"""Reading robot files (``robots/*.xml``) safely, with the file and line of every error.
+
+The parser is expat driven by hand: a document type declaration, any entity declaration and any
+external reference are refused outright, so a crafted file can neither read local files nor expand
+entities until memory runs out. The format is documented in ``docs/robot-format.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.parsers import expat
+
+import numpy as np
+
+from dhkit.errors import RobotFileError
+from dhkit.model.dh import CONVENTIONS, JOINT_TYPES, DHJoint, pose
+
+MAX_FILE_BYTES = 1 << 20  # a D-H table is a few kB; refuse anything absurd before parsing it
+ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
+LENGTH_UNITS = {"m": 1.0, "mm": 1e-3}
+
+
+@dataclass
+class _Node:
+    tag: str
+    attrs: dict[str, str]
+    line: int
+    children: list["_Node"] = field(default_factory=list)
+    text: str = ""
+
+
+@dataclass(frozen=True)
+class SubChainSpec:
+    """An end-effector sub-chain (winch, gripper) driven separately from the arm."""
+
+    name: str
+    attach: str  # "tool" or the name of an arm joint whose D-H frame carries the sub-chain
+    orientation: str  # "world": hangs with gravity (a crane's rope); "attached": turns with the frame
+    joints: tuple[DHJoint, ...]
+    base: np.ndarray  # (4, 4) in the attachment frame
+    tool: np.ndarray  # (4, 4) in the last sub-chain D-H frame
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Everything a robot file says, converted to SI units."""
+
+    name: str
+    description: str
+    source: str
+    convention: str
+    angle_unit: str
+    length_unit: str
+    joints: tuple[DHJoint, ...]
+    base: np.ndarray
+    tool: np.ndarray
+    end_effector: SubChainSpec | None
+    path: str | None
+
+
+def _parse_tree(data: bytes, path: str) -> _Node:
+    parser = expat.ParserCreate()
+    parser.SetParamEntityParsing(expat.XML_PARAM_ENTITY_PARSING_NEVER)
+    stack: list[_Node] = []
+    root: list[_Node] = []
+
+    def refuse(what: str):
+        def handler(*_args):
+            raise RobotFileError(f"{what} are not allowed in robot files (they could read files "
+                                 "or expand without bound)", path=path, line=parser.CurrentLineNumber)
+        return handler
+
+    def start(tag, attrs):
+        node = _Node(tag, dict(attrs), parser.CurrentLineNumber)
+        if stack:
+            stack[-1].children.append(node)
+        else:
+            root.append(node)
+        stack.append(node)
+
+    def end(_tag):
+        stack.pop()
+
+    def chars(text):
+        if stack:
+            stack[-1].text += text
+
+    parser.StartDoctypeDeclHandler = refuse("document type declarations")
+    parser.EntityDeclHandler = refuse("entity declarations")
+    parser.ExternalEntityRefHandler = refuse("external entities")
+    parser.StartElementHandler = start
+    parser.EndElementHandler = end
+    parser.CharacterDataHandler = chars
+    try:
+        parser.Parse(data, True)
+    except expat.ExpatError as exc:
+        raise RobotFileError(f"not well-formed XML: {expat.errors.messages[exc.code]}",
+                             path=path, line=exc.lineno) from None
+    return root[0]
+
+
+class _Reader:
+    """Typed access to one element's attributes, each error pointing at its line and field."""
+
+    def __init__(self, node: _Node, path: str, allowed: set[str]):
+        self.node, self.path = node, path
+        unknown = sorted(set(node.attrs) - allowed)
+        if unknown:
+            self.fail(f"unknown attribute on <{node.tag}>; valid: {', '.join(sorted(allowed))}",
+                      unknown[0])
+
+    def fail(self, message: str, fld: str | None = None):
+        raise RobotFileError(message, path=self.path, line=self.node.line,
+                             field=f"{self.node.tag}.{fld}" if fld else self.node.tag)
+
+    def text(self, name: str, default: str | None = None) -> str:
+        value = self.node.attrs.get(name, default)
+        if value is None:
+            self.fail(f"missing required attribute '{name}'", name)
+        return value
+
+    def choice(self, name: str, valid, default: str | None = None) -> str:
+        value = self.text(name, default)
+        if value not in valid:
+            self.fail(f"'{value}' is not valid; valid: {', '.join(valid)}", name)
+        return value
+
+    def number(self, name: str, default: float | None = None) -> float:
+        raw = self.node.attrs.get(name)
+        if raw is None:
+            if default is None:
+                self.fail(f"missing required attribute '{name}'", name)
+            return default
+        try:
+            value = float(raw)
+        except ValueError:
+            self.fail(f"'{raw}' is not a number", name)
+        if not math.isfinite(value):
+            self.fail(f"'{raw}' is not a finite number", name)
+        return value
+
+    def vector(self, name: str, default=(0.0, 0.0, 0.0)) -> tuple[float, float, float]:
+        raw = self.node.attrs.get(name)
+        if raw is None:
+            return tuple(default)
+        parts = raw.replace(",", " ").split()
+        try:
+            values = [float(p) for p in parts]
+        except ValueError:
+            self.fail(f"'{raw}' is not three numbers", name)
+        if len(values) != 3:
+            self.fail(f"'{raw}' has {len(values)} numbers; expected 3", name)
+        if not all(math.isfinite(v) for v in values):
+            self.fail(f"'{raw}' has a non-finite number", name)
+        return tuple(values)
+
+
+class _Units:
+    def __init__(self, angle: str, length: str):
+        self.angle, self.length = ANGLE_UNITS[angle], LENGTH_UNITS[length]
+
+
+def _placement(node: _Node, path: str, units: _Units) -> np.ndarray:
+    r = _Reader(node, path, {"xyz", "rpy"})
+    xyz = np.array(r.vector("xyz")) * units.length
+    rpy = np.array(r.vector("rpy")) * units.angle
+    return pose(xyz, rpy)
+
+
+_JOINT_ATTRS = {"name", "type", "theta", "d", "a", "alpha", "min", "max", "velocity"}
+
+
+def _joint(node: _Node, path: str, units: _Units) -> DHJoint:
+    r = _Reader(node, path, _JOINT_ATTRS)
+    name = r.text("name").strip()
+    if not name:
+        r.fail("joint name is empty", "name")
+    jtype = r.choice("type", JOINT_TYPES)
+    revolute = jtype == "revolute"
+    var_scale = units.angle if revolute else units.length
+    if not revolute and ("min" not in node.attrs or "max" not in node.attrs):
+        r.fail(f"prismatic joint '{name}' needs length limits 'min' and 'max'",
+               "min" if "min" not in node.attrs else "max")
+    if revolute and ("min" in node.attrs) != ("max" in node.attrs):
+        r.fail(f"joint '{name}' gives only one of 'min' and 'max'", "max" if "min" in node.attrs else "min")
+    default_limit = math.pi / var_scale  # a revolute joint without limits turns one full circle
+    lower = r.number("min", -default_limit) * var_scale
+    upper = r.number("max", default_limit) * var_scale
+    if lower > upper:
+        r.fail(f"min ({node.attrs.get('min')}) is greater than max ({node.attrs.get('max')})", "min")
+    velocity = r.number("velocity") * var_scale
+    if velocity <= 0:
+        r.fail("velocity limit must be positive", "velocity")
+    return DHJoint(name=name, type=jtype, theta=r.number("theta") * units.angle,
+                   d=r.number("d") * units.length, a=r.number("a") * units.length,
+                   alpha=r.number("alpha") * units.angle, lower=lower, upper=upper, velocity=velocity)
+
+
+def _chain(node: _Node, path: str, units: _Units, names: dict[str, int]):
+    joints, base, tool = [], np.eye(4), np.eye(4)
+    seen_base = seen_tool = False
+    for child in node.children:
+        if child.tag == "joint":
+            if seen_tool:
+                raise RobotFileError("<joint> after <tool>: the tool closes the chain", path=path,
+                                     line=child.line, field="joint")
+            j = _joint(child, path, units)
+            if j.name in names:
+                raise RobotFileError(f"duplicate joint name '{j.name}' (first on line {names[j.name]})",
+                                     path=path, line=child.line, field="joint.name")
+            names[j.name] = child.line
+            joints.append(j)
+        elif child.tag in ("base", "tool"):
+            if (seen_base if child.tag == "base" else seen_tool):
+                raise RobotFileError(f"more than one <{child.tag}>", path=path, line=child.line,
+                                     field=child.tag)
+            if child.tag == "base":
+                if joints:
+                    raise RobotFileError("<base> must come before the first <joint>", path=path,
+                                         line=child.line, field="base")
+                base, seen_base = _placement(child, path, units), True
+            else:
+                tool, seen_tool = _placement(child, path, units), True
+        else:
+            raise RobotFileError(f"unknown element <{child.tag}> in <{node.tag}>; valid: base, joint, tool",
+                                 path=path, line=child.line, field=child.tag)
+    if not joints:
+        raise RobotFileError(f"<{node.tag}> has no <joint>", path=path, line=node.line, field=node.tag)
+    return tuple(joints), base, tool
+
+
+def parse_robot(data: bytes | str, path: str = "<string>") -> RobotSpec:
+    """Parse robot-file content; every problem raises one :class:`RobotFileError`."""
+    if isinstance(data, str):
+        data = data.encode()
+    if len(data) > MAX_FILE_BYTES:
+        raise RobotFileError(f"file is {len(data)} bytes; robot files are limited to {MAX_FILE_BYTES}",
+                             path=path)
+    root = _parse_tree(data, path)
+    if root.tag != "robot":
+        raise RobotFileError(f"root element is <{root.tag}>; expected <robot>", path=path, line=root.line,
+                             field=root.tag)
+    r = _Reader(root, path, {"name", "format"})
+    name = r.text("name").strip()
+    if not name:
+        r.fail("robot name is empty", "name")
+    r.choice("format", ("1",), "1")
+    texts = {"description": "", "source": ""}
+    kin: _Node | None = None
+    ee: _Node | None = None
+    for child in root.children:
+        if child.tag in texts:
+            _Reader(child, path, set())
+            texts[child.tag] = " ".join(child.text.split())
+        elif child.tag == "kinematics":
+            if kin is not None:
+                raise RobotFileError("more than one <kinematics>", path=path, line=child.line, field="kinematics")
+            kin = child
+        elif child.tag == "end_effector":
+            if ee is not None:
+                raise RobotFileError("more than one <end_effector>", path=path, line=child.line,
+                                     field="end_effector")
+            ee = child
+        else:
+            raise RobotFileError(f"unknown element <{child.tag}>; valid: description, source, kinematics, "
+                                 "end_effector", path=path, line=child.line, field=child.tag)
+    if kin is None:
+        raise RobotFileError("missing <kinematics> (the D-H table)", path=path, line=root.line, field="robot")
+    kr = _Reader(kin, path, {"convention", "angle", "length"})
+    convention = kr.choice("convention", CONVENTIONS)
+    angle_unit = kr.choice("angle", tuple(ANGLE_UNITS))
+    length_unit = kr.choice("length", tuple(LENGTH_UNITS))
+    units = _Units(angle_unit, length_unit)
+    names: dict[str, int] = {}
+    joints, base, tool = _chain(kin, path, units, names)
+    sub = None
+    if ee is not None:
+        er = _Reader(ee, path, {"name", "attach", "orientation"})
+        attach = er.text("attach", "tool")
+        if attach != "tool" and attach not in {j.name for j in joints}:
+            er.fail(f"'{attach}' is neither 'tool' nor an arm joint; valid: tool, "
+                    + ", ".join(j.name for j in joints), "attach")
+        orientation = er.choice("orientation", ("world", "attached"), "attached")
+        sj, sb, st = _chain(ee, path, units, names)
+        sub = SubChainSpec(name=er.text("name"), attach=attach, orientation=orientation, joints=sj,
+                           base=sb, tool=st)
+    return RobotSpec(name=name, description=texts["description"], source=texts["source"],
+                     convention=convention, angle_unit=angle_unit, length_unit=length_unit, joints=joints,
+                     base=base, tool=tool, end_effector=sub, path=path)
+
+
+def read_robot_file(path: str | Path) -> RobotSpec:
+    """Read and parse a robot file from disk."""
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise RobotFileError(f"file is {size} bytes; robot files are limited to {MAX_FILE_BYTES}",
+                                 path=str(p))
+        data = p.read_bytes()
+    except OSError as exc:
+        raise RobotFileError(f"cannot read: {exc.strerror}", path=str(p)) from None
+    return parse_robot(data, str(p))

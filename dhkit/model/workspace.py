@@ -1,0 +1,89 @@
+"""The reachable workspace's bounding box, and the normalisation the GA's cost uses."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+DEFAULT_SAMPLES = 60_000
+DEFAULT_SEED = 0
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Axis-aligned box of the reachable tool points, in the world frame [m].
+
+    ``scale`` is the box diagonal: the GA normalises positions by it, so its cost of 0.01 is 1 % of
+    the workspace's size whatever the robot (17 mm on a 1.7 m box, 0.6 m on a 60 m crane).
+    """
+
+    lower: np.ndarray  # (3,)
+    upper: np.ndarray  # (3,)
+    reach: float  # max distance of a reachable tool point from the base origin [m]
+
+    @property
+    def center(self) -> np.ndarray:
+        return 0.5 * (self.lower + self.upper)
+
+    @property
+    def extent(self) -> np.ndarray:
+        return self.upper - self.lower
+
+    @property
+    def scale(self) -> float:
+        return float(np.linalg.norm(self.extent))
+
+    def normalize(self, x: np.ndarray) -> np.ndarray:
+        """World positions ``(..., 3)`` to the unit-diagonal box (lower corner at 0)."""
+        return (np.asarray(x, dtype=float) - self.lower) / self.scale
+
+    def grid(self, n: int = 8) -> np.ndarray:
+        """``n**3`` equally spaced targets ``(n**3, 3)``, corners included, x slowest."""
+        axes = [np.linspace(lo, hi, n) for lo, hi in zip(self.lower, self.upper)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def _refine_extremes(chain, seeds: np.ndarray, direction: np.ndarray, iters: int = 80) -> np.ndarray:
+    """Projected gradient ascent of ``direction · p(q)`` within limits; returns the best values found."""
+    q = seeds.copy()
+    step = np.full(q.shape[0], 0.1)
+    span = np.maximum(chain.upper - chain.lower, 1e-9)
+    p, jac = chain.position_jacobian_batch(q)
+    value = p @ direction
+    for _ in range(iters):
+        grad = np.einsum("k,nkj->nj", direction, jac) * span  # scaled so every joint moves alike
+        norm = np.linalg.norm(grad, axis=1, keepdims=True) + 1e-15
+        trial = np.clip(q + step[:, None] * span * grad / norm, chain.lower, chain.upper)
+        p_t, jac_t = chain.position_jacobian_batch(trial)
+        v_t = p_t @ direction
+        better = v_t > value
+        q[better], value[better], jac[better] = trial[better], v_t[better], jac_t[better]
+        step = np.where(better, step * 1.5, step * 0.5)
+    return value
+
+
+def compute_workspace(chain, samples: int = DEFAULT_SAMPLES, seed: int = DEFAULT_SEED) -> Workspace:
+    """Seeded sampling within the limits, then each box face pushed out by a bounded ascent."""
+    rng = np.random.default_rng(seed)
+    n = chain.n
+    per_axis = max(2, int(round(min(4000, samples // 4) ** (1.0 / n))))
+    grid = np.stack(np.meshgrid(*[np.linspace(lo, hi, per_axis) for lo, hi in zip(chain.lower, chain.upper)],
+                                indexing="ij"), axis=-1).reshape(-1, n)
+    qs = np.concatenate([grid, rng.uniform(chain.lower, chain.upper, size=(samples, n))])
+    pts = chain.fk_batch(qs)
+    lower, upper = pts.min(axis=0), pts.max(axis=0)
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            direction = np.zeros(3)
+            direction[axis] = sign
+            best = np.argsort(-(pts @ direction))[:12]
+            value = _refine_extremes(chain, qs[best], direction).max()
+            if sign > 0:
+                upper[axis] = max(upper[axis], value)
+            else:
+                lower[axis] = min(lower[axis], -value)
+    reach = float(np.linalg.norm(pts - chain.base[:3, 3], axis=1).max())
+    lower.setflags(write=False)
+    upper.setflags(write=False)
+    return Workspace(lower=lower, upper=upper, reach=reach)

@@ -1,0 +1,227 @@
+"""The mapping-solver interface (the paper's ``Solver``, its equations (3) and (4)) and the registry.
+
+Every solver implements one method, :meth:`Solver._solve`; the base class owns what every solver
+must get right the same way: argument checks, the deadline, clamping to the joint limits, the FK
+verification of the reached point, the honest ``success`` flag, and the velocity mode built on the
+position solve (the paper's equations (7) and (9)).
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from typing import Any, ClassVar
+
+import numpy as np
+
+from dhkit.errors import InvalidParameterError, UnknownSolverError
+from dhkit.model.dh import matrix_rpy, rpy_matrix
+
+DEFAULT_TOLERANCE = 1e-3  # [m] a target counts as reached within 1 mm
+ENTRY_POINT_GROUP = "dhkit.solvers"
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """The outcome of one solve. Shapes: ``q``, ``qdot`` ``(n,)``; ``position``, ``target`` ``(3,)``.
+
+    ``q`` is always inside the joint limits. ``error`` is ``|target - FK(q)|`` [m], computed by the
+    base class from FK, never taken from the solver; ``success`` is ``error <= tolerance``.
+    In velocity mode ``qdot`` is ``(q - q_actual) / dt`` [rad/s or m/s], else ``None``.
+    """
+
+    q: np.ndarray
+    position: np.ndarray
+    target: np.ndarray
+    error: float
+    success: bool
+    iterations: int
+    time_s: float
+    reason: str
+    solver: str
+    tolerance: float
+    qdot: np.ndarray | None = None
+    orientation_error: float | None = None  # [rad], when an orientation target was given
+
+    def to_json(self) -> dict[str, Any]:
+        """The stable JSON form (SI units) used by ``dhkit ik --json``."""
+        return {
+            "target": self.target.tolist(), "q": self.q.tolist(), "position": self.position.tolist(),
+            "error": self.error, "success": self.success, "solver": self.solver, "time_s": self.time_s,
+            "reason": self.reason, "iterations": self.iterations,
+            **({"qdot": self.qdot.tolist()} if self.qdot is not None else {}),
+            **({"orientation_error": self.orientation_error} if self.orientation_error is not None else {}),
+        }
+
+
+@dataclass(frozen=True)
+class SolveRequest:
+    """What :meth:`Solver._solve` receives. ``q_seed`` ``(n,)`` is inside the limits."""
+
+    target: np.ndarray  # (3,) world frame [m]
+    q_seed: np.ndarray  # (n,)
+    deadline: float  # time.perf_counter() value by which to return
+    rotation: np.ndarray | None = None  # (3, 3) desired tool orientation in the world frame
+    orientation_weight: float = 0.0  # [m/rad]: how much 1 rad of orientation error counts
+    extras: dict = field(default_factory=dict)
+
+
+class Solver(ABC):
+    """Base class of every mapping solver: ``position`` (eq. 3) and ``velocity`` (eq. 4).
+
+    Arguments common to all solvers: ``tolerance`` [m] (what ``success`` means), ``time_limit`` [s]
+    (a per-call cap, overridable per call), ``seed`` (solvers with randomness own a seeded RNG).
+    """
+
+    name: ClassVar[str] = "base"
+
+    def __init__(self, robot, *, tolerance: float = DEFAULT_TOLERANCE, time_limit: float = 0.1,
+                 seed: int | None = 0, orientation_weight: float = 0.0):
+        if not tolerance > 0:
+            raise InvalidParameterError(f"tolerance must be > 0 m, got {tolerance}")
+        if not time_limit > 0:
+            raise InvalidParameterError(f"time_limit must be > 0 s, got {time_limit}")
+        if not orientation_weight >= 0:
+            raise InvalidParameterError(f"orientation_weight must be >= 0 m/rad, got {orientation_weight}")
+        self.robot = robot
+        self.tolerance = float(tolerance)
+        self.time_limit = float(time_limit)
+        self.seed = seed
+        self.orientation_weight = float(orientation_weight)
+        self.rng = np.random.default_rng(seed)
+        self._last_q: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the warm-start state (last solution, population); re-seed the RNG."""
+        self.rng = np.random.default_rng(self.seed)
+        self._last_q = None
+
+    @abstractmethod
+    def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
+        """Return ``(q, iterations, reason)``; ``q`` need not be clamped, the base class does it."""
+
+    # ---- eq. (3): theta_d = f_p^-1(x_ds) ------------------------------------------------------------
+    def position(self, x_target, *, q_seed=None, rpy=None, orientation_weight: float | None = None,
+                 time_limit: float | None = None) -> IKResult:
+        """Joint positions for tool position ``x_target`` ``(3,)`` [m] (optionally roll-pitch-yaw [rad]).
+
+        ``q_seed`` defaults to the previous solution (warm start), then to the robot's home.
+        """
+        start = time.perf_counter()
+        target = _vector(x_target, 3, "x_target")
+        if q_seed is None:
+            q_seed = self._last_q if self._last_q is not None else self.robot.home
+        q_seed = self.robot.clamp(self.robot.check_q(q_seed))
+        rotation = rpy_matrix(*_vector(rpy, 3, "rpy")) if rpy is not None else None
+        weight = self.orientation_weight if orientation_weight is None else float(orientation_weight)
+        if rotation is not None and weight == 0.0:
+            weight = 0.1 * self.robot.workspace.reach  # 1 rad counts like 10 % of the reach
+        limit = self.time_limit if time_limit is None else float(time_limit)
+        request = SolveRequest(target, q_seed, start + limit, rotation, weight)
+        q, iterations, reason = self._solve(request)
+        return self._result(request, q, iterations, reason, start)
+
+    # ---- eq. (4): thetadot_d = f_v^-1(theta_a, xdot_ds) ---------------------------------------------
+    def velocity(self, q_actual, xdot_target, dt: float, *, rpy=None, orientation_weight=None,
+                 time_limit: float | None = None) -> IKResult:
+        """Joint velocities moving the tool at ``xdot_target`` ``(3,)`` [m/s] for ``dt`` [s].
+
+        The paper's eq. (7) target ``x_t = x_a + xdot dt`` solved from ``q_actual``, then eq. (9)
+        ``thetadot_d = (theta_f - theta_a) / dt``.
+        """
+        q_actual = self.robot.check_q(q_actual)
+        xdot = _vector(xdot_target, 3, "xdot_target")
+        if not dt > 0:
+            raise InvalidParameterError(f"dt must be > 0 s, got {dt}")
+        x_actual = self.robot.fk_batch(q_actual[None])[0]
+        result = self.position(x_actual + xdot * dt, q_seed=self.robot.clamp(q_actual), rpy=rpy,
+                               orientation_weight=orientation_weight, time_limit=time_limit)
+        qdot = (result.q - q_actual) / dt
+        return _replace(result, qdot=qdot)
+
+    def _result(self, request: SolveRequest, q, iterations: int, reason: str, start: float) -> IKResult:
+        q = self.robot.clamp(np.asarray(q, dtype=float).reshape(self.robot.n))
+        if not np.all(np.isfinite(q)):  # a solver that diverged falls back to where it started
+            q, reason = request.q_seed.copy(), "diverged"
+        placement = self.robot.fk_batch_transforms(q[None])[0]
+        position = placement[:3, 3]
+        error = float(np.linalg.norm(request.target - position))
+        orientation_error = None
+        if request.rotation is not None:
+            delta = request.rotation.T @ placement[:3, :3]
+            orientation_error = float(np.arccos(np.clip((np.trace(delta) - 1) / 2, -1.0, 1.0)))
+        self._last_q = q
+        q.setflags(write=False)
+        return IKResult(q=q, position=position, target=request.target, error=error,
+                        success=error <= self.tolerance, iterations=int(iterations),
+                        time_s=time.perf_counter() - start, reason=reason, solver=self.name,
+                        tolerance=self.tolerance, orientation_error=orientation_error)
+
+
+def _vector(value, n: int, what: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,):
+        raise InvalidParameterError(f"{what} has shape {arr.shape}; expected ({n},)")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidParameterError(f"{what} has a non-finite value: {arr.tolist()}")
+    return arr
+
+
+def _replace(result: IKResult, **changes) -> IKResult:
+    from dataclasses import replace
+
+    return replace(result, **changes)
+
+
+def rotation_rpy(rotation: np.ndarray) -> np.ndarray:
+    """Roll-pitch-yaw [rad] of a 3x3 rotation (re-exported for solvers)."""
+    return matrix_rpy(rotation)
+
+
+# ---- registry -----------------------------------------------------------------------------------------
+_BUILTIN = {
+    "ga": "dhkit.solvers.ga:GASolver",
+    "memetic": "dhkit.solvers.memetic:MemeticSolver",
+    "dls": "dhkit.solvers.dls:DLSSolver",
+    "placo": "dhkit.solvers.placo_ik:PlacoSolver",
+}
+
+
+def _load(spec: str):
+    module, _, attr = spec.partition(":")
+    import importlib
+
+    return getattr(importlib.import_module(module), attr)
+
+
+def _plugins() -> dict[str, Any]:
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def available_solvers() -> list[str]:
+    """Names of the built-in solvers and of those that installed packages add (``dhkit.solvers``)."""
+    return sorted(set(_BUILTIN) | set(_plugins()))
+
+
+def get_solver_class(name: str) -> type[Solver]:
+    """The solver class registered under ``name``."""
+    if name in _BUILTIN:
+        return _load(_BUILTIN[name])
+    plugins = _plugins()
+    if name in plugins:
+        cls = plugins[name].load()
+        if not (isinstance(cls, type) and issubclass(cls, Solver)):
+            raise UnknownSolverError(f"entry point '{name}' in group {ENTRY_POINT_GROUP} is not a Solver subclass")
+        return cls
+    raise UnknownSolverError(f"no solver named '{name}'; available: {', '.join(available_solvers())}")
+
+
+def make_solver(name: str, robot, **params) -> Solver:
+    """An instance of the solver ``name`` for ``robot``; ``params`` are its documented parameters."""
+    cls = get_solver_class(name)
+    try:
+        return cls(robot, **params)
+    except TypeError as exc:
+        raise InvalidParameterError(f"solver '{name}': {exc}") from None

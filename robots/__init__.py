@@ -1,0 +1,1 @@
+"""The robot files that ship with dhkit (installed as the package ``dhkit.robots``)."""

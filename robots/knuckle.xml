@@ -1,0 +1,34 @@
+<?xml version="1.0" encoding="utf-8"?>
+<!-- Knuckle boom crane at offshore scale. Standard D-H: T_i = Rz(theta) Tz(d) Tx(a) Rx(alpha). -->
+<robot name="knuckle" format="1">
+  <description>Offshore knuckle boom crane: slew, main boom, knuckle (jib), telescopic jib
+    extension, and a winch whose rope hangs the hook from the jib tip.</description>
+  <source>Representative dimensions and speeds of a 100-250 t offshore knuckle boom crane class
+    (pedestal hinge 8 m above deck, 20 m main boom, 12 m knuckle jib with an 8 m telescopic
+    extension, slew 6 deg/s, luffing 4-5 deg/s, telescope 0.5 m/s, winch 1 m/s) compiled from
+    public manufacturer datasheets; not a specific model. Frame 0 is on the deck at the slew axis,
+    z up. The tool point is the jib tip sheave.</source>
+  <kinematics convention="standard" angle="deg" length="m">
+    <!-- slew: turns the king about the vertical pedestal axis; the boom hinge is 8 m up and
+         1.5 m out. alpha = 90 turns z1 horizontal, the luffing axis. -->
+    <joint name="slew" type="revolute" theta="0" d="8" a="1.5" alpha="90"
+           min="-170" max="170" velocity="6"/>
+    <!-- main boom: q = 0 is horizontal, positive luffs up. -->
+    <joint name="main_boom" type="revolute" theta="0" d="0" a="20" alpha="0"
+           min="-20" max="80" velocity="4"/>
+    <!-- knuckle: alpha = -90 turns z3 along the jib so that the telescope can slide on it; the
+         -90 offset makes q = 0 the jib in line with the boom, negative folds it down. -->
+    <joint name="knuckle" type="revolute" theta="-90" d="0" a="0" alpha="-90"
+           min="-150" max="15" velocity="5"/>
+    <!-- telescopic jib: slides along z3; the jib's fixed 12 m length is the offset d. -->
+    <joint name="telescope" type="prismatic" theta="0" d="12" a="0" alpha="0"
+           min="0" max="8" velocity="0.5"/>
+  </kinematics>
+  <!-- The winch sub-chain: the hook hangs with gravity from the jib tip (orientation="world");
+       its frame is turned over (roll 180) so that the rope length pays out along -z. -->
+  <end_effector name="winch" attach="tool" orientation="world">
+    <base xyz="0 0 0" rpy="180 0 0"/>
+    <joint name="rope" type="prismatic" theta="0" d="0" a="0" alpha="0"
+           min="1" max="40" velocity="1"/>
+  </end_effector>
+</robot>
