@@ -28,6 +28,10 @@ def _joint_rows(robot, chain):
                   j.velocity * var)
 
 
+def _short(text: str, width: int = 48) -> str:
+    return text if len(text) <= width else text[: width - 1].rsplit(" ", 1)[0] + " …"
+
+
 def show_json(robot) -> dict:
     def joints(chain):
         return [{"name": j.name, "type": j.type, "theta": j.theta, "d": j.d, "a": j.a, "alpha": j.alpha,
@@ -64,11 +68,11 @@ def register(app: typer.Typer) -> None:
             print_json(rows)
             return
         table = Table(title="Shipped robots", title_justify="left")
-        for col in ("name", "DOF", "joints", "end effector", "D-H", "reach [m]", "source"):
-            table.add_column(col, overflow="fold")
+        for col in ("name", "DOF", "joints", "end effector", "D-H", "reach \\[m]", "source"):
+            table.add_column(col, overflow="fold", no_wrap=col != "source")
         for row in rows:
             table.add_row(row["name"], str(row["dof"]), row["joints"], row["end_effector"] or "-",
-                          row["convention"], f"{row['reach']:.3f}", row["source"][:90] + "…")
+                          row["convention"], f"{row['reach']:.3f}", _short(row["source"]))
         console.print(table)
 
     @app.command("show")
