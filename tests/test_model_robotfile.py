@@ -149,3 +149,14 @@ def test_modified_convention_and_radians_and_revolute_default_limits():
     spec = parse_robot(text)
     assert spec.convention == "modified" and spec.joints[0].a == 1e-3
     assert np.isclose(spec.joints[0].lower, -np.pi) and np.isclose(spec.joints[0].upper, np.pi)
+
+
+def test_the_documented_example_loads():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "robot-format.md").read_text()
+    xml = text.split("```xml\n", 1)[1].split("```", 1)[0]
+    robot = dhkit.robot_from_string(xml, "docs/robot-format.md")
+    assert robot.joint_names == ("shoulder", "elbow", "lift") and robot.end_effector.joint_names == ("finger",)
+    # base 100 mm + d1 250 mm, lift at 0, tool 40 mm down (the elbow's alpha = 180 turns z over)
+    assert np.allclose(robot.position([0, 0, 0]), [0.7, 0, 0.31])

@@ -52,12 +52,43 @@ class Chain:
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joints)
 
+    @cached_property
+    def _link_terms(self) -> np.ndarray:
+        """``(n, 3, 16)``: ``J_i(q) C_i = u·M0 + v·M1 + M2`` with ``(u, v) = (cos q, sin q)`` or ``(q, 0)``.
+
+        A z rotation is ``cos q·diag(1,1,0,0) + sin q·[[0,-1],[1,0]] + diag(0,0,1,1)``, a z slide is
+        ``I + q·E_23``: either way affine in two numbers, so a whole batch of link transforms is one
+        small matrix product (this is what makes the batch FK cheap enough for a GA population).
+        """
+        rot_c, rot_s, rot_1 = np.diag([1.0, 1, 0, 0]), np.zeros((4, 4)), np.diag([0.0, 0, 1, 1])
+        rot_s[0, 1], rot_s[1, 0] = -1.0, 1.0
+        slide = np.zeros((4, 4))
+        slide[2, 3] = 1.0
+        terms = np.zeros((self.n, 3, 16))
+        for i in range(self.n):
+            c = self.consts[i + 1]
+            if self.revolute[i]:
+                terms[i] = [(rot_c @ c).ravel(), (rot_s @ c).ravel(), (rot_1 @ c).ravel()]
+            else:
+                terms[i] = [(slide @ c).ravel(), np.zeros(16), c.ravel()]
+        terms.setflags(write=False)
+        return terms
+
+    def _link_transforms(self, qs: np.ndarray) -> np.ndarray:
+        """``(N, n, 4, 4)``: ``K_i = J_i(q_i) C_i`` for a batch, so that ``world_T_tool = C_0 K_1 ... K_n``."""
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        v = np.empty(qs.shape + (1, 3))
+        v[..., 0, 0] = np.where(self.revolute, np.cos(qs), qs)
+        v[..., 0, 1] = np.where(self.revolute, np.sin(qs), 0.0)
+        v[..., 0, 2] = 1.0
+        return (v @ self._link_terms).reshape(qs.shape[0], self.n, 4, 4)
+
     def fk_batch_transforms(self, qs: np.ndarray) -> np.ndarray:
         """Tool placements ``(N, 4, 4)`` for joint vectors ``(N, n)``."""
-        qs = np.atleast_2d(np.asarray(qs, dtype=float))
-        t = np.broadcast_to(self.consts[0], (qs.shape[0], 4, 4))
-        for i in range(self.n):
-            t = self._apply_joint(t, qs[:, i], i) @ self.consts[i + 1]
+        k = self._link_transforms(qs)
+        t = self.consts[0] @ k[:, 0]
+        for i in range(1, self.n):
+            t = t @ k[:, i]
         return t
 
     def _apply_joint(self, t: np.ndarray, q: np.ndarray, i: int) -> np.ndarray:
@@ -89,11 +120,19 @@ class Chain:
         return frames, t
 
     def position_jacobian_batch(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(p, J)``: tool positions ``(N, 3)`` and world-frame position Jacobians ``(N, 3, n)``."""
-        frames, tool = self.joint_frames_batch(qs)
-        p = tool[:, :3, 3]
-        z = frames[:, :, :3, 2]  # joint axes in the world frame, (N, n, 3)
-        o = frames[:, :, :3, 3]
+        """``(p, J)``: tool positions ``(N, 3)`` and world-frame position Jacobians ``(N, 3, n)``.
+
+        Joint i turns about (slides along) the z axis of ``C_0 K_1 ... K_{i-1}``, through its origin.
+        """
+        k = self._link_transforms(qs)
+        n_cfg = k.shape[0]
+        z = np.empty((n_cfg, self.n, 3))
+        o = np.empty((n_cfg, self.n, 3))
+        t = np.broadcast_to(self.consts[0], (n_cfg, 4, 4))
+        for i in range(self.n):
+            z[:, i], o[:, i] = t[:, :3, 2], t[:, :3, 3]
+            t = t @ k[:, i]
+        p = t[:, :3, 3]
         jac = np.where(self.revolute[None, :, None], np.cross(z, p[:, None, :] - o), z)
         return p, np.transpose(jac, (0, 2, 1))
 

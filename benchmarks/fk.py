@@ -1,0 +1,52 @@
+"""FK speed, side by side in one run: Pinocchio single, numpy single, numpy batch of 125 (the GA population).
+
+Run: ``.venv/bin/python benchmarks/fk.py`` (or ``make bench``). Prints µs per call (median of repeats).
+"""
+
+from __future__ import annotations
+
+import timeit
+
+import numpy as np
+import pinocchio as pin
+from rich.console import Console
+from rich.table import Table
+
+import dhkit
+
+
+def per_call_us(fn, number: int, repeat: int = 7) -> float:
+    return min(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+
+
+def main() -> None:
+    table = Table(title="Forward kinematics, µs per call (best of 7 repeats)")
+    # pin fk: Robot.fk (checks q, returns 4x4); pin raw: forwardKinematics + updateFramePlacement alone;
+    # np: the vectorised numpy chain (Robot.fk_batch), for 1 and for 125 configurations (a GA population).
+    for col in ("robot", "joints", "pin fk", "pin raw", "np 1", "np 125", "np 125 / cfg", "np jac 125"):
+        table.add_column(col, justify="right")
+    rng = np.random.default_rng(0)
+    for name in dhkit.shipped_robots():
+        robot = dhkit.load_robot(name)
+        q = rng.uniform(robot.lower, robot.upper)
+        qs = rng.uniform(robot.lower, robot.upper, size=(125, robot.n))
+        model = robot.to_pinocchio()
+        data = model.createData()
+        tool = model.getFrameId("tool")
+
+        def raw():
+            pin.forwardKinematics(model, data, q)
+            pin.updateFramePlacement(model, data, tool)
+
+        t_pin = per_call_us(lambda: robot.fk(q), 20000)
+        t_raw = per_call_us(raw, 20000)
+        t_np1 = per_call_us(lambda: robot.fk_batch(q[None]), 5000)
+        t_b = per_call_us(lambda: robot.fk_batch(qs), 2000)
+        t_j = per_call_us(lambda: robot.position_jacobian_batch(qs), 1000)
+        table.add_row(name, str(robot.n), f"{t_pin:.1f}", f"{t_raw:.1f}", f"{t_np1:.1f}", f"{t_b:.1f}",
+                      f"{t_b / 125:.2f}", f"{t_j:.1f}")
+    Console(width=120).print(table)
+
+
+if __name__ == "__main__":
+    main()
