@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/dhkit demo
+	$(VENV)/bin/dhkit run --robot knuckle --no-keyboard
 
 test: $(STAMP)
 	bash scripts/ensure-chromium.sh

@@ -67,4 +67,6 @@ def print_json(obj: Any) -> None:
 
 def fmt(values, digits: int = 4) -> str:
     """A compact, aligned list of numbers for tables."""
-    return "[" + ", ".join(f"{v:.{digits}f}" for v in np.asarray(values, dtype=float).ravel()) + "]"
+    tiny = 0.5 * 10.0 ** -digits  # print -1e-16 as 0.000, not -0.000
+    vals = [0.0 if abs(v) < tiny else v for v in np.asarray(values, dtype=float).ravel()]
+    return "[" + ", ".join(f"{v:.{digits}f}" for v in vals) + "]"

@@ -1,9 +1,451 @@
-"""CLI commands (filled in by its issue)."""
+"""``dhkit run``: server, Meshcat view and input on one machine; and the input devices' CLI side.
+
+``dhkit input`` (in serve.py) calls :func:`open_device` for ``--device joystick|keyboard`` and
+:func:`list_input_devices` for ``--list``, so the terminal handling of devices lives here.
+"""
 
 from __future__ import annotations
 
+import signal
+import time
+from contextlib import ExitStack, contextmanager
+from typing import Annotated
+
 import typer
+from dhkit_cli.common import console, err_console, errors_to_exit, print_json
+from rich.live import Live
+from rich.table import Table
+
+DEVICES = ("auto", "joystick", "keyboard", "script")
+
+
+# ---- input devices -----------------------------------------------------------------------------------------
+
+
+def _device_table(devices, raw=None) -> Table:
+    table = Table(title="Input devices (SDL joysticks)", title_justify="left")
+    for col in ("#", "name", "axes", "buttons", "hats", "profile"):
+        table.add_column(col)
+    for d in devices:
+        state = raw.get(d.index) if raw else None
+        axes = str(d.axes) if state is None else " ".join(f"{v:+.2f}" for v in state.axes)
+        buttons = str(d.buttons) if state is None else "".join("●" if b else "·" for b in state.buttons)
+        hats = str(d.hats) if state is None else " ".join(f"{h[0]:+d},{h[1]:+d}" for h in state.hats)
+        table.add_row(str(d.index), d.name, axes, buttons, hats, d.profile)
+    return table
+
+
+def list_input_devices(
+    *,
+    live: bool | None = None,
+    duration: float | None = None,
+    as_json: bool = False,
+    profiles_file: str | None = None,
+) -> None:
+    """Print the joysticks SDL sees; on a terminal (or with ``live``) their axes live until Ctrl-C."""
+    from dhkit.devices.joystick import Joystick, list_devices, load_profiles
+    from dhkit.devices.keyboard import terminal_available
+
+    devices = list_devices(load_profiles(profiles_file))
+    if as_json:
+        print_json({"devices": [d.to_json() for d in devices], "keyboard": terminal_available()})
+        return
+    if not devices:
+        console.print("No joystick found (SDL sees none).")
+        console.print(
+            "Keyboard: "
+            + (
+                "available (this terminal)"
+                if terminal_available()
+                else "not available (stdin is not a terminal)"
+            )
+        )
+        return
+    live = console.is_terminal if live is None else live
+    sticks = {d.index: Joystick(d.index) for d in devices}
+    raw = {i: js.read() for i, js in sticks.items()}
+    if not live:
+        console.print(_device_table(devices, raw))
+        for js in sticks.values():
+            js.close()
+        return
+    console.print("Move the sticks; Ctrl-C to stop.")
+    deadline = None if duration is None else time.monotonic() + duration
+    try:
+        with Live(_device_table(devices, raw), console=console, refresh_per_second=15) as view:
+            while deadline is None or time.monotonic() < deadline:
+                raw = {i: js.read() for i, js in sticks.items()}
+                view.update(_device_table(devices, raw))
+                time.sleep(1 / 30)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for js in sticks.values():
+            js.close()
+
+
+def keyboard_help() -> Table:
+    from dhkit.devices.keyboard import KEY_HELP
+
+    table = Table(title="Keyboard", title_justify="left", show_header=False)
+    for key, what in KEY_HELP:
+        table.add_row(key, what)
+    return table
+
+
+@contextmanager
+def open_device(
+    device: str,
+    *,
+    robot=None,
+    joystick_index: int = 0,
+    profile: str | None = None,
+    profiles_file: str | None = None,
+    step: float = 0.1,
+):
+    """A source ``t -> ControlInput`` for ``joystick`` or ``keyboard``; closed on exit (terminal restored).
+
+    Yields the source; its ``description`` says what it is.
+    """
+    if device == "joystick":
+        from dhkit.devices.joystick import JoystickSource
+
+        source = JoystickSource.open(joystick_index, profile=profile, profiles_file=profiles_file)
+        try:
+            yield source
+        finally:
+            source.close()
+    elif device == "keyboard":
+        from dhkit.devices.keyboard import TerminalKeyboard
+
+        sub = robot.end_effector.n if robot is not None and robot.end_effector is not None else 0
+        with TerminalKeyboard(step=step, sub_joints=sub) as source:
+            console.print(keyboard_help())
+            yield source
+    else:
+        from dhkit.errors import InvalidParameterError
+
+        raise InvalidParameterError(f"device '{device}' is not one of joystick, keyboard")
+
+
+def choose_device(requested: str, *, keyboard: bool = True) -> tuple[str, str]:
+    """``auto`` -> a joystick if one is attached, else the keyboard on a terminal (unless ``keyboard`` is
+    false), else the scripted demo. Returns ``(device, why)``."""
+    if requested != "auto":
+        return requested, "as asked"
+    from dhkit.devices.joystick import joystick_available
+    from dhkit.devices.keyboard import terminal_available
+
+    if joystick_available():
+        return "joystick", "a joystick is attached"
+    if keyboard and terminal_available():
+        return "keyboard", "no joystick attached; this is a terminal"
+    if not keyboard:
+        return "script", "no joystick attached (keyboard not wanted)"
+    return "script", "no joystick attached and no terminal"
+
+
+class DemoSource:
+    """The scripted demo: a path for the arm and, on a robot with a sub-chain, a slow swing of it
+    (the crane's hook going up and down) so that every part of the view moves."""
+
+    def __init__(self, path, sub_joints: int, period: float):
+        self.path, self.sub_joints, self.period = path, sub_joints, period
+        self.description = getattr(path, "description", "a scripted path")
+
+    def __call__(self, t: float):
+        from dataclasses import replace
+
+        import numpy as np
+
+        s = self.path(t)
+        if self.sub_joints:
+            # Position mode: the lower part of the sub-chain's range (the crane's rope 4..16 m, the hook
+            # in view); velocity mode: the swing's derivative, so the hook oscillates rather than drifts.
+            phase = 2 * np.pi * t / (1.5 * self.period)
+            v = 0.3 * np.cos(phase) if s.mode == "velocity" else -0.55 + 0.3 * np.sin(phase)
+            s = replace(s, sub=np.full(self.sub_joints, v))
+        return s
+
+    def finished(self, t: float) -> bool:
+        return self.path.finished(t)
+
+
+def _scripted_source(
+    welcome: dict, *, path: str, mode: str, radius: float, period: float | None, duration: float | None
+):
+    from dhkit.devices.script import PATHS, make_path, suggested_period
+
+    m = welcome["mapping"]
+    kind = path if path in PATHS else "circle"
+    # A demo to watch: the robot's comfortable period, but never slower than 40 s nor faster than 8 s
+    # (a crane's comfortable figure 8 takes minutes; where the path outruns it, the joints' limits hold it).
+    p = (
+        period
+        if period is not None
+        else min(40.0, max(8.0, suggested_period(radius, m["k_p"], m["k_v"], mode, kind)))
+    )
+    sub = welcome["robot"].get("sub")
+    source = DemoSource(
+        make_path(path, mode=mode, radius=radius, period=p, duration=duration), int(sub["m"]) if sub else 0, p
+    )
+    source.description = (
+        f"the scripted {path} ({mode} mode, radius {radius:g}, period {p:.1f} s"
+        + (", hook swinging)" if sub else ")")
+        if path in PATHS
+        else f"the CSV path {path}"
+    )
+    return source
+
+
+async def live_session(
+    robot,
+    *,
+    device: str,
+    why: str,
+    solver: str,
+    mode: str,
+    rate: float,
+    host: str,
+    port: int,
+    token: str | None,
+    duration: float | None,
+    lag: float | None,
+    meshcat_host: str,
+    meshcat_port: int | None,
+    path: str,
+    radius: float,
+    period: float | None,
+    joystick_index: int,
+    profile: str | None,
+    profiles_file: str | None,
+    headless: bool,
+    quiet: bool,
+) -> dict:
+    """Server, view (Meshcat, or headless) and input in one event loop; returns a summary."""
+    import asyncio
+
+    from dhkit.net.clients import InputClient, ViewClient
+    from dhkit.net.server import ControlServer, ServerConfig
+    from dhkit.viz.meshcat_view import run_view_async
+
+    def status(msg: dict) -> None:
+        if not quiet and msg.get("type") == "status":
+            console.print(f"[cyan]server[/]: {msg.get('message')}", highlight=False)
+
+    config = ServerConfig(host=host, port=port, rate=rate, token=token)
+    server = ControlServer(robot, solver=solver, mode=mode, config=config)
+    summary: dict = {"robot": robot.name, "input": device, "why": why}
+    with ExitStack() as stack:
+        bound_host, bound_port = await server.start()
+        # Clients on this machine reach a server bound to every interface through the loopback.
+        local = "127.0.0.1" if bound_host in ("0.0.0.0", "::", "") else bound_host
+        summary["server"] = f"{bound_host}:{bound_port}"
+        console.print(
+            f"[bold]dhkit run[/]: {robot.name} ({robot.n} joints) with {server.controller.solver.name} "
+            f"at {rate:g} Hz; server on {bound_host}:{bound_port}" + (" (token required)" if token else "")
+        )
+        ready = asyncio.Event()
+
+        def on_ready(url: str) -> None:
+            summary["url"] = url
+            console.print(f"[bold green]Meshcat view: {url}[/]", highlight=False)
+            ready.set()
+
+        if headless:
+            view = ViewClient(robot, local, bound_port, token=token, lag=lag, on_status=status)
+            await view.connect()
+            view_task = asyncio.create_task(view.run())
+            ready.set()
+        else:
+            view_task = asyncio.create_task(
+                run_view_async(
+                    robot,
+                    local,
+                    bound_port,
+                    token=token,
+                    lag=lag,
+                    meshcat_host=meshcat_host,
+                    meshcat_port=meshcat_port,
+                    on_ready=on_ready,
+                    on_status=status,
+                )
+            )
+        waiter = asyncio.create_task(ready.wait())
+        try:
+            await asyncio.wait({view_task, waiter}, return_when=asyncio.FIRST_COMPLETED)
+            if view_task.done():
+                view_task.result()  # the view failed to start: its error, not a hang
+            device_cm = None
+            if device in ("joystick", "keyboard"):
+                device_cm = stack.enter_context(
+                    open_device(
+                        device,
+                        robot=robot,
+                        joystick_index=joystick_index,
+                        profile=profile,
+                        profiles_file=profiles_file,
+                    )
+                )
+            async with InputClient(local, bound_port, token=token, name=f"dhkit run ({device})") as client:
+                welcome = client.welcome
+                if device_cm is None:
+                    source = _scripted_source(
+                        welcome, path=path, mode=mode, radius=radius, period=period, duration=duration
+                    )
+                else:
+                    source = device_cm.for_robot(welcome["robot"])
+                console.print(f"input: {source.description}, {why}. Ctrl-C stops.", highlight=False)
+                summary["inputs"] = await client.run(source, rate=rate, duration=duration)
+                for err in client.errors:
+                    err_console.print(f"[red]server error[/]: {err.get('field') or ''} {err.get('message')}")
+        finally:
+            waiter.cancel()
+            view_task.cancel()
+            try:
+                result = await view_task
+                if result is not None and hasattr(result, "commands"):
+                    summary["commands"] = result.commands
+            except (asyncio.CancelledError, Exception):  # stopping: the view's own errors were reported
+                pass
+            summary["stats"] = dict(server.stats)
+            await server.stop()
+    return summary
+
+
+async def _stop_on_sigterm(coro):
+    """Run ``coro``; SIGTERM cancels it as cleanly as Ctrl-C (every part shut down), then exit 143."""
+    import asyncio
+
+    from dhkit.viz.meshcat_view import sigterm_cancels
+
+    with sigterm_cancels() as terminated:
+        try:
+            return await coro
+        except asyncio.CancelledError:
+            if terminated:
+                raise SystemExit(128 + signal.SIGTERM) from None
+            raise
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to ``app``."""
+
+    @app.command("run")
+    @errors_to_exit
+    def run_cmd(
+        robot: Annotated[str, typer.Option("--robot", help="Shipped robot name or robot XML file.")],
+        input_: Annotated[
+            str,
+            typer.Option(
+                "--input",
+                help="auto (joystick, else keyboard on a terminal, else a "
+                "scripted demo), joystick, keyboard or script.",
+            ),
+        ] = "auto",
+        solver: Annotated[
+            str, typer.Option(help="Mapping solver: dls, memetic, ga, placo, or a plug-in.")
+        ] = "dls",
+        mode: Annotated[
+            str, typer.Option(help="Starting mode: position or velocity (a button toggles it).")
+        ] = "position",
+        rate: Annotated[float, typer.Option(help="Control loop and input rate \\[Hz].")] = 50.0,
+        host: Annotated[
+            str,
+            typer.Option(
+                help="Server address; anything but loopback needs --token, and lets "
+                "views and inputs on other machines join."
+            ),
+        ] = "127.0.0.1",
+        port: Annotated[int, typer.Option(help="Server TCP port (0: any free one).")] = 8765,
+        token: Annotated[
+            str | None, typer.Option(help="Shared secret (default: the DHKIT_TOKEN environment variable).")
+        ] = None,
+        duration: Annotated[
+            float | None, typer.Option(help="Stop after this long \\[s] (default: until Ctrl-C).")
+        ] = None,
+        path: Annotated[
+            str, typer.Option(help="Scripted input path: circle, line, figure8, or a CSV file.")
+        ] = "figure8",
+        radius: Annotated[float, typer.Option(help="Scripted path size in input units (0..1].")] = 0.15,
+        period: Annotated[
+            float | None,
+            typer.Option(
+                help="Scripted path period \\[s] (default: the robot's comfortable period within 8..40 s)."
+            ),
+        ] = None,
+        lag: Annotated[
+            float | None, typer.Option(help="First-order lag of the simulated joints \\[s].")
+        ] = None,
+        meshcat_host: Annotated[str, typer.Option(help="Address the Meshcat page binds to.")] = "127.0.0.1",
+        meshcat_port: Annotated[
+            int | None, typer.Option(help="Meshcat page port (default: 7000 or the next free one).")
+        ] = None,
+        joystick: Annotated[int, typer.Option(help="Joystick index (--input joystick).")] = 0,
+        profile: Annotated[
+            str | None, typer.Option(help="Joystick profile (default: by device name).")
+        ] = None,
+        profiles: Annotated[str | None, typer.Option(help="A TOML file of extra joystick profiles.")] = None,
+        keyboard: Annotated[
+            bool,
+            typer.Option(
+                "--keyboard/--no-keyboard",
+                help="Whether --input auto may pick "
+                "the keyboard on a terminal (`make demo`: no, the scripted demo).",
+            ),
+        ] = True,
+        headless: Annotated[
+            bool, typer.Option("--headless", help="No Meshcat: the headless view only.")
+        ] = False,
+        quiet: Annotated[
+            bool, typer.Option("--quiet", "-q", help="Do not print the server's status messages.")
+        ] = False,
+        as_json: Annotated[bool, typer.Option("--json", help="Print a summary as JSON at the end.")] = False,
+    ) -> None:
+        """Live teleoperation on one machine: control server, Meshcat view and input together."""
+        import asyncio
+
+        from dhkit_cli.common import load
+
+        from dhkit.errors import InvalidParameterError
+        from dhkit.net.server import token_from_env
+
+        if input_ not in DEVICES:
+            raise InvalidParameterError(f"--input '{input_}' is not one of {', '.join(DEVICES)}")
+        r = load(robot)
+        device, why = choose_device(input_, keyboard=keyboard)
+        try:
+            summary = asyncio.run(
+                _stop_on_sigterm(
+                    live_session(
+                        r,
+                        device=device,
+                        why=why,
+                        solver=solver,
+                        mode=mode,
+                        rate=rate,
+                        host=host,
+                        port=port,
+                        token=token_from_env(token),
+                        duration=duration,
+                        lag=lag,
+                        meshcat_host=meshcat_host,
+                        meshcat_port=meshcat_port,
+                        path=path,
+                        radius=radius,
+                        period=period,
+                        joystick_index=joystick,
+                        profile=profile,
+                        profiles_file=profiles,
+                        headless=headless,
+                        quiet=quiet,
+                    )
+                )
+            )
+        except KeyboardInterrupt:
+            err_console.print("stopped")
+            return
+        if as_json:
+            print_json(summary)
+        else:
+            console.print(f"stopped: {summary.get('inputs', 0)} inputs sent")

@@ -1,9 +1,324 @@
-"""CLI commands (filled in by its issue)."""
+"""``dhkit serve``, ``dhkit input``, ``dhkit view``: the control server and its clients."""
 
 from __future__ import annotations
 
+import asyncio
+import logging
+import time
+from typing import Annotated
+
 import typer
+from dhkit_cli.common import console, err_console, errors_to_exit, fmt, load
+
+HostOpt = Annotated[str, typer.Option(help="Server address. Anything but 127.0.0.1/localhost needs --token.")]
+PortOpt = Annotated[int, typer.Option(help="Server TCP port.")]
+TokenOpt = Annotated[
+    str | None, typer.Option(help="Shared secret (default: the DHKIT_TOKEN environment variable).")
+]
+
+
+def _logging(verbose: bool) -> None:
+    logging.basicConfig(
+        level=logging.INFO if verbose else logging.WARNING,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+
+
+def _run(coro):
+    """Run until done or Ctrl-C (a clean exit, not a traceback)."""
+    try:
+        return asyncio.run(coro)
+    except KeyboardInterrupt:
+        err_console.print("stopped")
+        return None
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to ``app``."""
+    @app.command("serve")
+    @errors_to_exit
+    def serve_cmd(
+        robot: Annotated[str, typer.Option("--robot", help="Shipped robot name or robot XML file.")],
+        solver: Annotated[
+            str, typer.Option(help="Mapping solver: dls, memetic, ga, placo, or a plug-in.")
+        ] = "dls",
+        rate: Annotated[float, typer.Option(help="Control loop rate \\[Hz].")] = 50.0,
+        host: HostOpt = "127.0.0.1",
+        port: PortOpt = 8765,
+        token: TokenOpt = None,
+        mode: Annotated[
+            str, typer.Option(help="Starting mode: position or velocity (a button toggles it).")
+        ] = "position",
+        deadman: Annotated[
+            float, typer.Option(help="Hold the robot after this long without input \\[s].")
+        ] = 0.25,
+        time_budget: Annotated[
+            float | None, typer.Option(help="Solver time per tick \\[s] (default: half a tick).")
+        ] = None,
+        record: Annotated[
+            str | None, typer.Option(help="Write every input, command and feedback to FILE (JSON lines).")
+        ] = None,
+        verbose: Annotated[
+            bool, typer.Option("--verbose", "-v", help="Log connections and refusals.")
+        ] = False,
+    ) -> None:
+        """Run the control server for one robot (newline-delimited JSON over TCP; see docs/protocol.md)."""
+        from dhkit.net.server import ControlServer, ServerConfig, token_from_env
+
+        _logging(verbose)
+        r = load(robot)
+        config = ServerConfig(
+            host=host,
+            port=port,
+            rate=rate,
+            deadman=deadman,
+            token=token_from_env(token),
+            record=record,
+            time_budget=time_budget,
+        )
+
+        async def main():
+            server = ControlServer(r, solver=solver, mode=mode, config=config)
+            await server.start()
+            h, p = server.address
+            m = server.controller.mapping
+            console.print(
+                f"[bold]dhkit serve[/]: {r.name} ({r.n} joints) with {server.controller.solver.name} "
+                f"at {rate:g} Hz on {h}:{p}" + (" (token required)" if config.token else "")
+            )
+            console.print(
+                f"  mapping: x_w {fmt(m.x_w, 3)} \\[m], k_p {fmt(m.k_p, 3)} \\[m], "
+                f"k_v {fmt(m.k_v, 3)} \\[m/s]; mode {server.controller.mode}"
+            )
+            if record:
+                console.print(f"  recording to {record}")
+            try:
+                await server.serve_forever()
+            finally:
+                await server.stop()
+
+        _run(main())
+
+    @app.command("input")
+    @errors_to_exit
+    def input_cmd(
+        recording: Annotated[
+            str | None, typer.Argument(help="The recording to play with --device replay.")
+        ] = None,
+        device: Annotated[str, typer.Option(help="script, replay, joystick or keyboard.")] = "script",
+        path: Annotated[
+            str, typer.Option(help="Scripted path: circle, line, figure8, or a CSV file.")
+        ] = "circle",
+        mode: Annotated[str, typer.Option(help="position or velocity (sent with every input).")] = "position",
+        radius: Annotated[float, typer.Option(help="Path size in input units (0..1].")] = 0.25,
+        period: Annotated[
+            float | None, typer.Option(help="Path period \\[s] (default: slow enough for the robot).")
+        ] = None,
+        duration: Annotated[
+            float | None,
+            typer.Option(
+                help="Stop after this long \\[s] (default: forever; a CSV or replay ends by itself)."
+            ),
+        ] = None,
+        rate: Annotated[float, typer.Option(help="Inputs per second \\[Hz].")] = 50.0,
+        host: HostOpt = "127.0.0.1",
+        port: PortOpt = 8765,
+        token: TokenOpt = None,
+        takeover: Annotated[
+            bool, typer.Option("--takeover", help="Take over from an input client already driving.")
+        ] = False,
+        list_devices: Annotated[
+            bool, typer.Option("--list", help="List joysticks and their axes, then exit.")
+        ] = False,
+        joystick: Annotated[int, typer.Option(help="Joystick index (--device joystick).")] = 0,
+        profile: Annotated[
+            str | None, typer.Option(help="Joystick profile name (--device joystick).")
+        ] = None,
+        quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only errors.")] = False,
+    ) -> None:
+        """Stream input vectors to a server: a scripted path, a recording, a joystick or the keyboard."""
+        if list_devices:
+            from dhkit_cli.commands.live import list_input_devices
+
+            list_input_devices()
+            return
+        from dhkit.net.clients import InputClient
+        from dhkit.net.server import token_from_env
+
+        async def main(make_source):
+            client = InputClient(
+                host,
+                port,
+                token=token_from_env(token),
+                takeover=takeover,
+                on_message=None if quiet else _print_status,
+            )
+            welcome = await client.connect()
+            src = make_source(welcome)  # a scripted path is sized from the server's mapping
+            if not quiet:
+                info = welcome["robot"]
+                console.print(
+                    f"[bold]dhkit input[/]: driving {info['name']} on {host}:{port} with "
+                    f"{getattr(src, 'description', device)}"
+                )
+            last = [0.0]
+
+            def on_tick(t, s):
+                if not quiet and t - last[0] >= 1.0:
+                    last[0] = t
+                    console.print(f"  t {t:6.1f} s  axes {fmt(s.axes, 2)}", highlight=False)
+
+            try:
+                sent = await client.run(src, rate=rate, duration=duration, on_tick=on_tick)
+            finally:
+                await client.close()
+            for err in client.errors:
+                err_console.print(f"[red]server error[/]: {err.get('field') or ''} {err.get('message')}")
+            if not quiet:
+                console.print(f"sent {sent} inputs")
+
+        if device == "replay":
+            from dhkit.devices.replay import ReplaySource
+
+            if recording is None:
+                raise typer.BadParameter("--device replay needs the recording FILE as argument")
+            replay = ReplaySource.from_file(recording)
+            _run(main(lambda welcome: replay))
+        elif device == "script":
+            from dhkit.devices.script import PATHS, make_path, suggested_period
+
+            make_path(
+                path, mode=mode, radius=radius, period=period or 8.0
+            )  # a bad path fails before connecting
+
+            def scripted(welcome):
+                m = welcome["mapping"]
+                kind = path if path in PATHS else "circle"
+                p = period if period is not None else suggested_period(radius, m["k_p"], m["k_v"], mode, kind)
+                src = make_path(path, mode=mode, radius=radius, period=p, duration=duration)
+                return _Described(
+                    src,
+                    f"a scripted {path} ({mode} mode, radius {radius:g}, period {p:.1f} s)"
+                    if path in PATHS
+                    else f"the CSV path {path} ({mode} mode)",
+                )
+
+            _run(main(scripted))
+        elif device in ("joystick", "keyboard"):
+            from dhkit_cli.commands.live import open_device
+
+            with open_device(device, joystick_index=joystick, profile=profile) as src:
+                _run(main(lambda welcome: src.for_robot(welcome["robot"])))  # fits the sub-chain inputs
+        else:
+            raise typer.BadParameter(f"device '{device}' is not one of script, replay, joystick, keyboard")
+
+    @app.command("view")
+    @errors_to_exit
+    def view_cmd(
+        robot: Annotated[
+            str | None, typer.Option("--robot", help="Robot model (default: the one the server names).")
+        ] = None,
+        headless: Annotated[
+            bool,
+            typer.Option("--headless", help="No 3D view: simulate the joints and print the tool position."),
+        ] = False,
+        host: HostOpt = "127.0.0.1",
+        port: PortOpt = 8765,
+        token: TokenOpt = None,
+        lag: Annotated[
+            float | None, typer.Option(help="First-order lag of the simulated joints \\[s].")
+        ] = None,
+        duration: Annotated[float | None, typer.Option(help="Stop after this long \\[s].")] = None,
+        every: Annotated[
+            float, typer.Option(help="Print the tool position this often \\[s] (headless).")
+        ] = 0.5,
+        watch: Annotated[
+            bool, typer.Option("--watch", help="Only watch: do not report joint states back.")
+        ] = False,
+        meshcat_host: Annotated[str, typer.Option(help="Address the Meshcat page binds to.")] = "127.0.0.1",
+        meshcat_port: Annotated[
+            int | None, typer.Option(help="Meshcat page port (default: 7000 or the next free one).")
+        ] = None,
+    ) -> None:
+        """A view client: simulated joints reporting theta_a to the server (Meshcat unless --headless)."""
+        from dhkit.net.server import token_from_env
+
+        r = load(robot) if robot else None
+        if not headless:
+            from dhkit.viz.meshcat_view import run_view
+
+            run_view(
+                robot=r,
+                host=host,
+                port=port,
+                token=token_from_env(token),
+                lag=lag,
+                duration=duration,
+                feedback=not watch,
+                on_status=_print_status,
+                meshcat_host=meshcat_host,
+                meshcat_port=meshcat_port,
+                on_ready=lambda url: console.print(f"[bold]dhkit view[/]: open {url}", highlight=False),
+            )
+            return
+        from dhkit.net.clients import ViewClient
+
+        last = [-float("inf")]
+
+        def on_state(theta, cmd, view):
+            now = time.monotonic()
+            if now - last[0] >= every:
+                last[0] = now
+                hook = view.actuators.hook_position()
+                extra = f"  hook {fmt(hook, 3)}" if hook is not None else ""
+                flag = f"  [yellow]hold: {cmd.reason}[/]" if cmd.hold and cmd.reason else ""
+                console.print(
+                    f"#{cmd.seq:<6d} {cmd.mode:8s} tool {fmt(view.tool_position(), 3)} \\[m]{extra}{flag}",
+                    highlight=False,
+                )
+
+        async def main():
+            view = ViewClient(
+                r,
+                host,
+                port,
+                token=token_from_env(token),
+                lag=lag,
+                feedback=not watch,
+                on_state=on_state,
+                on_status=_print_status,
+            )
+            welcome = await view.connect()
+            console.print(
+                f"[bold]dhkit view --headless[/]: {welcome['robot']['name']} from {host}:{port} "
+                f"({welcome['solver']}, {welcome['rate']:g} Hz)"
+            )
+            try:
+                count = await view.run(duration=duration)
+            finally:
+                await view.close()
+            console.print(f"received {count} commands")
+
+        _run(main())
+
+
+class _Described:
+    """A source with a description for the banner."""
+
+    def __init__(self, source, description: str):
+        self._source, self.description = source, description
+
+    def __call__(self, t):
+        return self._source(t)
+
+    def finished(self, t) -> bool:
+        return self._source.finished(t)
+
+
+def _print_status(msg: dict) -> None:
+    if msg.get("type") == "status":
+        console.print(f"[cyan]server[/]: {msg.get('message')}", highlight=False)
+    elif msg.get("type") == "error":
+        field = msg.get("field")
+        err_console.print(
+            f"[red]server error[/]: {field + ': ' if field else ''}{msg.get('message')}", highlight=False
+        )

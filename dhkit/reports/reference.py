@@ -38,7 +38,9 @@ log = logging.getLogger(__name__)
 ALGORITHM_VERSION = 1  # bump when the algorithm changes: old cache files are then ignored
 REACHABLE_TOLERANCE = 1e-4  # [m] best achievable error below which a target counts as reachable
 DEFAULT_SAMPLES = 60_000  # uniform FK samples, on top of the joint-space grid
-DEFAULT_STARTS = 12  # refinement starts per target (the nearest samples)
+DEFAULT_STARTS = 8  # refinement starts per target (the best of the screened pool)
+POOL_FACTOR = 8  # the nearest POOL_FACTOR * starts samples are screened
+SCREEN_ITERATIONS = 15  # cheap LM steps on the pool before picking the starts
 DEFAULT_ITERATIONS = 150  # LM iterations at most
 DEFAULT_SEED = 0
 
@@ -157,7 +159,7 @@ def dense_samples(robot, samples: int = DEFAULT_SAMPLES, seed: int = DEFAULT_SEE
     """Joint vectors ``(M, n)`` within limits: a grid (corners of the limit box included) plus uniform."""
     n = robot.n
     per_axis = max(2, int(round(min(20_000, samples // 3) ** (1.0 / n))))
-    grid = np.stack(np.meshgrid(*[np.linspace(lo, hi, per_axis) for lo, hi in zip(robot.lower, robot.upper)],
+    grid = np.stack(np.meshgrid(*[np.linspace(lo, hi, per_axis) for lo, hi in zip(robot.lower, robot.upper, strict=True)],
                                 indexing="ij"), axis=-1).reshape(-1, n)
     rng = np.random.default_rng(seed)
     return np.concatenate([grid, rng.uniform(robot.lower, robot.upper, size=(samples, n))])
@@ -237,14 +239,20 @@ def compute_reference(robot, targets, *, samples: int = DEFAULT_SAMPLES, starts:
     n_t = targets.shape[0]
     qs = dense_samples(robot, samples, seed)
     pts = robot.fk_batch(qs)
-    idx, sample_error = _nearest(pts, targets, starts)
-    k = idx.shape[1]
-    q0 = qs[idx.reshape(-1)]  # (N*k, n), target-major
-    tgt = np.repeat(targets, k, axis=0)
-    q, err = bounded_lm(robot, q0, tgt, iterations)
+    # Many nearby samples lie in the same basin (a redundant wrist repeats each point), so screen a
+    # wide pool of the nearest samples with a few cheap LM steps and refine only the best of them.
+    pool, sample_error = _nearest(pts, targets, POOL_FACTOR * starts)
+    k_pool = pool.shape[1]
+    q_pool, err_pool = bounded_lm(robot, qs[pool.reshape(-1)], np.repeat(targets, k_pool, axis=0),
+                                  SCREEN_ITERATIONS)
+    k = min(starts, k_pool)
+    keep = np.argsort(err_pool.reshape(n_t, k_pool), axis=1, kind="stable")[:, :k]
+    q0 = q_pool.reshape(n_t, k_pool, robot.n)[np.arange(n_t)[:, None], keep].reshape(-1, robot.n)
+    q, err = bounded_lm(robot, q0, np.repeat(targets, k, axis=0), iterations)
     err = err.reshape(n_t, k)
     pick = np.argmin(err, axis=1)
     q_best = q.reshape(n_t, k, robot.n)[np.arange(n_t), pick]
+    idx = pool
     position = robot.fk_batch(q_best)
     error = np.linalg.norm(targets - position, axis=1)
     # LM only accepts improvements, so error <= sample_error up to round-off; make it exact

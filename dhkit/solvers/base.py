@@ -218,9 +218,17 @@ def get_solver_class(name: str) -> type[Solver]:
     raise UnknownSolverError(f"no solver named '{name}'; available: {', '.join(available_solvers())}")
 
 
-def make_solver(name: str, robot, **params) -> Solver:
-    """An instance of the solver ``name`` for ``robot``; ``params`` are its documented parameters."""
-    cls = get_solver_class(name)
+def make_solver(name: str | type[Solver], robot, **params) -> Solver:
+    """An instance of the solver ``name`` for ``robot``; ``params`` are its documented parameters.
+
+    ``name`` may also be a :class:`Solver` subclass itself (a solver not registered anywhere).
+    """
+    if isinstance(name, type):
+        if not issubclass(name, Solver):
+            raise UnknownSolverError(f"{name.__qualname__} is not a dhkit.solvers.Solver subclass")
+        cls, name = name, getattr(name, "name", name.__qualname__)
+    else:
+        cls = get_solver_class(name)
     try:
         return cls(robot, **params)
     except TypeError as exc:

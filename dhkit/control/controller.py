@@ -1,0 +1,396 @@
+"""One control step of the paper's loop (its Fig. 1), with no sockets: input vector -> joint command.
+
+``Controller.step(s, theta_a, dt)``: the input ``s`` (see :mod:`dhkit.control.mapping`) is scaled by
+the :class:`Mapping` (eq. 1 or 2), handed to the solver's ``position`` (eq. 3) or ``velocity``
+(eq. 4), and the result is clamped to the joint position AND velocity limits whatever the solver
+returned. The server, the reports and the tests all use this same step.
+
+Guarantees of every :class:`Command` (the property the tests check over every solver):
+
+- ``lower <= q <= upper`` and ``|qdot| <= velocity_limit`` (the same for the sub-chain);
+- ``|q - q_ref| <= velocity_limit * dt``, where ``q_ref`` is the previous command in position mode
+  and ``theta_a`` in velocity mode, so a command is always reachable within one tick.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from dhkit.control.mapping import CHAINS, MODES, NEUTRAL, ControlInput, Mapping
+from dhkit.errors import InvalidConfigurationError, InvalidParameterError
+from dhkit.model.dh import matrix_rpy
+
+DEFAULT_BUDGET_FRACTION = 0.5  # of the tick: the solver's time per step, the rest is for I/O
+HORIZON_STEPS = 5.0  # velocity mode looks ahead until the step is 5 tolerances long (see _horizon)
+MAX_HORIZON = 0.5  # [s]
+
+
+@dataclass(frozen=True)
+class Command:
+    """The joint command of one tick. Shapes: ``q``, ``qdot`` ``(n,)``; ``q_sub``, ``qdot_sub`` ``(m,)``.
+
+    ``target`` ``(3,)`` is the tool position the solver was asked for (``x_ds`` in position mode,
+    ``x_a + xdot_ds * h`` in velocity mode), ``None`` when the arm holds; ``position`` ``(3,)`` is
+    FK(``q``). ``hold`` is true when the arm was told to stay where it is (dead man, chain switched to
+    the end effector, released stick in velocity mode); ``reason`` says why.
+    """
+
+    seq: int
+    t: float  # [s] controller time: the sum of the dt of every step
+    dt: float  # [s]
+    mode: str
+    chain: str
+    q: np.ndarray
+    qdot: np.ndarray
+    position: np.ndarray
+    target: np.ndarray | None = None
+    xdot: np.ndarray | None = None  # (3,) [m/s] xdot_ds in velocity mode
+    rpy: np.ndarray | None = None  # (3,) [rad] orientation target when orientation is on
+    q_sub: np.ndarray | None = None
+    qdot_sub: np.ndarray | None = None
+    error: float | None = None  # [m] |target - FK(solver's q)|
+    success: bool | None = None
+    solver: str | None = None
+    solve_time_s: float = 0.0
+    iterations: int = 0
+    hold: bool = False
+    reason: str = ""
+
+
+def _readonly(arr: np.ndarray | None) -> np.ndarray | None:
+    if arr is None:
+        return None
+    arr = np.array(arr, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+class Controller:
+    """The control logic the server runs each tick; holds mode, chain, button edges and the last command.
+
+    ``solver`` is a :class:`~dhkit.solvers.base.Solver` or a registered name. ``time_budget`` [s]
+    bounds the solver's time per step (default half the tick, never more than the solver's own
+    ``time_limit``); a GA continues from its carried population on the next step. ``orientation``
+    (default: robots with 6 or more joints) turns on the roll-pitch-yaw axes ``axes[3:6]``.
+    ``sub_axes`` are the axes that drive the sub-chain's joints while the chain is ``end_effector``
+    (default z first: ``axes[2]`` drives the winch).
+    """
+
+    def __init__(
+        self,
+        robot,
+        solver="dls",
+        mapping: Mapping | None = None,
+        *,
+        mode: str = "position",
+        chain: str = "arm",
+        time_budget: float | None = None,
+        orientation: bool | None = None,
+        mode_button: int = 0,
+        chain_button: int = 1,
+        sub_axes: tuple[int, ...] | None = None,
+    ):
+        if isinstance(solver, str):
+            from dhkit.solvers.base import make_solver
+
+            solver = make_solver(solver, robot)
+        if mode not in MODES:
+            raise InvalidParameterError(f"mode '{mode}' is not one of {', '.join(MODES)}")
+        if chain not in CHAINS:
+            raise InvalidParameterError(f"chain '{chain}' is not one of {', '.join(CHAINS)}")
+        if time_budget is not None and not time_budget > 0:
+            raise InvalidParameterError(f"time_budget must be > 0 s, got {time_budget}")
+        self.robot = robot
+        self.solver = solver
+        self.mapping = mapping if mapping is not None else Mapping.for_robot(robot)
+        self._check_mapping(self.mapping)
+        self.mode = mode
+        self.sub = robot.end_effector
+        self.chain = chain if self.sub is not None else "arm"
+        self.time_budget = time_budget
+        self.orientation = robot.n >= 6 if orientation is None else bool(orientation)
+        self.mode_button, self.chain_button = int(mode_button), int(chain_button)
+        m = self.sub.n if self.sub is not None else 0
+        self.sub_axes = tuple(sub_axes) if sub_axes is not None else tuple((2, 1, 0, 3, 4, 5)[:m])
+        if len(self.sub_axes) != m:
+            raise InvalidParameterError(
+                f"sub_axes has {len(self.sub_axes)} entries; the sub-chain has {m} joints"
+            )
+        self.reset()
+
+    # ---- state ------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the last command, the button state and the solver's warm start."""
+        self._q: np.ndarray | None = None
+        self._q_sub: np.ndarray | None = None
+        self._buttons: tuple[bool, ...] = ()
+        self._seq = 0
+        self._t = 0.0
+        self.solver.reset()
+
+    def warm_up(self) -> None:
+        """Solve a few targets (easy, far, unreachable) so that lazily built solver caches (sample
+        tables, a memetic archive) are built now rather than on the first ticks; then reset."""
+        ws = self.robot.workspace
+        for target in (self.mapping.x_w, ws.upper, ws.lower, ws.center):
+            self.solver.position(target, q_seed=self.robot.home, time_limit=self.solver.time_limit)
+        self.reset()
+
+    def sync(self, theta_a, theta_sub_a=None) -> None:
+        """Resume from the robot's actual state (a view (re)connected): the next command starts there."""
+        self._q = self.robot.clamp(self.robot.check_q(theta_a))
+        if self.sub is not None:
+            self._q_sub = self._sub_state(theta_sub_a)
+
+    @property
+    def last_q(self) -> np.ndarray | None:
+        """The last commanded arm joints ``(n,)``, or ``None`` before the first step."""
+        return None if self._q is None else self._q.copy()
+
+    def set_mapping(self, mapping: Mapping) -> None:
+        """Change the scaling at run time (takes effect on the next step)."""
+        self._check_mapping(mapping)
+        self.mapping = mapping
+
+    def set_mode(self, mode: str) -> None:
+        if mode not in MODES:
+            raise InvalidParameterError(f"mode '{mode}' is not one of {', '.join(MODES)}")
+        self.mode = mode
+
+    def set_chain(self, chain: str) -> None:
+        if chain not in CHAINS:
+            raise InvalidParameterError(f"chain '{chain}' is not one of {', '.join(CHAINS)}")
+        if chain == "end_effector" and self.sub is None:
+            raise InvalidParameterError(
+                f"robot '{self.robot.name}' has no end-effector sub-chain; chain must be arm"
+            )
+        self.chain = chain
+
+    def _check_mapping(self, mapping: Mapping) -> None:
+        m = self.robot.end_effector.n if self.robot.end_effector is not None else 0
+        if mapping.sub_center.size != m:
+            raise InvalidParameterError(
+                f"mapping has {mapping.sub_center.size} sub-chain entries; "
+                f"robot '{self.robot.name}' has {m} sub-chain joints"
+            )
+
+    # ---- one step ---------------------------------------------------------------------------------
+    def step(self, s, theta_a, dt: float, *, theta_sub_a=None) -> Command:
+        """One tick: input ``s`` (:class:`ControlInput` or axes ``(k,)``), actual joints ``theta_a`` (n,)."""
+        s = ControlInput.coerce(s)
+        dt = self._check_dt(dt)
+        theta_a = self._arm_state(theta_a)
+        self._apply_switches(s)
+        if self._q is None:
+            self._q = theta_a.copy()
+        q_sub_a = self._sub_state(theta_sub_a) if self.sub is not None else None
+        if self.sub is not None and self._q_sub is None:
+            self._q_sub = q_sub_a.copy()
+
+        if self.chain == "arm":
+            arm = (
+                self._position_step(s, dt) if self.mode == "position" else self._velocity_step(s, theta_a, dt)
+            )
+        else:
+            arm = self._hold_arm(theta_a, dt, "chain is end_effector")
+        q_sub, qdot_sub = self._sub_step(s, q_sub_a, dt)
+        return self._emit(dt, arm, q_sub, qdot_sub)
+
+    def hold(self, theta_a, dt: float, reason: str = "dead man", *, theta_sub_a=None) -> Command:
+        """The robot stays where it is: the last command (or ``theta_a``), velocity zero (the dead man)."""
+        dt = self._check_dt(dt)
+        theta_a = self._arm_state(theta_a)
+        if self._q is None:
+            self._q = theta_a.copy()
+        if self.sub is not None and self._q_sub is None:
+            self._q_sub = self._sub_state(theta_sub_a)
+        arm = {"q": self._q.copy(), "qdot": np.zeros(self.robot.n), "hold": True, "reason": reason}
+        q_sub = self._q_sub.copy() if self.sub is not None else None
+        qdot_sub = np.zeros(self.sub.n) if self.sub is not None else None
+        return self._emit(dt, arm, q_sub, qdot_sub)
+
+    # ---- the arm ----------------------------------------------------------------------------------
+    def _budget(self, dt: float) -> float:
+        budget = self.time_budget if self.time_budget is not None else DEFAULT_BUDGET_FRACTION * dt
+        return min(budget, self.solver.time_limit)
+
+    def _position_step(self, s: ControlInput, dt: float) -> dict:
+        target = self.mapping.position(s.axis(0, 3))
+        rpy = self.mapping.rpy_w + self.mapping.k_r * s.axis(3, 3) if self._use_rpy(s) else None
+        start = time.perf_counter()
+        res = self.solver.position(target, q_seed=self._q, rpy=rpy, time_limit=self._budget(dt))
+        solve_time = time.perf_counter() - start
+        # Whatever the solver returned: inside the position limits, then no faster than the joints allow.
+        # The step is scaled as a whole rather than clipped per joint, so the tool keeps its direction.
+        wanted = self.robot.clamp(np.where(np.isfinite(res.q), res.q, self._q))
+        step = _scale_to_limits((wanted - self._q) / dt, self.robot.velocity_limit) * dt
+        q = self.robot.clamp(self._q + step)
+        return {
+            "q": q,
+            "qdot": (q - self._q) / dt,
+            "target": target,
+            "rpy": rpy,
+            "error": res.error,
+            "success": res.success,
+            "solve_time_s": solve_time,
+            "iterations": res.iterations,
+        }
+
+    def _velocity_step(self, s: ControlInput, theta_a: np.ndarray, dt: float) -> dict:
+        xdot = self.mapping.velocity(s.axis(0, 3))
+        rate = self.mapping.k_w * s.axis(3, 3) if self._use_rpy(s) else np.zeros(3)
+        if not (np.any(xdot) or np.any(rate)):  # a released stick stops the robot exactly where it is
+            held = self._hold_arm(theta_a, dt, "stick released")
+            held["xdot"] = xdot
+            return held
+        horizon = self._horizon(xdot, dt)
+        rpy = None
+        if self._use_rpy(s):
+            rpy = matrix_rpy(self.robot.fk_batch_transforms(theta_a[None])[0, :3, :3]) + rate * horizon
+        start = time.perf_counter()
+        res = self.solver.velocity(theta_a, xdot, horizon, rpy=rpy, time_limit=self._budget(dt))
+        solve_time = time.perf_counter() - start
+        qdot = (
+            np.where(np.isfinite(res.qdot), res.qdot, 0.0) if res.qdot is not None else np.zeros(self.robot.n)
+        )
+        qdot = _scale_to_limits(qdot, self.robot.velocity_limit)
+        q = self.robot.clamp(theta_a + qdot * dt)
+        target = self.robot.fk_batch(theta_a[None])[0] + xdot * dt
+        return {
+            "q": q,
+            "qdot": (q - theta_a) / dt,
+            "target": target,
+            "xdot": xdot,
+            "rpy": rpy,
+            "error": res.error,
+            "success": res.success,
+            "solve_time_s": solve_time,
+            "iterations": res.iterations,
+        }
+
+    def _horizon(self, xdot: np.ndarray, dt: float) -> float:
+        """How far ahead [s] the velocity solve looks.
+
+        The solvers stop as soon as the target is within their tolerance, so a slow stick whose step
+        ``|xdot| dt`` is below the tolerance would never move the robot. Solving for a point a few
+        tolerances ahead along ``xdot`` and dividing by that horizon gives the same direction and speed.
+        """
+        speed = float(np.linalg.norm(xdot))
+        tolerance = float(getattr(self.solver, "tolerance", 1e-3))
+        if speed == 0.0:
+            return dt
+        return float(np.clip(HORIZON_STEPS * tolerance / speed, dt, max(dt, MAX_HORIZON)))
+
+    def _hold_arm(self, theta_a: np.ndarray, dt: float, reason: str) -> dict:
+        # Velocity mode stops where the robot is; position mode stays where it was last told to be.
+        q = theta_a.copy() if self.mode == "velocity" else self._q.copy()
+        return {"q": q, "qdot": np.zeros(self.robot.n), "hold": True, "reason": reason}
+
+    def _use_rpy(self, s: ControlInput) -> bool:
+        return self.orientation and s.has_orientation
+
+    # ---- the end-effector sub-chain -----------------------------------------------------------------
+    def _sub_step(self, s: ControlInput, q_sub_a, dt: float):
+        if self.sub is None:
+            return None, None
+        driven = s.sub is not None or self.chain == "end_effector"
+        v = np.zeros(self.sub.n)
+        if s.sub is not None:
+            v[: min(self.sub.n, s.sub.size)] = s.sub[: self.sub.n]
+        if self.chain == "end_effector":
+            v += np.array([s.axes[i] if i < s.axes.size else 0.0 for i in self.sub_axes])
+        v = np.clip(v, -1.0, 1.0)
+        limit = self.sub.velocity_limit
+        if self.mode == "position":
+            wanted = self._q_sub if not driven else self.mapping.sub_center + self.mapping.sub_span * v
+            step = np.clip(wanted - self._q_sub, -limit * dt, limit * dt)
+            q = np.clip(self._q_sub + step, self.sub.lower, self.sub.upper)
+            return q, (q - self._q_sub) / dt
+        qdot = np.clip(self.mapping.sub_speed * v, -limit, limit)
+        q = np.clip(q_sub_a + qdot * dt, self.sub.lower, self.sub.upper)
+        return q, (q - q_sub_a) / dt
+
+    # ---- helpers ----------------------------------------------------------------------------------
+    def _apply_switches(self, s: ControlInput) -> None:
+        """Buttons toggle on their rising edge; explicit ``mode``/``chain`` fields set outright."""
+        previous, self._buttons = self._buttons, s.buttons
+
+        def rising(i: int) -> bool:
+            return s.button(i) and not (i < len(previous) and previous[i])
+
+        if rising(self.mode_button):
+            self.mode = "velocity" if self.mode == "position" else "position"
+        if rising(self.chain_button) and self.sub is not None:
+            self.chain = "end_effector" if self.chain == "arm" else "arm"
+        if s.mode is not None:
+            self.mode = s.mode
+        if s.chain is not None and (self.sub is not None or s.chain == "arm"):
+            self.chain = s.chain
+
+    def _emit(self, dt: float, arm: dict, q_sub, qdot_sub) -> Command:
+        self._q = arm["q"]
+        if q_sub is not None:
+            self._q_sub = q_sub
+        self._seq += 1
+        self._t += dt
+        position = self.robot.fk_batch(arm["q"][None])[0]
+        return Command(
+            seq=self._seq,
+            t=self._t,
+            dt=dt,
+            mode=self.mode,
+            chain=self.chain,
+            q=_readonly(arm["q"]),
+            qdot=_readonly(arm["qdot"]),
+            position=_readonly(position),
+            target=_readonly(arm.get("target")),
+            xdot=_readonly(arm.get("xdot")),
+            rpy=_readonly(arm.get("rpy")),
+            q_sub=_readonly(q_sub),
+            qdot_sub=_readonly(qdot_sub),
+            error=arm.get("error"),
+            success=arm.get("success"),
+            solver=self.solver.name if "error" in arm else None,
+            solve_time_s=arm.get("solve_time_s", 0.0),
+            iterations=arm.get("iterations", 0),
+            hold=arm.get("hold", False),
+            reason=arm.get("reason", ""),
+        )
+
+    def _check_dt(self, dt: float) -> float:
+        dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise InvalidParameterError(f"dt must be a finite value > 0 s, got {dt}")
+        return dt
+
+    def _arm_state(self, theta_a) -> np.ndarray:
+        if theta_a is None:  # no view has reported yet: the robot is where it was last told to be
+            return self._q.copy() if self._q is not None else self.robot.home.copy()
+        return self.robot.clamp(self.robot.check_q(theta_a))
+
+    def _sub_state(self, theta_sub_a) -> np.ndarray:
+        if theta_sub_a is None:
+            if self._q_sub is not None:
+                return self._q_sub.copy()
+            return self.mapping.sub_center.copy()
+        arr = np.asarray(theta_sub_a, dtype=float)
+        if arr.shape != (self.sub.n,) or not np.all(np.isfinite(arr)):
+            raise InvalidConfigurationError(
+                f"theta_sub_a must be {self.sub.n} finite values, got {arr.tolist()}"
+            )
+        return np.clip(arr, self.sub.lower, self.sub.upper)
+
+
+def _scale_to_limits(qdot: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """``qdot`` scaled down uniformly until every joint is within its limit (keeps the tool's direction)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(limit > 0, np.abs(qdot) / limit, np.where(qdot != 0, np.inf, 0.0))
+    worst = float(ratio.max()) if ratio.size else 0.0
+    out = qdot / worst if worst > 1.0 else qdot
+    return np.clip(out, -limit, limit)  # the uniform scaling is exact; the clip only absorbs rounding
+
+
+__all__ = ["Command", "Controller", "ControlInput", "Mapping", "NEUTRAL"]

@@ -1,0 +1,363 @@
+"""Reusable asyncio clients of the control server: :class:`InputClient` and :class:`ViewClient`.
+
+The input client sends input vectors (from a script, a recording, or a device another module reads);
+the view client receives commands, runs the simulated actuators and reports ``theta_a`` back, as the
+paper's visualisation does. Neither knows about terminals, Meshcat or pygame: a viewer plugs into
+:class:`ViewClient` through its callbacks.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from dhkit.control.actuators import SimulatedActuators
+from dhkit.control.mapping import ControlInput
+from dhkit.errors import DHKitError
+from dhkit.net import protocol as proto
+from dhkit.net.server import DEFAULT_HOST, DEFAULT_PORT
+
+log = logging.getLogger(__name__)
+
+
+class ConnectionRefused(DHKitError):
+    """The server refused this client (wrong token, another input driving, bad hello) or is not there."""
+
+
+class _Connection:
+    """A newline-delimited JSON connection that said hello and got its welcome."""
+
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        role: str,
+        *,
+        token: str | None,
+        takeover: bool = False,
+        feedback: bool = True,
+        name: str = "",
+    ):
+        self.host, self.port, self.role = host, port, role
+        self.hello = {"type": "hello", "version": proto.PROTOCOL_VERSION, "role": role, "name": name}
+        if token:
+            self.hello["token"] = token
+        if takeover:
+            self.hello["takeover"] = True
+        if not feedback:
+            self.hello["feedback"] = False
+        self.reader: asyncio.StreamReader | None = None
+        self.writer: asyncio.StreamWriter | None = None
+        self.welcome: dict | None = None
+
+    async def open(self, timeout: float = 5.0) -> dict:
+        try:
+            self.reader, self.writer = await asyncio.wait_for(
+                asyncio.open_connection(self.host, self.port, limit=proto.MAX_LINE * 4), timeout
+            )
+        except (OSError, asyncio.TimeoutError) as exc:
+            raise ConnectionRefused(
+                f"cannot connect to {self.host}:{self.port}: {exc}; is `dhkit serve` running?"
+            ) from None
+        await self.send(self.hello)
+        while True:
+            msg = await asyncio.wait_for(self.recv(), timeout)
+            if msg is None:
+                raise ConnectionRefused(f"{self.host}:{self.port} closed the connection during the handshake")
+            if msg.get("type") == "welcome":
+                self.welcome = msg
+                return msg
+            if msg.get("type") == "error":
+                field = msg.get("field")
+                raise ConnectionRefused(
+                    f"server refused the {self.role} client: "
+                    + (f"{field}: " if field else "")
+                    + str(msg.get("message"))
+                )
+
+    async def send(self, message: dict) -> None:
+        self.writer.write(proto.encode(message))
+        await self.writer.drain()
+
+    async def recv(self) -> dict | None:
+        """The next message, or ``None`` when the server closed the connection."""
+        try:
+            line = await self.reader.readline()
+        except (ConnectionError, ValueError):
+            return None
+        if not line:
+            return None
+        try:
+            return proto.decode_line(line.rstrip(b"\r\n"))
+        except DHKitError as exc:
+            log.warning("unreadable message from the server: %s", exc)
+            return {"type": "error", "field": None, "message": f"unreadable server message: {exc}"}
+
+    async def close(self) -> None:
+        if self.writer is None:
+            return
+        try:
+            self.writer.write(proto.encode({"type": "bye"}))
+            await self.writer.drain()
+        except (ConnectionError, OSError, RuntimeError):
+            pass
+        self.writer.close()
+        try:
+            await self.writer.wait_closed()
+        except (ConnectionError, OSError):
+            pass
+        self.writer = None
+
+
+class InputClient:
+    """Sends input vectors to the server. ``async with InputClient(...) as client: await client.run(path)``.
+
+    ``sent_at`` maps each input's ``seq`` to its ``time.monotonic()`` send time (for latency
+    measurements); ``errors`` and ``statuses`` collect what the server sent back; ``on_message(msg)``
+    sees every message as it arrives.
+    """
+
+    def __init__(
+        self,
+        host: str = DEFAULT_HOST,
+        port: int = DEFAULT_PORT,
+        *,
+        token: str | None = None,
+        takeover: bool = False,
+        name: str = "input",
+        on_message: Callable[[dict], None] | None = None,
+        keep_send_times: bool = False,
+    ):
+        self._conn = _Connection(host, port, "input", token=token, takeover=takeover, name=name)
+        self.on_message = on_message
+        self.keep_send_times = keep_send_times
+        self.sent_at: dict[int, float] = {}
+        self.errors: list[dict] = []
+        self.statuses: list[dict] = []
+        self.closed_by_server = False
+        self._seq = 0
+        self._listener: asyncio.Task | None = None
+
+    @property
+    def welcome(self) -> dict:
+        return self._conn.welcome
+
+    @property
+    def mapping(self) -> dict:
+        """The server's current mapping (``k_p``, ``x_w``, ``k_v``, ... as lists, SI)."""
+        return self._conn.welcome["mapping"]
+
+    async def connect(self) -> dict:
+        welcome = await self._conn.open()
+        self._listener = asyncio.create_task(self._listen())
+        return welcome
+
+    async def _listen(self) -> None:
+        while True:
+            msg = await self._conn.recv()
+            if msg is None:
+                self.closed_by_server = True
+                return
+            kind = msg.get("type")
+            if kind == "error":
+                self.errors.append(msg)
+            elif kind == "status":
+                self.statuses.append(msg)
+            elif kind == "mapping":
+                self._conn.welcome["mapping"] = {k: v for k, v in msg.items() if k != "type"}
+            if self.on_message is not None:
+                self.on_message(msg)
+
+    async def send(self, s: ControlInput) -> int:
+        """Send one input vector; returns its ``seq``."""
+        self._seq += 1
+        if self.keep_send_times:
+            self.sent_at[self._seq] = time.monotonic()
+        await self._conn.send(proto.input_message(s, self._seq))
+        return self._seq
+
+    async def send_raw(self, message: dict | bytes) -> None:
+        """Send any message or raw bytes (tests of the server's validation)."""
+        data = message if isinstance(message, bytes) else proto.encode(message)
+        self._conn.writer.write(data)
+        await self._conn.writer.drain()
+
+    async def set_mapping(self, **changes) -> None:
+        """Change ``k_p``, ``x_w`` or ``k_v`` on the server (numbers or 3-lists)."""
+        await self._conn.send({"type": "mapping", **{k: proto._plain(v) for k, v in changes.items()}})
+
+    async def run(
+        self,
+        source,
+        *,
+        rate: float = 50.0,
+        duration: float | None = None,
+        on_tick: Callable[[float, ControlInput], None] | None = None,
+    ) -> int:
+        """Stream ``source(t)`` (a path: :mod:`dhkit.devices.script`) at ``rate`` Hz until it is finished.
+
+        ``source`` may have ``finished(t)``; ``duration`` [s] caps the run. Returns the count sent.
+        """
+        period = 1.0 / rate
+        start = time.monotonic()
+        count = 0
+        while not self.closed_by_server:
+            t = time.monotonic() - start
+            if (duration is not None and t >= duration) or getattr(source, "finished", lambda _: False)(t):
+                break
+            s = source(t)
+            await self.send(s)
+            if on_tick is not None:
+                on_tick(t, s)
+            count += 1
+            next_t = start + count * period
+            await asyncio.sleep(max(0.0, next_t - time.monotonic()))
+        return count
+
+    async def close(self) -> None:
+        await self._conn.close()
+        if self._listener:
+            self._listener.cancel()
+
+    async def __aenter__(self):
+        await self.connect()
+        return self
+
+    async def __aexit__(self, *exc):
+        await self.close()
+
+
+class ViewClient:
+    """Receives commands, runs :class:`SimulatedActuators`, and reports ``theta_a``/``thetadot_a`` back.
+
+    The hook for viewers (the Meshcat view plugs in here)::
+
+        def on_state(theta_a, command, view):   # after each command was applied to the actuators
+            ...                                 # theta_a (n,) [rad/m]; command: Command; view: this client
+        ViewClient(robot, on_state=on_state, on_status=lambda msg: ..., on_welcome=lambda msg: ...)
+
+    ``view.actuators.theta_sub`` has the sub-chain's joints (the crane's rope) and ``view.robot`` the
+    model. Callbacks run in the event loop: keep them short (or hand off to a thread).
+    ``robot`` defaults to the one the server names in its welcome (a shipped robot or an existing
+    file). ``keep_history`` stores ``(time.monotonic(), command message)`` in ``received``.
+    """
+
+    def __init__(
+        self,
+        robot=None,
+        host: str = DEFAULT_HOST,
+        port: int = DEFAULT_PORT,
+        *,
+        token: str | None = None,
+        lag: float | None = None,
+        q0=None,
+        q_sub0=None,
+        feedback: bool = True,
+        name: str = "view",
+        on_state: Callable | None = None,
+        on_status: Callable[[dict], None] | None = None,
+        on_welcome: Callable[[dict], None] | None = None,
+        keep_history: bool = False,
+    ):
+        self._conn = _Connection(host, port, "view", token=token, feedback=feedback, name=name)
+        self.robot = robot
+        self.lag, self.q0, self.q_sub0 = lag, q0, q_sub0
+        self.feedback = feedback
+        self.on_state, self.on_status, self.on_welcome = on_state, on_status, on_welcome
+        self.keep_history = keep_history
+        self.received: list[tuple[float, dict]] = []
+        self.statuses: list[dict] = []
+        self.errors: list[dict] = []
+        self.actuators: SimulatedActuators | None = None
+        self.last_command = None
+        self.commands = 0
+
+    @property
+    def welcome(self) -> dict:
+        return self._conn.welcome
+
+    async def connect(self) -> dict:
+        welcome = await self._conn.open()
+        info = welcome["robot"]
+        if self.robot is None:
+            from dhkit import load_robot
+
+            self.robot = load_robot(info["name"])
+        if self.robot.n != info["n"]:
+            await self._conn.close()
+            raise ConnectionRefused(
+                f"the server drives '{info['name']}' with {info['n']} joints; this view "
+                f"has '{self.robot.name}' with {self.robot.n}"
+            )
+        if self.actuators is None:
+            self.actuators = SimulatedActuators(self.robot, self.lag, q0=self.q0, q_sub0=self.q_sub0)
+        if self.on_welcome is not None:
+            self.on_welcome(welcome)
+        await self._report(None)  # the server resumes from where this robot is
+        return welcome
+
+    async def _report(self, seq: int | None) -> None:
+        if not self.feedback:
+            return
+        act = self.actuators
+        msg = {"type": "state", "theta_a": act.theta, "thetadot_a": act.thetadot}
+        if seq is not None:
+            msg["seq"] = seq
+        if act.theta_sub is not None:
+            msg["theta_sub_a"], msg["thetadot_sub_a"] = act.theta_sub, act.thetadot_sub
+        await self._conn.send(proto._plain(msg))
+
+    async def run(self, *, duration: float | None = None, max_commands: int | None = None) -> int:
+        """Follow commands until the server closes, ``duration`` [s] passes or ``max_commands`` arrive."""
+        start = time.monotonic()
+        while True:
+            timeout = None if duration is None else duration - (time.monotonic() - start)
+            if timeout is not None and timeout <= 0:
+                break
+            try:
+                msg = await asyncio.wait_for(self._conn.recv(), timeout)
+            except asyncio.TimeoutError:
+                break
+            if msg is None:
+                break
+            await self._on_message(msg)
+            if max_commands is not None and self.commands >= max_commands:
+                break
+        return self.commands
+
+    async def _on_message(self, msg: dict) -> None:
+        kind = msg.get("type")
+        if kind == "command":
+            if self.keep_history:
+                self.received.append((time.monotonic(), msg))
+            cmd = proto.command_from_message(msg)
+            theta, _ = self.actuators.step(cmd, cmd.dt)
+            self.last_command = cmd
+            self.commands += 1
+            await self._report(msg.get("seq"))
+            if self.on_state is not None:
+                self.on_state(theta, cmd, self)
+        elif kind == "status":
+            self.statuses.append(msg)
+            if self.on_status is not None:
+                self.on_status(msg)
+        elif kind == "error":
+            self.errors.append(msg)
+            log.warning("server error: %s: %s", msg.get("field"), msg.get("message"))
+
+    def tool_position(self) -> np.ndarray:
+        return self.actuators.tool_position()
+
+    async def close(self) -> None:
+        await self._conn.close()
+
+    async def __aenter__(self):
+        await self.connect()
+        return self
+
+    async def __aexit__(self, *exc):
+        await self.close()

@@ -1,0 +1,416 @@
+"""The wire protocol: newline-delimited JSON messages and their validation (no sockets here).
+
+Every line is one JSON object with a ``type``. :func:`parse_line` turns bytes into a validated,
+typed message or raises :class:`~dhkit.errors.ProtocolError` naming the field that was wrong; the
+server answers that with an ``error`` message and keeps serving. docs/protocol.md documents every
+message with examples; this module is its executable form.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dhkit.control.mapping import CHAINS, MODES, ControlInput
+from dhkit.errors import ProtocolError
+
+PROTOCOL_VERSION = 1
+MAX_LINE = 65536  # [bytes] a longer line is answered with an error and skipped
+MAX_AXES = 16
+MAX_BUTTONS = 32
+MAX_NAME = 200  # [characters] for free-text fields (client name, token)
+ROLES = ("input", "view")
+CLIENT_TYPES = ("hello", "input", "state", "mapping", "ping", "bye")
+
+
+@dataclass(frozen=True)
+class Dimensions:
+    """What the server's robot makes valid: ``n`` arm joints, ``m`` sub-chain joints."""
+
+    n: int
+    m: int = 0
+
+
+# ---- typed client messages ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Hello:
+    role: str
+    version: int
+    token: str | None = None
+    takeover: bool = False
+    feedback: bool = True  # a view that reports theta_a (False: it only watches)
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class InputMsg:
+    input: ControlInput
+    seq: int | None = None
+
+
+@dataclass(frozen=True)
+class StateMsg:
+    """Shapes: ``theta_a``, ``thetadot_a`` ``(n,)``; ``theta_sub_a``, ``thetadot_sub_a`` ``(m,)`` or None."""
+
+    theta_a: np.ndarray
+    thetadot_a: np.ndarray | None = None
+    theta_sub_a: np.ndarray | None = None
+    thetadot_sub_a: np.ndarray | None = None
+    seq: int | None = None
+
+
+@dataclass(frozen=True)
+class MappingMsg:
+    """A partial mapping change: only the fields given (``k_p``, ``x_w``, ``k_v`` ``(3,)``)."""
+
+    changes: dict
+
+
+@dataclass(frozen=True)
+class Ping:
+    id: Any = None
+
+
+@dataclass(frozen=True)
+class Bye:
+    pass
+
+
+# ---- parsing ----------------------------------------------------------------------------------------
+def _reject_constant(name: str):
+    raise ProtocolError(f"{name} is not allowed; every number must be finite")
+
+
+def decode_line(line: bytes) -> dict:
+    """One line (without its newline) as a JSON object; NaN, Infinity and non-objects are refused."""
+    if len(line) > MAX_LINE:
+        raise ProtocolError(f"line of {len(line)} bytes is over the limit of {MAX_LINE} bytes")
+    try:
+        text = line.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ProtocolError(f"line is not UTF-8 (byte {exc.start})") from None
+    try:
+        obj = json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as exc:
+        raise ProtocolError(f"malformed JSON at column {exc.colno}: {exc.msg}") from None
+    except RecursionError:
+        raise ProtocolError("JSON nested too deeply") from None
+    if not isinstance(obj, dict):
+        raise ProtocolError(f"a message is a JSON object with a 'type', got a {type(obj).__name__}")
+    return obj
+
+
+def parse_line(line: bytes, dims: Dimensions):
+    """Bytes of one line to a typed message (:class:`Hello`, :class:`InputMsg`, ...)."""
+    return parse_message(decode_line(line), dims)
+
+
+def parse_message(obj: dict, dims: Dimensions):
+    kind = obj.get("type")
+    if kind is None:
+        raise ProtocolError("missing; every message has a 'type'", field="type")
+    if not isinstance(kind, str) or kind not in CLIENT_TYPES:
+        raise ProtocolError(f"unknown message type {kind!r}; valid: {', '.join(CLIENT_TYPES)}", field="type")
+    return _PARSERS[kind](obj, dims)
+
+
+def _hello(obj: dict, dims: Dimensions) -> Hello:
+    version = _int(obj, "version", required=True)
+    if version != PROTOCOL_VERSION:
+        raise ProtocolError(
+            f"version {version} is not supported; this server speaks {PROTOCOL_VERSION}", field="version"
+        )
+    role = _str(obj, "role", required=True)
+    if role not in ROLES:
+        raise ProtocolError(f"'{role}' is not a role; valid: {', '.join(ROLES)}", field="role")
+    return Hello(
+        role=role,
+        version=version,
+        token=_str(obj, "token"),
+        takeover=_bool(obj, "takeover", default=False),
+        feedback=_bool(obj, "feedback", default=True),
+        name=_str(obj, "name") or "",
+    )
+
+
+def _input(obj: dict, dims: Dimensions) -> InputMsg:
+    axes = _numbers(obj, "axes", required=True, min_len=0, max_len=MAX_AXES, lo=-1.0, hi=1.0)
+    buttons = obj.get("buttons", [])
+    if not isinstance(buttons, list):
+        raise ProtocolError(f"must be a list of booleans (or 0/1), got {_kind(buttons)}", field="buttons")
+    if len(buttons) > MAX_BUTTONS:
+        raise ProtocolError(f"has {len(buttons)} entries; at most {MAX_BUTTONS}", field="buttons")
+    for i, b in enumerate(buttons):
+        if not (isinstance(b, bool) or (type(b) is int and b in (0, 1))):
+            raise ProtocolError(f"must be true/false or 0/1, got {b!r}", field=f"buttons[{i}]")
+    sub = None
+    if obj.get("sub") is not None:
+        if dims.m == 0:
+            raise ProtocolError("this robot has no end-effector sub-chain; leave 'sub' out", field="sub")
+        sub = _numbers(obj, "sub", required=True, min_len=dims.m, max_len=dims.m, lo=-1.0, hi=1.0)
+    mode = _str(obj, "mode")
+    if mode is not None and mode not in MODES:
+        raise ProtocolError(f"'{mode}' is not a mode; valid: {', '.join(MODES)}", field="mode")
+    chain = _str(obj, "chain")
+    if chain is not None and chain not in CHAINS:
+        raise ProtocolError(f"'{chain}' is not a chain; valid: {', '.join(CHAINS)}", field="chain")
+    if chain == "end_effector" and dims.m == 0:
+        raise ProtocolError("this robot has no end-effector sub-chain; valid: arm", field="chain")
+    s = ControlInput(axes=axes, buttons=tuple(bool(b) for b in buttons), sub=sub, mode=mode, chain=chain)
+    return InputMsg(input=s, seq=_int(obj, "seq"))
+
+
+def _state(obj: dict, dims: Dimensions) -> StateMsg:
+    theta = _numbers(obj, "theta_a", required=True, min_len=dims.n, max_len=dims.n)
+    thetadot = _numbers(obj, "thetadot_a", min_len=dims.n, max_len=dims.n)
+    sub = sub_dot = None
+    if dims.m:
+        sub = _numbers(obj, "theta_sub_a", min_len=dims.m, max_len=dims.m)
+        sub_dot = _numbers(obj, "thetadot_sub_a", min_len=dims.m, max_len=dims.m)
+    elif obj.get("theta_sub_a") is not None:
+        raise ProtocolError("this robot has no end-effector sub-chain; leave it out", field="theta_sub_a")
+    return StateMsg(
+        theta_a=theta, thetadot_a=thetadot, theta_sub_a=sub, thetadot_sub_a=sub_dot, seq=_int(obj, "seq")
+    )
+
+
+def _mapping(obj: dict, dims: Dimensions) -> MappingMsg:
+    changes = {}
+    for name in ("k_p", "k_v"):
+        if obj.get(name) is not None:
+            value = obj[name]
+            if _is_number(value):
+                if not value >= 0:
+                    raise ProtocolError(f"must be >= 0, got {value}", field=name)
+                changes[name] = float(value)
+            else:
+                changes[name] = _numbers(obj, name, min_len=3, max_len=3, lo=0.0)
+    if obj.get("x_w") is not None:
+        changes["x_w"] = _numbers(obj, "x_w", min_len=3, max_len=3)
+    if not changes:
+        raise ProtocolError("give at least one of k_p, x_w, k_v", field="k_p")
+    return MappingMsg(changes=changes)
+
+
+def _ping(obj: dict, dims: Dimensions) -> Ping:
+    ident = obj.get("id")
+    if ident is not None and not (isinstance(ident, (str, bool)) or _is_number(ident)):
+        raise ProtocolError(f"must be a string or a number, got {_kind(ident)}", field="id")
+    return Ping(id=ident)
+
+
+_PARSERS = {
+    "hello": _hello,
+    "input": _input,
+    "state": _state,
+    "mapping": _mapping,
+    "ping": _ping,
+    "bye": lambda obj, dims: Bye(),
+}
+
+
+# ---- field checks -------------------------------------------------------------------------------------
+def _kind(value) -> str:
+    return {
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        list: "a list",
+        dict: "an object",
+        type(None): "null",
+    }.get(type(value), type(value).__name__)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _numbers(
+    obj: dict,
+    name: str,
+    *,
+    required: bool = False,
+    min_len: int = 0,
+    max_len: int = MAX_AXES,
+    lo: float | None = None,
+    hi: float | None = None,
+) -> np.ndarray | None:
+    value = obj.get(name)
+    if value is None:
+        if required:
+            raise ProtocolError("missing", field=name)
+        return None
+    if not isinstance(value, list):
+        raise ProtocolError(f"must be a list of numbers, got {_kind(value)}", field=name)
+    if not min_len <= len(value) <= max_len:
+        expected = f"{min_len}" if min_len == max_len else f"{min_len} to {max_len}"
+        raise ProtocolError(f"has {len(value)} values; expected {expected}", field=name)
+    for i, v in enumerate(value):
+        if not _is_number(v):
+            raise ProtocolError(f"must be a number, got {_kind(v)}", field=f"{name}[{i}]")
+        if not math.isfinite(v):  # 1e999 parses to inf
+            raise ProtocolError(f"must be finite, got {v}", field=f"{name}[{i}]")
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            bounds = f"[{lo:g}, {hi:g}]" if hi is not None else f">= {lo:g}"
+            raise ProtocolError(f"{v} is outside {bounds}", field=f"{name}[{i}]")
+    return np.array(value, dtype=float)
+
+
+def _int(obj: dict, name: str, *, required: bool = False) -> int | None:
+    value = obj.get(name)
+    if value is None:
+        if required:
+            raise ProtocolError("missing", field=name)
+        return None
+    if type(value) is not int:
+        raise ProtocolError(f"must be an integer, got {_kind(value)}", field=name)
+    if abs(value) > 2**53:
+        raise ProtocolError("is out of range (|value| <= 2^53)", field=name)
+    return value
+
+
+def _str(obj: dict, name: str, *, required: bool = False) -> str | None:
+    value = obj.get(name)
+    if value is None:
+        if required:
+            raise ProtocolError("missing", field=name)
+        return None
+    if not isinstance(value, str):
+        raise ProtocolError(f"must be a string, got {_kind(value)}", field=name)
+    if len(value) > MAX_NAME:
+        raise ProtocolError(f"is {len(value)} characters long; at most {MAX_NAME}", field=name)
+    return value
+
+
+def _bool(obj: dict, name: str, *, default: bool) -> bool:
+    value = obj.get(name)
+    if value is None:
+        return default
+    if not isinstance(value, bool):
+        raise ProtocolError(f"must be true or false, got {_kind(value)}", field=name)
+    return value
+
+
+# ---- server messages ----------------------------------------------------------------------------------
+def encode(message: dict) -> bytes:
+    """One message as a line: compact JSON, finite numbers only (NaN would break strict readers)."""
+    return json.dumps(_plain(message), separators=(",", ":"), allow_nan=False).encode("utf-8") + b"\n"
+
+
+def _plain(value):
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def error_message(exc: ProtocolError | str, *, fatal: bool = False) -> dict:
+    if isinstance(exc, ProtocolError):
+        return {"type": "error", "field": exc.field, "message": exc.reason, "fatal": fatal}
+    return {"type": "error", "field": None, "message": str(exc), "fatal": fatal}
+
+
+def command_message(
+    cmd, *, seq: int, input_seq: int | None, state_seq: int | None, stale: bool = False
+) -> dict:
+    """A :class:`~dhkit.control.controller.Command` on the wire (SI units)."""
+    msg = {
+        "type": "command",
+        "seq": seq,
+        "t": cmd.t,
+        "dt": cmd.dt,
+        "mode": cmd.mode,
+        "chain": cmd.chain,
+        "q": cmd.q,
+        "qdot": cmd.qdot,
+        "position": cmd.position,
+        "target": cmd.target,
+        "xdot": cmd.xdot,
+        "hold": cmd.hold,
+        "reason": cmd.reason,
+        "input_seq": input_seq,
+        "state_seq": state_seq,
+        "solver": cmd.solver,
+        "solve_time_s": cmd.solve_time_s,
+        "error": cmd.error,
+        "stale": stale,
+    }
+    if cmd.q_sub is not None:
+        msg["q_sub"], msg["qdot_sub"] = cmd.q_sub, cmd.qdot_sub
+    return msg
+
+
+def command_from_message(msg: dict):
+    """A received ``command`` message back into a :class:`~dhkit.control.controller.Command`."""
+    from dhkit.control.controller import Command
+
+    def arr(name):
+        value = msg.get(name)
+        return None if value is None else np.asarray(value, dtype=float)
+
+    return Command(
+        seq=int(msg["seq"]),
+        t=float(msg["t"]),
+        dt=float(msg["dt"]),
+        mode=msg["mode"],
+        chain=msg["chain"],
+        q=arr("q"),
+        qdot=arr("qdot"),
+        position=arr("position"),
+        target=arr("target"),
+        xdot=arr("xdot"),
+        q_sub=arr("q_sub"),
+        qdot_sub=arr("qdot_sub"),
+        error=msg.get("error"),
+        solver=msg.get("solver"),
+        solve_time_s=float(msg.get("solve_time_s") or 0.0),
+        hold=bool(msg.get("hold")),
+        reason=msg.get("reason") or "",
+    )
+
+
+def input_message(s: ControlInput, seq: int | None = None) -> dict:
+    msg: dict = {"type": "input", "axes": s.axes, "buttons": list(s.buttons)}
+    if seq is not None:
+        msg["seq"] = seq
+    if s.sub is not None:
+        msg["sub"] = s.sub
+    if s.mode is not None:
+        msg["mode"] = s.mode
+    if s.chain is not None:
+        msg["chain"] = s.chain
+    return msg
+
+
+def robot_info(robot) -> dict:
+    sub = robot.end_effector
+    return {
+        "name": robot.name,
+        "n": robot.n,
+        "joint_names": list(robot.joint_names),
+        "lower": robot.lower,
+        "upper": robot.upper,
+        "velocity_limit": robot.velocity_limit,
+        "sub": None
+        if sub is None
+        else {
+            "name": sub.name,
+            "m": sub.n,
+            "joint_names": list(sub.joint_names),
+            "lower": sub.lower,
+            "upper": sub.upper,
+            "velocity_limit": sub.velocity_limit,
+        },
+    }

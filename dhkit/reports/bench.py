@@ -1,0 +1,282 @@
+"""The IK grid benchmark (issue 3), shared by ``dhkit bench`` and ``benchmarks/ik_grid.py``.
+
+For each robot: ``n**3`` targets equally spaced in the workspace box (``robot.workspace.grid``,
+corners included; 8**3 = 512), the best achievable error per target from
+:mod:`dhkit.reports.reference` (cached), then for each solver a **cold** run (``reset()`` before every
+target, so each solve starts from the robot's home) and a **warm** run (targets visited in snake
+order, so that consecutive targets are neighbours, carrying the solver's state: previous solution,
+population). Per run: median and p95 solve time, median/p95/max error, how many targets end within
+1 mm of the best achievable, and how many returned joint vectors violate the limits.
+
+Peers (roboticstoolbox-python's ``ikine_LM`` and ikpy) run on the same targets where they are
+installed; they are wrapped here, not registered as dhkit solvers, and their raw answers are scored
+(a peer's out-of-limit answer counts as a violation; dhkit solvers always clamp).
+
+No printing here: :func:`run_benchmark` returns rows and reports progress through a callback.
+"""
+
+from __future__ import annotations
+
+import ast
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from dhkit.errors import InvalidParameterError
+
+WITHIN = 1e-3  # [m] a target counts as solved when its error is within this of the best achievable
+PEERS = ("rtb", "ikpy")
+
+
+@dataclass(frozen=True)
+class BenchRow:
+    """One solver in one mode on one robot. Times [s], errors [m]; ``note`` explains a missing row."""
+
+    robot: str
+    solver: str
+    mode: str  # "cold" or "warm"
+    targets: int
+    median_time_s: float | None = None
+    p95_time_s: float | None = None
+    median_error: float | None = None
+    p95_error: float | None = None
+    max_error: float | None = None
+    within: int | None = None  # targets within WITHIN of the best achievable (and inside the limits)
+    claimed: int | None = None  # targets the solver called a success
+    wrong_claims: int | None = None  # success claimed with the error outside the tolerance
+    violations: int | None = None  # returned joint vectors outside the limits
+    at_time_limit: int | None = None  # answers that stopped at the time limit (dhkit solvers)
+    note: str | None = None
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+# ---- grid ---------------------------------------------------------------------------------------
+def snake_order(n: int) -> np.ndarray:
+    """Indices into ``Workspace.grid(n)`` (x slowest) visiting the grid so each step moves one cell."""
+    order = []
+    for i in range(n):
+        js = range(n) if i % 2 == 0 else range(n - 1, -1, -1)
+        for jj, j in enumerate(js):
+            ks = range(n) if (i * n + jj) % 2 == 0 else range(n - 1, -1, -1)
+            order.extend(i * n * n + j * n + k for k in ks)
+    return np.array(order)
+
+
+def parse_solver_spec(spec: str) -> tuple[str, dict]:
+    """``"ga:refresh=False,population_size=60"`` -> ``("ga", {...})``; values are Python literals."""
+    name, _, rest = spec.partition(":")
+    params: dict = {}
+    for item in filter(None, (p.strip() for p in rest.split(","))):
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise InvalidParameterError(f"solver spec '{spec}': '{item}' is not key=value "
+                                        "(e.g. ga:refresh=False)")
+        text = value.strip()
+        lowered = {"true": "True", "false": "False", "none": "None"}.get(text.lower(), text)
+        try:
+            params[key.strip()] = ast.literal_eval(lowered)
+        except (ValueError, SyntaxError):
+            params[key.strip()] = text
+    return name.strip(), params
+
+
+# ---- peers --------------------------------------------------------------------------------------
+class _Peer:
+    """A peer IK library on a dhkit robot: ``solve(target, q_seed) -> q`` (raw, maybe outside limits)."""
+
+    name = "peer"
+
+    def __init__(self, robot):
+        self.robot = robot
+
+
+class RTBPeer(_Peer):
+    """roboticstoolbox-python ``DHRobot.ikine_LM``: position mask, joint limits on, its defaults else."""
+
+    name = "rtb ikine_LM"
+
+    def __init__(self, robot, seed: int = 0):
+        super().__init__(robot)
+        import roboticstoolbox as rtb
+        from spatialmath import SE3
+
+        links = []
+        for j in robot.joints:
+            qlim = [j.lower, j.upper]
+            if robot.convention == "standard":
+                revolute, prismatic = rtb.RevoluteDH, rtb.PrismaticDH
+            else:
+                revolute, prismatic = rtb.RevoluteMDH, rtb.PrismaticMDH
+            if j.revolute:  # the joint variable adds to theta: rtb calls that the offset
+                links.append(revolute(d=j.d, a=j.a, alpha=j.alpha, offset=j.theta, qlim=qlim))
+            else:  # the joint variable adds to d
+                links.append(prismatic(theta=j.theta, a=j.a, alpha=j.alpha, offset=j.d, qlim=qlim))
+        self._se3 = SE3
+        self.model = rtb.DHRobot(links, base=SE3(robot.base), tool=SE3(robot.tool), name=robot.name)
+        self.seed = seed
+        q = robot.lower + 0.37 * (robot.upper - robot.lower)
+        if not np.allclose(self.model.fkine(q).A, robot.fk(q), atol=1e-9):
+            raise RuntimeError("the rtb model's FK differs from dhkit's")
+
+    def solve(self, target, q_seed):
+        sol = self.model.ikine_LM(self._se3.Trans(*target), q0=q_seed, mask=[1, 1, 1, 0, 0, 0],
+                                  joint_limits=True, seed=self.seed)
+        return np.asarray(sol.q, dtype=float)
+
+
+class IkpyPeer(_Peer):
+    """ikpy ``Chain.inverse_kinematics`` (scipy least squares with the joint bounds), position only."""
+
+    name = "ikpy"
+
+    def __init__(self, robot):
+        super().__init__(robot)
+        import ikpy.chain
+        import ikpy.link
+
+        from dhkit.model.dh import matrix_rpy
+
+        links = [ikpy.link.OriginLink()]
+        for i, j in enumerate(robot.joints):
+            c = robot.consts[i]  # the fixed transform before joint i's motion
+            motion = ({"rotation": np.array([0.0, 0.0, 1.0])} if j.revolute else
+                      {"translation": np.array([0.0, 0.0, 1.0]), "joint_type": "prismatic"})
+            links.append(ikpy.link.URDFLink(j.name, c[:3, 3], matrix_rpy(c[:3, :3]),
+                                            bounds=(j.lower, j.upper), **motion))
+        c = robot.consts[robot.n]
+        links.append(ikpy.link.URDFLink("tool", c[:3, 3], matrix_rpy(c[:3, :3]), joint_type="fixed"))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # ikpy warns about the inactive origin and tool links
+            self.chain = ikpy.chain.Chain(links, active_links_mask=[False] + [True] * robot.n + [False])
+        q = robot.lower + 0.37 * (robot.upper - robot.lower)
+        if not np.allclose(self.chain.forward_kinematics(self._full(q)), robot.fk(q), atol=1e-9):
+            raise RuntimeError("the ikpy chain's FK differs from dhkit's")
+
+    def _full(self, q):
+        return np.concatenate([[0.0], q, [0.0]])
+
+    def solve(self, target, q_seed):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            full = self.chain.inverse_kinematics(np.asarray(target), initial_position=self._full(q_seed))
+        return np.asarray(full[1:-1], dtype=float)
+
+
+def make_peer(name: str, robot) -> _Peer:
+    if name == "rtb":
+        return RTBPeer(robot)
+    if name == "ikpy":
+        return IkpyPeer(robot)
+    raise InvalidParameterError(f"no peer named '{name}'; peers: {', '.join(PEERS)}")
+
+
+# ---- runs ---------------------------------------------------------------------------------------
+def _summary(robot, label, mode, errors, times, best, qs, claimed, tolerance, at_limit, note=None):
+    errors, times = np.asarray(errors), np.asarray(times)
+    inside = np.array([robot.within_limits(q, tol=0.0) for q in qs])
+    ok = (errors <= best + WITHIN) & inside
+    claimed = np.asarray(claimed, dtype=bool)
+    return BenchRow(robot=robot.name, solver=label, mode=mode, targets=len(errors),
+                    median_time_s=float(np.median(times)), p95_time_s=float(np.percentile(times, 95)),
+                    median_error=float(np.median(errors)), p95_error=float(np.percentile(errors, 95)),
+                    max_error=float(errors.max()), within=int(ok.sum()), claimed=int(claimed.sum()),
+                    wrong_claims=int(np.sum(claimed & (errors > tolerance))),
+                    violations=int(np.sum(~inside)), at_time_limit=at_limit, note=note)
+
+
+def run_solver(robot, spec: str, targets, best, mode: str, *, seed: int = 0,
+               time_limit: float | None = None) -> BenchRow:
+    """One dhkit solver (``spec`` as in :func:`parse_solver_spec`) over ``targets`` in that order."""
+    from dhkit.solvers import make_solver
+
+    name, params = parse_solver_spec(spec)
+    params.setdefault("seed", seed)
+    if time_limit is not None:
+        params.setdefault("time_limit", time_limit)
+    solver = make_solver(name, robot, **params)
+    errors, times, qs, claimed, at_limit = [], [], [], [], 0
+    for target in targets:
+        if mode == "cold":
+            solver.reset()
+        res = solver.position(target)
+        errors.append(res.error)
+        times.append(res.time_s)
+        qs.append(res.q)
+        claimed.append(res.success)
+        at_limit += "time" in res.reason
+    return _summary(robot, spec, mode, errors, times, best, qs, claimed, solver.tolerance, at_limit)
+
+
+def run_peer(robot, name: str, targets, best, mode: str, tolerance: float = 1e-3) -> BenchRow:
+    """A peer library over ``targets``; a cold run starts each from home, a warm one from the last answer."""
+    peer = make_peer(name, robot)
+    errors, times, qs = [], [], []
+    seed = robot.home
+    for target in targets:
+        start = time.perf_counter()
+        q = peer.solve(target, seed)
+        times.append(time.perf_counter() - start)
+        errors.append(float(np.linalg.norm(target - robot.fk_batch(q[None])[0])))
+        qs.append(q)
+        if mode == "warm":
+            seed = robot.clamp(q)  # a peer's answer may leave the limits: its next seed may not
+    # peers have no honest success flag of ours: count "claimed" as within the tolerance
+    return _summary(robot, PEER_LABELS[name], mode, errors, times, best, qs,
+                    np.asarray(errors) <= tolerance, tolerance, None)
+
+
+PEER_LABELS = {"rtb": "rtb ikine_LM", "ikpy": "ikpy"}
+
+
+def run_benchmark(robots, solvers, *, peers=PEERS, modes=("cold", "warm"), grid: int = 8, seed: int = 0,
+                  time_limit: float | None = None,
+                  progress: Callable[[BenchRow], None] | None = None) -> list[BenchRow]:
+    """Every solver spec and peer, in every mode, on every robot (names or :class:`Robot`)."""
+    import dhkit
+    from dhkit.errors import DHKitError, UnknownSolverError
+    from dhkit.reports.reference import best_achievable
+    from dhkit.solvers import available_solvers
+
+    known = available_solvers()
+    for spec in solvers:  # a typo fails now, not after minutes of benchmarking
+        name, _ = parse_solver_spec(spec)
+        if name not in known:
+            raise UnknownSolverError(f"no solver named '{name}'; available: {', '.join(known)}")
+    for peer in peers:
+        if peer not in PEERS:
+            raise InvalidParameterError(f"no peer named '{peer}'; peers: {', '.join(PEERS)}")
+    rows = []
+    for robot in robots:
+        robot = dhkit.load_robot(robot) if isinstance(robot, str) else robot
+        targets = robot.workspace.grid(grid)
+        best = best_achievable(robot, targets)
+        order = {"cold": np.arange(len(targets)), "warm": snake_order(grid)}
+        jobs = [(spec, False) for spec in solvers] + [(peer, True) for peer in peers]
+        for spec, is_peer in jobs:
+            for mode in modes:
+                idx = order[mode]
+                try:
+                    if is_peer:
+                        row = run_peer(robot, spec, targets[idx], best[idx], mode)
+                    else:
+                        row = run_solver(robot, spec, targets[idx], best[idx], mode, seed=seed,
+                                         time_limit=time_limit)
+                except DHKitError:  # a bad parameter is the user's to fix
+                    raise
+                except ImportError as exc:
+                    row = BenchRow(robot.name, PEER_LABELS.get(spec, spec), mode, len(targets),
+                                   note=f"not installed: {exc}")
+                except Exception as exc:  # a peer or plugin that breaks must not sink the whole run
+                    row = BenchRow(robot.name, PEER_LABELS.get(spec, spec), mode, len(targets),
+                                   note=f"failed: {type(exc).__name__}: {exc}")
+                rows.append(row)
+                if progress is not None:
+                    progress(row)
+                if row.note and row.note.startswith("not installed"):
+                    break  # the warm run would fail the same way
+    return rows

@@ -1,0 +1,318 @@
+"""Trajectory tracking (the paper's Fig. 4b): a scripted input through the live control loop.
+
+The same loop as a teleoperation, without sockets: each tick ``t_k = k / rate`` the scripted path
+gives the input vector ``s(t_k)``; :class:`~dhkit.control.controller.Controller` maps it (``k_p``,
+``x_w``, ``k_v``), solves and clamps to the joint position and velocity limits;
+:class:`~dhkit.control.actuators.SimulatedActuators` follow the command for one tick. Recorded at
+each tick, before the command acts: the *desired* tool position (where the input says the tool
+should be, :meth:`~dhkit.devices.script.ScriptedPath.tool_path`) and the *actual* one (FK of the
+simulated joints), so the loop's own one-tick delay is part of the measured lag.
+
+Start: the robot starts on the path (position mode: at the best achievable configuration for the
+path's first point; velocity mode: at the one for the workspace centre ``x_w``), as an operator
+who holds the stick still before moving it; the transient from home would otherwise dominate.
+
+Measures: tracking error ``|desired - actual|`` per tick, its RMSE and maximum; the same against
+the *reachable path* (the reachable point closest to each desired point, from
+:mod:`dhkit.reports.reference`), which is what a perfect solver would follow where the path leaves
+the workspace; the *lag*, the shift ``tau`` in ``[0, LAG_WINDOW]`` that best aligns
+``reachable(t - tau)`` with ``actual(t)`` in the least-squares sense (for these smooth paths the
+peak of their cross-correlation), found on a grid of a quarter tick; and the RMSE left once that
+lag is removed (the shape error).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dhkit.errors import InvalidParameterError
+
+LAG_WINDOW = 2.0  # [s] longest lag searched (also at most half the run)
+REFERENCE_POINTS = 500  # ticks at which the closest reachable point is computed exactly
+
+
+@dataclass(frozen=True)
+class TrackingResult:
+    """One tracking run. ``N`` ticks, ``n`` joints. Positions ``(N, 3)`` [m], joints ``(N, n)`` (SI).
+
+    ``t`` ``(N,)`` [s]; ``desired``, ``actual`` the tool positions at ``t``; ``reachable_path`` the
+    reachable point closest to ``desired`` (the reference, where the path leaves the workspace it
+    runs along its boundary; exact at up to :data:`REFERENCE_POINTS` ticks, see :func:`reachable_path`);
+    ``q``, ``qdot`` the
+    simulated joints at ``t``; ``q_cmd``, ``qdot_cmd`` the controller's command at ``t``;
+    ``solve_time_s`` ``(N,)``; ``hold`` ``(N,)`` ticks where the arm held (released stick, ...).
+    """
+
+    robot: str
+    joint_names: tuple[str, ...]
+    path: str
+    mode: str
+    rate: float  # [Hz]
+    solver: str
+    settings: dict[str, Any]
+    seed: int
+    mapping: dict[str, Any]
+    t: np.ndarray
+    desired: np.ndarray
+    actual: np.ndarray
+    reachable_path: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    q_cmd: np.ndarray
+    qdot_cmd: np.ndarray
+    solve_time_s: np.ndarray
+    hold: np.ndarray
+    limit_violations: int
+    velocity_violations: int
+
+    @property
+    def error(self) -> np.ndarray:
+        """``|desired - actual|`` ``(N,)`` [m]."""
+        return np.linalg.norm(self.desired - self.actual, axis=1)
+
+    @property
+    def excess(self) -> np.ndarray:
+        """``|reachable_path - actual|`` ``(N,)`` [m]: the error the robot could have avoided."""
+        return np.linalg.norm(self.reachable_path - self.actual, axis=1)
+
+    @property
+    def reachable(self) -> np.ndarray:
+        """``(N,)``: ticks whose desired point is reachable (within the reference's 0.1 mm)."""
+        from dhkit.reports.reference import REACHABLE_TOLERANCE
+
+        return np.linalg.norm(self.reachable_path - self.desired, axis=1) < REACHABLE_TOLERANCE
+
+    @property
+    def rmse(self) -> float:
+        return float(np.sqrt(np.mean(self.error**2)))
+
+    @property
+    def max_error(self) -> float:
+        return float(self.error.max())
+
+    @property
+    def lag(self) -> float:
+        """[s] the delay of ``actual`` behind the reachable part of the path (see the module docstring)."""
+        return estimate_lag(self.t, self.reachable_path, self.actual)[0]
+
+    def settings_text(self) -> str:
+        s = self.settings
+        parts = [f"tol {s['tolerance'] * 1e3:g} mm", f"time limit {s['time_limit'] * 1e3:g} ms",
+                 f"budget {s['budget'] * 1e3:.3g} ms/tick"]
+        parts += [f"{k}={v}" for k, v in sorted(s.get("params", {}).items())]
+        if s.get("lag") is not None:
+            parts.append(f"actuator lag {s['lag'] * 1e3:g} ms")
+        parts.append(f"seed {self.seed}")
+        return f"{self.solver} ({', '.join(parts)})"
+
+    def summary(self) -> dict[str, Any]:
+        lag, rmse_aligned = estimate_lag(self.t, self.reachable_path, self.actual)
+        excess = self.excess
+        st = self.solve_time_s[~self.hold] if np.any(~self.hold) else self.solve_time_s
+        return {
+            "robot": self.robot, "path": self.path, "mode": self.mode, "rate_hz": self.rate,
+            "solver": self.solver, "settings": self.settings, "seed": self.seed, "mapping": self.mapping,
+            "steps": int(self.t.size), "duration_s": float(self.t[-1] + 1.0 / self.rate),
+            "rmse_m": self.rmse, "max_error_m": self.max_error,
+            "reachable_fraction": float(self.reachable.mean()),
+            "rmse_vs_reachable_m": float(np.sqrt(np.mean(excess**2))), "max_vs_reachable_m": float(excess.max()),
+            "lag_s": lag, "rmse_lag_compensated_m": rmse_aligned,
+            "rmse_axes_m": np.sqrt(np.mean((self.desired - self.actual) ** 2, axis=0)).tolist(),
+            "solve_time_s": {"median": float(np.median(st)), "p95": float(np.percentile(st, 95)),
+                             "max": float(st.max())},
+            "hold_steps": int(self.hold.sum()),
+            "limit_violations": self.limit_violations, "velocity_violations": self.velocity_violations,
+        }
+
+
+def estimate_lag(t: np.ndarray, desired: np.ndarray, actual: np.ndarray,
+                 window: float = LAG_WINDOW) -> tuple[float, float]:
+    """``(lag [s], rmse [m] after shifting)``: the ``tau`` minimising ``|desired(t - tau) - actual(t)|``."""
+    t = np.asarray(t, dtype=float)
+    if t.size < 4:
+        return 0.0, float(np.sqrt(np.mean(np.sum((desired - actual) ** 2, axis=1))))
+    dt = float(np.median(np.diff(t)))
+    top = min(window, 0.5 * (t[-1] - t[0]))
+    best_tau, best = 0.0, math.inf
+    for tau in np.arange(0.0, top + 1e-12, dt / 4):
+        keep = t - tau >= t[0]  # compare only where the shifted desired signal exists
+        shifted = np.stack([np.interp(t[keep] - tau, t, desired[:, k]) for k in range(3)], axis=1)
+        value = float(np.sqrt(np.mean(np.sum((shifted - actual[keep]) ** 2, axis=1))))
+        if value < best - 1e-15:
+            best_tau, best = float(tau), value
+    return best_tau, best
+
+
+def default_period(mapping, radius: float, mode: str, shortest: float = 8.0) -> float:
+    """A scripted path's period [s] that the joints can follow: at least ``shortest``.
+
+    Position mode: the path's peak speed ``2 pi radius max(k_p) / period`` is held to the mapping's
+    comfortable tool speed ``k_v`` (a 40 m crane circles in minutes, a youBot in seconds). Velocity
+    mode already moves at ``k_v * radius`` whatever the period.
+    """
+    if mode != "position":
+        return shortest
+    speed = float(np.max(mapping.k_v))
+    if speed <= 0:
+        return shortest
+    return float(max(shortest, math.ceil(2 * math.pi * radius * float(np.max(mapping.k_p)) / speed)))
+
+
+def _desired_path(script, mapping, t: np.ndarray, x_start: np.ndarray, mode: str, dt: float) -> np.ndarray:
+    """Where the input says the tool should be at ``t`` ``(N,)``: ``(N, 3)`` [m]."""
+    if hasattr(script, "tool_path"):
+        return script.tool_path(t, mapping, x_start=x_start)
+    axes = np.array([script(ti).axis(0, 3) for ti in t])
+    if mode == "position":  # eq. (1) row by row: x_ds = k_p * s + x_w
+        return mapping.k_p * axes + mapping.x_w
+    # velocity: the integral of eq. (2), k_v * s, advanced one tick per sample like the loop
+    steps = mapping.k_v * axes * dt
+    return x_start + np.concatenate([np.zeros((1, 3)), np.cumsum(steps[:-1], axis=0)])
+
+
+def reachable_path(robot, desired: np.ndarray, points: int = REFERENCE_POINTS) -> np.ndarray:
+    """The reachable point closest to each of ``desired`` ``(N, 3)``: exact at ``points`` ticks.
+
+    Between those ticks the *offset* from the desired point is interpolated, not the point itself:
+    where the path is reachable the offset is zero and the result is the desired point exactly.
+    """
+    from dhkit.reports.reference import reference
+
+    count = desired.shape[0]
+    idx = np.unique(np.linspace(0, count - 1, min(points, count)).round().astype(int))
+    exact = np.asarray(reference(robot, desired[idx]).position)
+    if idx.size == count:
+        return exact
+    offset = exact - desired[idx]
+    ticks = np.arange(count)
+    return desired + np.stack([np.interp(ticks, idx, offset[:, k]) for k in range(3)], axis=1)
+
+
+def _start_configuration(robot, point: np.ndarray) -> np.ndarray:
+    from dhkit.reports.reference import reference
+
+    return np.array(reference(robot, np.asarray(point, dtype=float)[None]).q[0])
+
+
+def run_tracking(robot, path: str = "circle", *, mode: str = "position", solver: str = "memetic",
+                 rate: float = 50.0, duration: float | None = None, period: float | None = None,
+                 radius: float = 0.5, lag: float | None = None, seed: int = 0,
+                 params: dict[str, Any] | None = None, mapping=None, time_budget: float | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> TrackingResult:
+    """Drive the control loop along ``path`` (``circle``, ``line``, ``figure8`` or a CSV file).
+
+    ``period`` [s] of a scripted path defaults to :func:`default_period`; ``duration`` [s] to one
+    period (or the CSV file's length).
+    """
+    from dhkit.control.actuators import SimulatedActuators
+    from dhkit.control.controller import DEFAULT_BUDGET_FRACTION, Controller
+    from dhkit.control.mapping import Mapping
+    from dhkit.devices.script import make_path
+    from dhkit.solvers.base import make_solver
+
+    if not (math.isfinite(rate) and rate > 0):
+        raise InvalidParameterError(f"rate must be > 0 Hz, got {rate}")
+    mapping = mapping if mapping is not None else Mapping.for_robot(robot)
+    if period is None:
+        period = default_period(mapping, radius, mode)
+    script = make_path(path, mode=mode, radius=radius, period=period)
+    if duration is None:
+        duration = float(getattr(script, "period", None) or script.duration)
+    if not (math.isfinite(duration) and duration > 0):
+        raise InvalidParameterError(f"duration must be > 0 s, got {duration}")
+    dt = 1.0 / rate
+    steps = max(2, int(round(duration * rate)))
+    params = dict(params or {})
+    params.pop("seed", None)
+    solver_obj = make_solver(solver, robot, seed=seed, **params)
+    controller = Controller(robot, solver_obj, mapping, mode=mode, time_budget=time_budget)
+    t = np.arange(steps) * dt
+
+    start_point = mapping.position(script(0.0).axis(0, 3)) if mode == "position" else mapping.x_w
+    q0 = _start_configuration(robot, start_point)
+    actuators = SimulatedActuators(robot, lag=lag, q0=q0)
+    controller.sync(q0, actuators.theta_sub)
+    x_start = robot.fk_batch(q0[None])[0]
+    desired = _desired_path(script, mapping, t, x_start, mode, dt)
+
+    n = robot.n
+    q, qdot = np.empty((steps, n)), np.empty((steps, n))
+    q_cmd, qdot_cmd = np.empty((steps, n)), np.empty((steps, n))
+    solve_time, hold = np.zeros(steps), np.zeros(steps, dtype=bool)
+    theta_a, thetadot_a = actuators.theta, actuators.thetadot
+    for k in range(steps):
+        q[k], qdot[k] = theta_a, thetadot_a
+        cmd = controller.step(script(t[k]), theta_a, dt, theta_sub_a=actuators.theta_sub)
+        q_cmd[k], qdot_cmd[k] = cmd.q, cmd.qdot
+        solve_time[k], hold[k] = cmd.solve_time_s, cmd.hold
+        theta_a, thetadot_a = actuators.step(cmd, dt)
+        if progress:
+            progress(1, steps)
+    actual = robot.fk_batch(q)
+    closest = reachable_path(robot, desired)
+    tol = 1e-9
+    outside = np.any((q_cmd < robot.lower - tol) | (q_cmd > robot.upper + tol), axis=1)
+    too_fast = np.any(np.abs(qdot_cmd) > robot.velocity_limit * (1 + 1e-9) + tol, axis=1)
+    # the controller's rule: the given budget or a share of the tick, never above the solver's limit
+    budget = min(time_budget if time_budget is not None else DEFAULT_BUDGET_FRACTION * dt, solver_obj.time_limit)
+    settings = {"name": solver_obj.name, "tolerance": solver_obj.tolerance, "time_limit": solver_obj.time_limit,
+                "budget": budget, "lag": lag,
+                "params": {k: v for k, v in params.items() if k not in ("tolerance", "time_limit")}}
+    arrays = dict(t=t, desired=desired, actual=actual, reachable_path=closest, q=q, qdot=qdot, q_cmd=q_cmd, qdot_cmd=qdot_cmd,
+                  solve_time_s=solve_time, hold=hold)
+    for arr in arrays.values():
+        arr.setflags(write=False)
+    label = Path(path).name if path not in ("circle", "line", "figure8") else path
+    return TrackingResult(robot=robot.name, joint_names=tuple(robot.joint_names), path=label, mode=mode,
+                          rate=float(rate), solver=solver, settings=settings, seed=seed,
+                          mapping=mapping.to_json(), limit_violations=int(outside.sum()),
+                          velocity_violations=int(too_fast.sum()), **arrays)
+
+
+def write_csv(result: TrackingResult, path: str | Path) -> Path:
+    """``tracking.csv``: ``t``, desired ``x_d,y_d,z_d``, actual ``x,y,z``, ``error``, closest reachable
+    ``x_r,y_r,z_r`` and ``excess``, solve time, hold flag, then actual and commanded joints (SI)."""
+    path = Path(path)
+    names = result.joint_names
+    columns = ["t", "x_d", "y_d", "z_d", "x", "y", "z", "error", "x_r", "y_r", "z_r", "excess", "solve_time_s",
+               "hold",
+               *[f"q_{j}" for j in names], *[f"qdot_{j}" for j in names],
+               *[f"qcmd_{j}" for j in names], *[f"qdotcmd_{j}" for j in names]]
+    err, excess = result.error, result.excess
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(columns)
+        for k in range(result.t.size):
+            writer.writerow([repr(float(v)) for v in (result.t[k], *result.desired[k], *result.actual[k], err[k],
+                                                      *result.reachable_path[k], excess[k],
+                                                      result.solve_time_s[k])]
+                            + [int(result.hold[k])]
+                            + [repr(float(v)) for v in (*result.q[k], *result.qdot[k], *result.q_cmd[k],
+                                                        *result.qdot_cmd[k])])
+    return path
+
+
+def write_report(result: TrackingResult, out: str | Path) -> dict[str, Path]:
+    """``tracking.csv``, ``summary.json``, the plots and a self-contained ``report.html`` in ``out``."""
+    from dhkit.reports import html, plots
+    from dhkit.reports.grid import _write_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {"csv": write_csv(result, out / "tracking.csv")}
+    summary = result.summary()
+    files["summary"] = _write_json(out / "summary.json", summary)
+    files["xyz"] = plots.tracking_xyz(result, out / "tracking_xyz.png")
+    files["path3d"] = plots.tracking_path_3d(result, out / "tracking_path.png")
+    files["html"] = html.tracking_report(result, summary, [files["xyz"], files["path3d"]], out / "report.html")
+    return files
+
+
+__all__ = ["TrackingResult", "estimate_lag", "run_tracking", "write_csv", "write_report"]

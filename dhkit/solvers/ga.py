@@ -1,0 +1,266 @@
+"""The paper's continuous genetic algorithm (section III-B), vectorised over the population.
+
+One generation, exactly as the paper lists it::
+
+    cost      = |norm(x_t) - norm(x_a)|  (+ penalty for genes outside the limits)       eq. (5)
+    select    stochastic universal sampling on fitness = 1 / (cost + eps)
+    crossover single-point or uniform, switched with probability 0.5 per mating
+    mutation  each gene with probability 0.005 gets a uniform random +-5 % of its joint range
+    elitism   the 10 % fittest survive unaltered (also between consecutive targets)
+    stop      cost < 0.01, or 100 ms, or ``max_generations``; return the fittest
+
+Positions are normalised by the workspace box diagonal (:meth:`Workspace.normalize`), so a cost
+of 0.01 is 1 % of the workspace's size on every robot (17 mm on the youBot, 1.3 m on the crane).
+A per-axis normalisation would distort distances (a flat SCARA box would weigh z five times more);
+one scalar keeps the cost a true, isotropic distance.
+
+The operators are small pure functions so that each one can be tested alone.
+
+Beyond the paper, one fix is on by default (``refresh=True``, turn it off to get the paper's
+behaviour): the carried-over population collapses to a tiny spread after each solve (0.1-0.5 %
+of the joint range), so a warm start searches worse than a cold one. At each new target a fraction
+``immigrant_fraction`` of the non-elite individuals is replaced by fresh random ones and one
+individual is set to ``q_seed`` (the previous solution, or the actual joints in velocity mode).
+The default fraction is 1: what carries over is then the 10 % elite, which is what the paper's
+argument for carrying over is about (consecutive targets are close); the collapsed remainder only
+crowds the selection (benchmarks/solvers_quick.py shows both, ``ga`` and ``ga-paper``).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from dhkit.errors import InvalidParameterError
+from dhkit.solvers.base import IKResult, Solver, SolveRequest, _replace, _vector
+
+FITNESS_EPS = 1e-6  # keeps 1 / cost finite at cost 0; far below the 0.01 stop
+
+
+# ---- operators (pure: inputs are not modified, randomness only from ``rng``) -----------------------
+def sus_select(fitness: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    """Stochastic universal sampling: ``k`` indices drawn in proportion to ``fitness`` ``(N,)`` >= 0.
+
+    One random offset and ``k`` equally spaced pointers on the cumulative fitness wheel: the
+    expected count of each individual is ``k f_i / sum f`` and the spread around it is below one.
+    """
+    fitness = np.asarray(fitness, dtype=float)
+    if fitness.ndim != 1 or fitness.size == 0 or np.any(fitness < 0) or not np.all(np.isfinite(fitness)):
+        raise InvalidParameterError("fitness must be a non-empty 1-D array of finite values >= 0")
+    total = fitness.sum()
+    if total <= 0:  # all equally unfit: uniform choice
+        fitness, total = np.ones_like(fitness), float(fitness.size)
+    step = total / k
+    pointers = rng.uniform(0.0, step) + step * np.arange(k)
+    idx = np.searchsorted(np.cumsum(fitness), pointers, side="right")
+    return np.minimum(idx, fitness.size - 1)
+
+
+def single_point_crossover(a: np.ndarray, b: np.ndarray,
+                           rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Children of parent rows ``a``, ``b`` ``(P, n)``: genes before a random cut from one parent,
+    after it from the other."""
+    pairs, n = a.shape
+    cut = rng.integers(1, n, size=pairs) if n > 1 else np.zeros(pairs, dtype=int)
+    from_a = np.arange(n)[None, :] < cut[:, None]
+    return np.where(from_a, a, b), np.where(from_a, b, a)
+
+
+def uniform_crossover(a: np.ndarray, b: np.ndarray,
+                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Children of ``a``, ``b`` ``(P, n)``: each gene from either parent with probability 1/2."""
+    from_a = rng.random(a.shape) < 0.5
+    return np.where(from_a, a, b), np.where(from_a, b, a)
+
+
+def hybrid_crossover(a: np.ndarray, b: np.ndarray, rng: np.random.Generator,
+                     switch: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Per mating, single-point crossover with probability ``switch``, else uniform (the paper's hybrid)."""
+    s1, s2 = single_point_crossover(a, b, rng)
+    u1, u2 = uniform_crossover(a, b, rng)
+    single = (rng.random(a.shape[0]) < switch)[:, None]
+    return np.where(single, s1, u1), np.where(single, s2, u2)
+
+
+def mutate(pop: np.ndarray, rate: float, size: float, lower: np.ndarray, upper: np.ndarray,
+           rng: np.random.Generator) -> np.ndarray:
+    """Each gene, with probability ``rate``, gets a uniform random value in ``+-size * (upper - lower)``.
+
+    No clamping: a gene may leave its limits; the cost's penalty (the paper's mechanism) weeds it out.
+    """
+    span = np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float)
+    hit = rng.random(pop.shape) < rate
+    delta = rng.uniform(-size, size, size=pop.shape) * span
+    return np.where(hit, pop + delta, pop)
+
+
+def elitism(pop: np.ndarray, cost: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` lowest-cost rows of ``pop`` (copies, best first) and their costs."""
+    order = np.argsort(cost, kind="stable")[:k]
+    return pop[order].copy(), cost[order].copy()
+
+
+def limit_violation(pop: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Sum over genes of the distance outside the limits, in joint ranges ``(N,)`` (0 inside)."""
+    span = np.maximum(upper - lower, 1e-12)
+    return ((np.maximum(lower - pop, 0.0) + np.maximum(pop - upper, 0.0)) / span).sum(axis=1)
+
+
+def rotation_angle_batch(target: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+    """Angles [rad] ``(N,)`` between a target rotation ``(3, 3)`` and rotations ``(N, 3, 3)``."""
+    trace = np.einsum("ij,nij->n", target, rotations)  # trace(target^T R)
+    return np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
+
+
+class GASolver(Solver):
+    """The paper's GA (section III-B). Every constant is a constructor parameter.
+
+    Parameters (beyond ``tolerance``, ``time_limit`` = 0.1 s, ``seed``, ``orientation_weight``):
+
+    * ``population_size`` = 125 random individuals; genes = joint values within the limits,
+      chromosome length = ``robot.n`` (the end-effector sub-chain is not solved here).
+    * ``target_cost`` = 0.01: stop when the normalised cost drops below it (1 % of the box diagonal).
+    * ``penalty`` = 10: an individual with genes outside the limits gets
+      ``penalty * (1 + violation in joint ranges)`` added, far above any in-limit cost (<= ~1).
+    * ``crossover_switch`` = 0.5: probability of single-point (else uniform) crossover per mating.
+    * ``mutation_rate`` = 0.005 per gene; ``mutation_size`` = 0.05 of the joint range (uniform +-).
+    * ``elite_fraction`` = 0.1: the fittest 10 % survive unaltered.
+    * ``max_generations`` = None (no cap); a cap with a huge ``time_limit`` makes runs reproducible
+      independent of the machine's speed.
+    * ``refresh`` = True (not in the paper): at each new target, replace ``immigrant_fraction`` = 1.0
+      of the non-elite individuals by random ones and put ``q_seed`` in (the elites always carry
+      over); False keeps the paper's bare carry-over, to show its population collapse.
+
+    Fitness for selection is ``1 / (cost + 1e-6)``: monotone in the cost and sharp near 0, so
+    the fitness-proportionate wheel still discriminates when every cost is small.
+    """
+
+    name = "ga"
+
+    def __init__(self, robot, *, population_size: int = 125, target_cost: float = 0.01,
+                 penalty: float = 10.0, crossover_switch: float = 0.5, mutation_rate: float = 0.005,
+                 mutation_size: float = 0.05, elite_fraction: float = 0.1,
+                 max_generations: int | None = None, refresh: bool = True,
+                 immigrant_fraction: float = 1.0, time_limit: float = 0.1, **common):
+        super().__init__(robot, time_limit=time_limit, **common)
+        checks = [
+            (population_size >= 4, f"population_size must be >= 4, got {population_size}"),
+            (target_cost >= 0, f"target_cost must be >= 0, got {target_cost}"),
+            (penalty > 0, f"penalty must be > 0, got {penalty}"),
+            (0 <= crossover_switch <= 1, f"crossover_switch must be in [0, 1], got {crossover_switch}"),
+            (0 <= mutation_rate <= 1, f"mutation_rate must be in [0, 1], got {mutation_rate}"),
+            (mutation_size >= 0,
+             f"mutation_size must be >= 0 (fraction of the joint range), got {mutation_size}"),
+            (0 < elite_fraction < 1, f"elite_fraction must be in (0, 1), got {elite_fraction}"),
+            (max_generations is None or max_generations >= 0,
+             f"max_generations must be None or >= 0, got {max_generations}"),
+            (0 <= immigrant_fraction <= 1, f"immigrant_fraction must be in [0, 1], got {immigrant_fraction}"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise InvalidParameterError(f"ga: {message}")
+        self.population_size = int(population_size)
+        self.target_cost = float(target_cost)
+        self.penalty = float(penalty)
+        self.crossover_switch = float(crossover_switch)
+        self.mutation_rate = float(mutation_rate)
+        self.mutation_size = float(mutation_size)
+        self.elite_count = max(1, int(round(elite_fraction * population_size)))
+        self.max_generations = max_generations
+        self.refresh = bool(refresh)
+        self.immigrant_fraction = float(immigrant_fraction)
+        self.population: np.ndarray | None = None  # (population_size, n), carried between targets
+        self.last_generations = 0
+
+    def reset(self) -> None:
+        """Forget the carried population and the last solution; re-seed the RNG."""
+        super().reset()
+        self.population = None
+
+    # ---- cost -----------------------------------------------------------------------------------------
+    def cost(self, pop: np.ndarray, request: SolveRequest) -> np.ndarray:
+        """Cost ``(N,)`` of rows ``pop`` ``(N, n)``: eq. (5) on normalised positions (+ orientation,
+        + penalty)."""
+        ws = self.robot.workspace
+        if request.rotation is None:
+            x_a = self.robot.fk_batch(pop)
+            cost = np.linalg.norm(ws.normalize(x_a) - ws.normalize(request.target), axis=1)
+        else:
+            placements = self.robot.fk_batch_transforms(pop)
+            cost = np.linalg.norm(ws.normalize(placements[:, :3, 3]) - ws.normalize(request.target), axis=1)
+            # orientation_weight is in m/rad: dividing by the same diagonal keeps both terms in one unit
+            angle = rotation_angle_batch(request.rotation, placements[:, :3, :3])
+            cost = cost + request.orientation_weight * angle / ws.scale
+        violation = limit_violation(pop, self.robot.lower, self.robot.upper)
+        return np.where(violation > 0, cost + self.penalty * (1.0 + violation), cost)
+
+    # ---- population -----------------------------------------------------------------------------------
+    def _random(self, k: int) -> np.ndarray:
+        return self.rng.uniform(self.robot.lower, self.robot.upper, size=(k, self.robot.n))
+
+    def _initial_population(self, q_seed: np.ndarray) -> np.ndarray:
+        if self.population is None:
+            return self._random(self.population_size)
+        pop = self.population.copy()  # sorted best first by the previous solve
+        if self.refresh:
+            tail = self.population_size - self.elite_count
+            k = int(round(self.immigrant_fraction * tail))
+            if k:
+                pop[-k:] = self._random(k)
+            pop[self.elite_count] = q_seed  # right after the elites, so it never displaces them
+        return pop
+
+    def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
+        lower, upper = self.robot.lower, self.robot.upper
+        pop = self._initial_population(request.q_seed)
+        cost = self.cost(pop, request)
+        children_count = self.population_size - self.elite_count
+        pairs = (children_count + 1) // 2
+        generation = 0
+        while True:
+            best = float(cost.min())
+            if best < self.target_cost:
+                reason = "converged"
+                break
+            if self.max_generations is not None and generation >= self.max_generations:
+                reason = "max_generations"
+                break
+            if time.perf_counter() >= request.deadline:
+                reason = "time_limit"
+                break
+            elites, elite_cost = elitism(pop, cost, self.elite_count)
+            fitness = 1.0 / (cost + FITNESS_EPS)
+            parents = pop[self.rng.permutation(sus_select(fitness, 2 * pairs, self.rng))]
+            c1, c2 = hybrid_crossover(parents[:pairs], parents[pairs:], self.rng, self.crossover_switch)
+            children = np.concatenate([c1, c2])[:children_count]
+            children = mutate(children, self.mutation_rate, self.mutation_size, lower, upper, self.rng)
+            child_cost = self.cost(children, request)
+            pop = np.concatenate([elites, children])
+            cost = np.concatenate([elite_cost, child_cost])
+            generation += 1
+        order = np.argsort(cost, kind="stable")
+        pop, cost = pop[order], cost[order]
+        self.population = pop
+        self.last_generations = generation
+        inside = np.all((pop >= lower) & (pop <= upper), axis=1)
+        # the fittest within-limit individual; the base class clamps as a last resort
+        q = pop[int(np.argmax(inside))] if inside.any() else pop[0]
+        return q.copy(), generation, reason
+
+    # ---- eq. (7) and (9) --------------------------------------------------------------------------------
+    def velocity(self, q_actual, xdot_target, dt: float, *, rpy=None, orientation_weight=None,
+                 time_limit: float | None = None) -> IKResult:
+        """Velocity mode: ``x_t = x_a + xdot dt`` (eq. 7), ``thetadot = (theta_f - theta_a) / dt`` (eq. 9).
+
+        The same GA instance and population serve both modes; ``q_actual`` is the seed individual.
+        """
+        q_actual = self.robot.check_q(q_actual)
+        xdot = _vector(xdot_target, 3, "xdot_target")
+        if not dt > 0:
+            raise InvalidParameterError(f"dt must be > 0 s, got {dt}")
+        x_a = self.robot.fk_batch(q_actual[None])[0]
+        x_t = x_a + xdot * dt  # eq. (7)
+        result = self.position(x_t, q_seed=self.robot.clamp(q_actual), rpy=rpy,
+                               orientation_weight=orientation_weight, time_limit=time_limit)
+        return _replace(result, qdot=(result.q - q_actual) / dt)  # eq. (9)

@@ -1,0 +1,609 @@
+"""A memetic solver: the GA's evolution with a bounded Newton/Levenberg-Marquardt step on its elites.
+
+The BioIK idea (evolution for the global search, a gradient step for the local one), shaped for a
+100-500 Hz loop. Each solve:
+
+1. **Fast path.** Bounded damped Gauss-Newton/Newton from ``q_seed`` (the previous solution when
+   warm). Most targets along a path end here in a few iterations: ``converged``.
+2. **Evidence check.** If it stalls away from the target (on a limit, or the target is out of
+   reach), candidates of other basins are looked up: the *archive* (built once per solver from a
+   seeded sample of the joint box, half of it with joints on their limits: for each cell centre of
+   a ``archive_grid``^3 grid over the workspace box, the optima of up to ``archive_neighbours``
+   distinct basins) gives those of the 8 cells around the target; the carried elites are added.
+   One row per reached point, the best ``evidence_rows`` take ``evidence_steps`` vectorised steps.
+   A candidate that is then better, or nearly as good (``evidence_margin``) in another basin, is
+   evidence. Without evidence the stalled point is returned: ``stationary``.
+3. **Evolution.** Otherwise a population of ``population_size`` (the stalled point, the candidates,
+   random immigrants) evolves: the first generation refines the evidence, later ones the
+   ``elite_count`` best with distinct costs, each for up to ``lm_steps`` steps of the same bounded
+   step, vectorised over the elites; the others are bred with the GA's operators (stochastic
+   universal sampling, hybrid crossover, mutation) projected onto the limits, plus immigrants. It
+   stops when the best is within tolerance (``converged``), when a generation brings no gain and
+   the elites sit on KKT points of the bounded least-squares problem (``stationary``), at
+   ``max_generations``, or at the deadline (``time_limit``). The final population is carried over.
+
+The bounded step (:meth:`MemeticSolver._newton_rows`): scaled joints ``u = (q - lower) / span``; a
+joint on a limit whose descent direction points outwards is frozen (the active set); the step
+``(H + lambda I) du = J_u^T r`` uses ``H = J^T J`` (Gauss-Newton) and, once that crawls, the exact
+position Hessian ``J^T J - sum_k r_k d2p_k`` (large residuals: unreachable targets); ``lambda``
+adapts (x4 on a rejected step, /3 on an accepted one) and adds the shift that makes ``H`` positive
+definite; the step is projected onto the box. Limits are kept by construction, not by clamping
+at the end. Stationary means: no descent direction inside the box (KKT), or an undamped step that
+gains less than ``1e-3 * tolerance``.
+
+Kinematics: Pinocchio per configuration (``computeFrameJacobian``, ~2 us) for the fast path and
+the elites, because for a handful of rows it is ~20x faster than the numpy batch FK; the
+population's costs and the archive use ``robot.fk_batch`` / ``robot.position_jacobian_batch``.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import cached_property
+
+import numpy as np
+
+from dhkit.errors import InvalidParameterError
+from dhkit.solvers.base import Solver, SolveRequest
+from dhkit.solvers.ga import FITNESS_EPS, hybrid_crossover, mutate, sus_select
+
+_PIN_BATCH = 8  # below this many configurations, Pinocchio per config beats the numpy batch FK
+
+
+def _log3_batch(rotation_error: np.ndarray) -> np.ndarray:
+    """Rotation vectors ``(N, 3)`` [rad] of rotations ``(N, 3, 3)`` (world frame error ``R_t R^T``)."""
+    r = rotation_error
+    cos = np.clip((np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos)
+    vee = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    sin = np.sin(angle)
+    # near 0 the ratio angle/sin -> 1; near pi the vee vanishes: any axis is a fair descent direction
+    factor = np.where(sin > 1e-9, angle / np.maximum(2.0 * sin, 1e-12), 0.5)
+    out = vee * factor[:, None]
+    near_pi = (sin <= 1e-9) & (angle > 1.0)
+    if np.any(near_pi):
+        diag = np.diagonal(r[near_pi], axis1=1, axis2=2)
+        axis = np.sqrt(np.maximum((diag + 1.0) / 2.0, 0.0))
+        out[near_pi] = axis * np.pi
+    return out
+
+
+class MemeticSolver(Solver):
+    """Evolution plus bounded Newton/LM refinement of distinct elites; fast path, carried population.
+
+    Parameters (beyond ``tolerance``, ``time_limit``, ``seed``, ``orientation_weight``):
+
+    * ``population_size`` = 16 individuals; ``elite_count`` = 4 refined per generation for up to
+      ``lm_steps`` = 10 steps; ``fast_iterations`` = 30 steps from the seed first.
+    * ``archive_size`` = 8000 samples, ``archive_seed`` = 0 (independent of ``seed``: ``reset``
+      never changes it), ``archive_grid`` = 10 cells per axis, ``archive_neighbours`` = 4 basins kept
+      per cell; built on the first stalled target (or by :meth:`prepare`), ~0.3-0.7 s.
+    * ``evidence_rows`` = 8 candidates, ``evidence_steps`` = 3 steps each, ``evidence_margin`` =
+      0.0005 of the workspace diagonal (0.9 mm on the youBot, 67 mm on the crane).
+    * ``stall_generations`` = 1; ``immigrant_fraction`` = 0.25; ``mutation_rate`` = 0.25,
+      ``mutation_size`` = 0.1 (of the joint range), ``crossover_switch`` = 0.5 (the GA's operators).
+    * ``max_generations`` = None; ``damping`` = 1e-3 (initial ``mu``).
+    """
+
+    name = "memetic"
+
+    def __init__(self, robot, *, population_size: int = 16, elite_count: int = 4, lm_steps: int = 10,
+                 fast_iterations: int = 30, archive_size: int = 8000, archive_seed: int = 0,
+                 archive_neighbours: int = 4, archive_grid: int = 10, evidence_steps: int = 3,
+                 evidence_rows: int = 8, immigrant_fraction: float = 0.25,
+                 evidence_margin: float = 0.0005, stall_generations: int = 1, mutation_rate: float = 0.25,
+                 mutation_size: float = 0.1, crossover_switch: float = 0.5,
+                 max_generations: int | None = None, damping: float = 1e-3, **common):
+        super().__init__(robot, **common)
+        checks = [
+            (population_size >= 2, f"population_size must be >= 2, got {population_size}"),
+            (1 <= elite_count <= population_size,
+             f"elite_count must be in [1, population_size={population_size}], got {elite_count}"),
+            (lm_steps >= 1, f"lm_steps must be >= 1, got {lm_steps}"),
+            (fast_iterations >= 0, f"fast_iterations must be >= 0, got {fast_iterations}"),
+            (archive_size >= 0, f"archive_size must be >= 0, got {archive_size}"),
+            (archive_neighbours >= 0, f"archive_neighbours must be >= 0, got {archive_neighbours}"),
+            (archive_grid >= 2, f"archive_grid must be >= 2, got {archive_grid}"),
+            (evidence_steps >= 0, f"evidence_steps must be >= 0, got {evidence_steps}"),
+            (evidence_rows >= 1, f"evidence_rows must be >= 1, got {evidence_rows}"),
+            (0 <= immigrant_fraction <= 1, f"immigrant_fraction must be in [0, 1], got {immigrant_fraction}"),
+            (evidence_margin >= 0, f"evidence_margin must be >= 0, got {evidence_margin}"),
+            (stall_generations >= 1, f"stall_generations must be >= 1, got {stall_generations}"),
+            (0 <= mutation_rate <= 1, f"mutation_rate must be in [0, 1], got {mutation_rate}"),
+            (mutation_size >= 0, f"mutation_size must be >= 0, got {mutation_size}"),
+            (0 <= crossover_switch <= 1, f"crossover_switch must be in [0, 1], got {crossover_switch}"),
+            (max_generations is None or max_generations >= 0,
+             f"max_generations must be None or >= 0, got {max_generations}"),
+            (damping > 0, f"damping must be > 0, got {damping}"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise InvalidParameterError(f"memetic: {message}")
+        self.population_size = int(population_size)
+        self.elite_count = int(elite_count)
+        self.lm_steps = int(lm_steps)
+        self.fast_iterations = int(fast_iterations)
+        self.archive_size = int(archive_size)
+        self.archive_seed = int(archive_seed)
+        self.archive_neighbours = int(archive_neighbours)
+        self.archive_grid = int(archive_grid)
+        self.evidence_steps = int(evidence_steps)
+        self.evidence_rows = int(evidence_rows)
+        self.immigrant_fraction = float(immigrant_fraction)
+        self.evidence_margin = float(evidence_margin)
+        self.stall_generations = int(stall_generations)
+        self.mutation_rate = float(mutation_rate)
+        self.mutation_size = float(mutation_size)
+        self.crossover_switch = float(crossover_switch)
+        self.max_generations = max_generations
+        self.damping = float(damping)
+        self.population: np.ndarray | None = None  # (<= population_size, n), best first
+        self._last_residual = np.empty((0, 3))
+        span = np.maximum(robot.upper - robot.lower, 1e-12)
+        self._span = span
+        # an accepted LM step that gains less than this is no progress [m]
+        self._ftol = 1e-3 * self.tolerance
+        self._goal = 0.25 * self.tolerance  # a bit inside the tolerance: FK noise never flips success
+
+    def reset(self) -> None:
+        """Forget the carried population and the last solution; re-seed the RNG (the archive stays)."""
+        super().reset()
+        self.population = None
+
+    def prepare(self) -> None:
+        """Build the archive now rather than on the first stalled target (benchmarks, a control loop)."""
+        self._archive  # noqa: B018 - the cached property is the work
+
+    # ---- population-level kinematics: residual r = (x_t - p, w * log(R_t R^T)) -------------------------
+    def _residual(self, qs: np.ndarray, request: SolveRequest) -> np.ndarray:
+        """Residuals ``(N, 3)`` or ``(N, 6)`` of rows ``qs`` ``(N, n)`` (orientation weighted in m/rad)."""
+        robot, rot = self.robot, request.rotation
+        if len(qs) < _PIN_BATCH:  # Pinocchio per configuration beats the numpy batch on a few rows
+            placements = np.stack([robot.fk(q) for q in qs]) if len(qs) else np.empty((0, 4, 4))
+        elif rot is None:
+            return request.target[None, :] - robot.fk_batch(qs)
+        else:
+            placements = robot.fk_batch_transforms(qs)
+        r = request.target[None, :] - placements[:, :3, 3]
+        if rot is None:
+            return r
+        rotation_error = rot[None] @ np.transpose(placements[:, :3, :3], (0, 2, 1))
+        return np.concatenate([r, request.orientation_weight * _log3_batch(rotation_error)], axis=1)
+
+    def _cost(self, qs: np.ndarray, request: SolveRequest) -> np.ndarray:
+        return np.linalg.norm(self._residual(qs, request), axis=1)
+
+    # ---- per configuration with Pinocchio: residual, Jacobian, joint axes, curvature, bounded steps ----
+    @cached_property
+    def _pinocchio(self):
+        import pinocchio as pin
+
+        model = self.robot.to_pinocchio()
+        return pin, model, model.createData(), model.getFrameId("tool")
+
+    def _kin_rows(self, qs: np.ndarray, request: SolveRequest, axes: bool):
+        """Per row (Pinocchio, ~2 us each): residual ``r`` ``(B, m)``, ``J = -dr/dq`` ``(B, m, n)`` and,
+        if asked, the joints' rotation axes in the world ``(B, n, 3)`` (zero for a slide)."""
+        pin, model, data, tool = self._pinocchio
+        n, count = self.robot.n, len(qs)
+        rot = request.rotation
+        m = 3 if rot is None else 6
+        r = np.empty((count, m))
+        jac = np.empty((count, m, n))
+        omega = np.zeros((count, n, 3)) if axes else None
+        revolute = self._revolute_mask
+        for b, q in enumerate(qs):
+            j6 = pin.computeFrameJacobian(model, data, q, tool, pin.LOCAL_WORLD_ALIGNED)
+            placement = data.oMf[tool]
+            r[b, :3] = request.target - placement.translation
+            jac[b] = j6[:m]
+            if rot is not None:
+                r[b, 3:] = pin.log3(rot @ placement.rotation.T)
+            if axes:  # a revolute joint's axis is its column of the angular Jacobian
+                omega[b] = (j6[3:] * revolute).T
+        if rot is not None:
+            w = request.orientation_weight
+            r[:, 3:] *= w
+            jac[:, 3:] *= w
+        return r, jac, omega
+
+    @cached_property
+    def _revolute_mask(self) -> np.ndarray:
+        return self.robot.revolute.astype(float)
+
+    def _curvature(self, r: np.ndarray, jac: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        """``sum_k r_k d2p_k/dq2`` ``(B, n, n)`` for residuals ``r`` ``(B, >=3)``.
+
+        ``d2p/dqi dqj = w_a x J_b`` with ``a = min(i, j)``, ``b = max(i, j)`` (``w`` = the joint's rotation
+        axis, zero for a slide), so ``r . d2p/dqi dqj = (r x w_a) . J_b``: one cross and one product.
+        """
+        rp = r[:, :3]
+        c = np.empty_like(omega)  # r x w, per joint
+        c[..., 0] = rp[:, None, 1] * omega[..., 2] - rp[:, None, 2] * omega[..., 1]
+        c[..., 1] = rp[:, None, 2] * omega[..., 0] - rp[:, None, 0] * omega[..., 2]
+        c[..., 2] = rp[:, None, 0] * omega[..., 1] - rp[:, None, 1] * omega[..., 0]
+        m = c @ jac[:, :3, :]  # m[a, b] = (r x w_a) . J_b
+        upper, strict = self._triangles
+        return m * upper + np.transpose(m * strict, (0, 2, 1))
+
+    @cached_property
+    def _triangles(self) -> tuple[np.ndarray, np.ndarray]:
+        n = self.robot.n
+        return np.triu(np.ones((n, n))), np.triu(np.ones((n, n)), 1)
+
+    def _kin1(self, q: np.ndarray, request: SolveRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Residual ``(m,)``, ``J = -dr/dq`` ``(m, n)``, joint axes ``(1, n, 3)`` of one configuration."""
+        pin, model, data, tool = self._pinocchio
+        j6 = pin.computeFrameJacobian(model, data, q, tool, pin.LOCAL_WORLD_ALIGNED)
+        placement = data.oMf[tool]
+        r = request.target - placement.translation
+        omega = (j6[3:] * self._revolute_mask).T[None]
+        if request.rotation is None:
+            return r, j6[:3], omega
+        w = request.orientation_weight
+        return np.concatenate([r, w * pin.log3(request.rotation @ placement.rotation.T)]), \
+            np.concatenate([j6[:3], w * j6[3:]]), omega
+
+    def _newton_rows(self, qs: np.ndarray, request: SolveRequest, steps: int, deadline: float):
+        """Bounded damped Gauss-Newton/Newton on rows ``qs`` ``(B, n)``, vectorised; returns
+        ``(qs, err, stationary, iterations)``; ``stationary`` is True for rows at a KKT point.
+
+        In scaled joints ``u = (q - lower) / span`` (metres and radians weigh alike). Joints on a limit
+        whose descent direction points outwards are frozen (active set), the step is projected onto
+        the box. A row starts with Gauss-Newton (``J^T J``); after a rejected or a weak step (< 30 %
+        gain) it uses the exact position Hessian ``J^T J - sum r_k d2p_k``: near an unreachable target
+        the residual is large and Gauss-Newton alone crawls. The damping ``mu`` (x4 on a rejected
+        step, /3 on an accepted one) scales the largest eigenvalue, plus whatever shift makes the
+        matrix positive definite, so each step is a descent step. A row that, at its last gain,
+        cannot catch up with the best row within the steps left is dropped (it would lose anyway).
+        """
+        lower, upper, span = self.robot.lower, self.robot.upper, self._span
+        qs = np.clip(qs, lower, upper)
+        count, n = qs.shape
+        position_only = request.rotation is None
+        r, jac, omega = self._kin_rows(qs, request, position_only)
+        err = np.linalg.norm(r, axis=1)
+        mu = np.full(count, self.damping)
+        newton = np.zeros(count, dtype=bool)
+        stationary = np.zeros(count, dtype=bool)
+        done = err <= self._goal
+        it = 0
+        eye = np.eye(n)
+        outer = np.outer(span, span)
+        while it < steps and time.perf_counter() < deadline:
+            live = np.flatnonzero(~done)
+            if live.size == 0:
+                break
+            it += 1
+            q, res = qs[live], r[live]
+            ju = jac[live] * span
+            g = np.einsum("bmn,bm->bn", ju, res)  # descent direction: minus the gradient of |r|^2 / 2
+            blocked = ((q <= lower) & (g < 0)) | ((q >= upper) & (g > 0))
+            g[blocked] = 0.0
+            hess = np.transpose(ju, (0, 2, 1)) @ ju
+            if position_only and newton[live].any():
+                curv = self._curvature(res, jac[live], omega[live]) * outer
+                hess = hess - curv * newton[live][:, None, None]
+            kkt = np.sqrt(np.einsum("bi,bi->b", g, g)) <= 1e-9 * (err[live] * np.sqrt(np.einsum(
+                "bmn,bmn->b", ju, ju)) + 1e-15)
+            any_blocked = bool(blocked.any())
+            if any_blocked:
+                free = ~blocked
+                hess = hess * (free[:, :, None] & free[:, None, :])
+            size = np.maximum(np.abs(hess).max(axis=(1, 2)), 1e-12)
+            if any_blocked:
+                # frozen joints: decoupled, a zero step
+                hess = hess + (blocked * size[:, None])[:, :, None] * eye
+            if newton[live].any():  # the Hessian may be indefinite: shift it by its lowest eigenvalue
+                evals, evecs = np.linalg.eigh(hess)
+                lam = mu[live] * size + 1e-9 * size - np.minimum(evals[:, 0], 0.0)
+                d = np.einsum("bij,bj->bi", evecs, np.einsum("bij,bi->bj", evecs, g) / (evals + lam[:, None]))
+            else:  # J^T J is positive semi-definite: the damping alone makes it definite
+                lam = mu[live] * size + 1e-9 * size
+                d = np.linalg.solve(hess + lam[:, None, None] * eye, g[..., None])[..., 0]
+            trial = np.clip(q + d * span, lower, upper)
+            r_t, jac_t, omega_t = self._kin_rows(trial, request, position_only)
+            err_t = np.linalg.norm(r_t, axis=1)
+            e_old = err[live]
+            better = err_t < e_old
+            acc = live[better]
+            qs[acc], r[acc], jac[acc], err[acc] = trial[better], r_t[better], jac_t[better], err_t[better]
+            if position_only:
+                omega[acc] = omega_t[better]
+            small = mu[live] <= 1e-2
+            stalled = kkt | (better & (e_old - err_t < self._ftol) & small) | (~better & (mu[live] > 1e8))
+            newton[live] = ~better | (err_t > 0.7 * e_old)
+            mu[live] = np.where(better, np.maximum(mu[live] / 3.0, 1e-12), mu[live] * 4.0)
+            stationary[live[stalled]] = True
+            # a row that, at its last gain, cannot reach the best row within the steps left is dropped
+            best = float(err.min())
+            gain = np.where(better, e_old - err_t, 0.0)
+            # only for a nearly undamped accepted step: a rejected or damped one says nothing yet
+            hopeless = better & small & (err[live] - best > gain * (steps - it) + self._ftol)
+            done[live[stalled | hopeless]] = True
+            done |= err <= self._goal
+        self._last_residual = r  # the rows' residuals, for callers that need the reached points
+        return qs, err, stationary, it
+
+    def _refine(self, q: np.ndarray, request: SolveRequest, steps: int, deadline: float):
+        """:meth:`_newton_rows` for one configuration, written with 2-D arrays (about 3x fewer numpy
+        calls: this is the fast path every target takes); ``(q, error, stationary, iterations)``."""
+        lower, upper, span = self.robot.lower, self.robot.upper, self._span
+        q = np.clip(q, lower, upper)
+        position_only = request.rotation is None
+        r, jac, omega = self._kin1(q, request)
+        err = float(np.sqrt(r @ r))
+        mu, newton, stationary, it = self.damping, False, False, 0
+        eye = np.eye(len(q))
+        while it < steps and err > self._goal and time.perf_counter() < deadline:
+            it += 1
+            ju = jac * span
+            g = ju.T @ r  # descent direction in u: minus the gradient of |r|^2 / 2
+            blocked = ((q <= lower) & (g < 0)) | ((q >= upper) & (g > 0))
+            any_blocked = bool(blocked.any())
+            if any_blocked:
+                g[blocked] = 0.0
+            if float(np.sqrt(g @ g)) <= 1e-9 * (err * float(np.sqrt((ju * ju).sum())) + 1e-15):
+                stationary = True  # KKT: no descent direction left inside the box
+                break
+            hess = ju.T @ ju
+            if newton and position_only:
+                hess -= self._curvature(r[None], jac[None], omega)[0] * self._outer
+            if any_blocked:
+                free = ~blocked
+                hess *= free[:, None] & free[None, :]
+            size = max(float(np.abs(hess).max()), 1e-12)
+            if any_blocked:
+                hess[blocked, blocked] = size  # frozen joints: decoupled, zero step
+            if newton:
+                evals, evecs = np.linalg.eigh(hess)
+                lam = mu * size + 1e-9 * size - min(float(evals[0]), 0.0)
+                d = evecs @ ((evecs.T @ g) / (evals + lam))
+            else:  # J^T J is positive semi-definite: the damping alone makes it definite
+                d = np.linalg.solve(hess + (mu * size + 1e-9 * size) * eye, g)
+            trial = np.clip(q + d * span, lower, upper)
+            r_t, jac_t, omega_t = self._kin1(trial, request)
+            err_t = float(np.sqrt(r_t @ r_t))
+            if err_t < err:
+                gain = err - err_t
+                newton = err_t > 0.7 * err
+                q, r, jac, err, omega = trial, r_t, jac_t, err_t, omega_t
+                if gain < self._ftol and mu <= 1e-2:  # tiny gain of a nearly undamped step: stationary
+                    stationary = True
+                    break
+                mu = max(mu / 3.0, 1e-12)
+            else:
+                newton = True
+                mu *= 4.0
+                if mu > 1e8:
+                    stationary = True
+                    break
+        return q, err, stationary, it
+
+    @cached_property
+    def _outer(self) -> np.ndarray:
+        return np.outer(self._span, self._span)
+
+    # ---- the archive: reachable samples, and per workspace cell the refined optima of distinct basins ----
+    @cached_property
+    def _archive(self):
+        """``(cell optima (G^3, K, n), G)``: for each cell centre of a G^3 grid over the workspace box,
+        up to K configurations from distinct basins, each refined towards that centre (vectorised LM)."""
+        robot = self.robot
+        rng = np.random.default_rng(self.archive_seed)
+        count = max(self.archive_size, 1)
+        q = rng.uniform(robot.lower, robot.upper, size=(count, robot.n))
+        # half the samples with some joints at a limit: the closest points of unreachable targets lie there
+        snap = (rng.random(q.shape) < 0.3) & (np.arange(count) % 2 == 0)[:, None]
+        q = np.where(snap, np.where(rng.random(q.shape) < 0.5, robot.lower, robot.upper), q)
+        p = robot.fk_batch(q)
+        ws = robot.workspace
+        g, near, k = self.archive_grid, 48, self.archive_neighbours
+        axes = [np.linspace(lo, hi, g) for lo, hi in zip(ws.lower, ws.upper, strict=True)]
+        centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        near = min(near, count)
+        d2 = (centres ** 2).sum(axis=1)[:, None] - 2.0 * centres @ p.T + (p ** 2).sum(axis=1)[None, :]
+        nearest = np.argpartition(d2, near - 1, axis=1)[:, :near]
+        nearest = np.take_along_axis(nearest, np.argsort(np.take_along_axis(d2, nearest, 1), axis=1), 1)
+        starts = np.empty((len(centres), k, robot.n))
+        scaled = q / self._span
+        for c, row in enumerate(nearest):  # greedy: the nearest sample of each distinct basin
+            chosen = [row[0]]
+            for i in row[1:]:
+                if len(chosen) == k:
+                    break
+                if all(np.abs(scaled[i] - scaled[j]).max() > 0.15 for j in chosen):
+                    chosen.append(i)
+            chosen += [chosen[0]] * (k - len(chosen))
+            starts[c] = q[chosen]
+        flat = self._lm_many(starts.reshape(-1, robot.n), np.repeat(centres, k, axis=0), 25)
+        return flat.reshape(len(centres), k, robot.n), g
+
+    def _lm_many(self, qs: np.ndarray, targets: np.ndarray, steps: int) -> np.ndarray:
+        """Vectorised bounded LM on rows ``qs`` ``(B, n)``, row ``b`` towards ``targets[b]`` (positions).
+
+        Same active set and projection as :meth:`_refine`, with ``robot.position_jacobian_batch``;
+        used to build the archive, where thousands of rows share each numpy call.
+        """
+        lower, upper, span = self.robot.lower, self.robot.upper, self._span
+        qs = np.clip(qs, lower, upper)
+        mu = np.full(len(qs), self.damping)
+        p, jac = self.robot.position_jacobian_batch(qs)
+        r = targets - p
+        err = np.linalg.norm(r, axis=1)
+        eye = np.eye(3)
+        for _ in range(steps):
+            ju = jac * span
+            g = np.einsum("bmn,bm->bn", ju, r)
+            blocked = ((qs <= lower) & (g < 0)) | ((qs >= upper) & (g > 0))
+            jf = ju * ~blocked[:, None, :]
+            jjt = jf @ np.transpose(jf, (0, 2, 1))
+            scale = np.trace(jjt, axis1=1, axis2=2) / 3.0 + 1e-12
+            y = np.linalg.solve(jjt + (mu * scale)[:, None, None] * eye, r[..., None])[..., 0]
+            trial = np.clip(qs + np.einsum("bmn,bm->bn", jf, y) * span, lower, upper)
+            p_t, jac_t = self.robot.position_jacobian_batch(trial)
+            r_t = targets - p_t
+            err_t = np.linalg.norm(r_t, axis=1)
+            better = err_t < err
+            qs[better], r[better] = trial[better], r_t[better]
+            jac[better], err[better] = jac_t[better], err_t[better]
+            mu = np.where(better, np.maximum(mu / 3.0, 1e-9), mu * 4.0)
+        return qs
+
+    def _archive_candidates(self, target: np.ndarray) -> np.ndarray:
+        """The archive's basin optima ``(8 K, n)`` of the 8 cell centres around ``target``."""
+        if self.archive_neighbours == 0 or self.archive_size == 0:
+            return np.empty((0, self.robot.n))
+        optima, g = self._archive
+        ws = self.robot.workspace
+        cell = np.floor((target - ws.lower) / np.maximum(ws.extent, 1e-12) * (g - 1))
+        base = np.clip(cell, 0, g - 2).astype(int)
+        corners = base[None, :] + np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+        return optima[(corners[:, 0] * g + corners[:, 1]) * g + corners[:, 2]].reshape(-1, self.robot.n)
+
+    # ---- the solve -----------------------------------------------------------------------------------------
+    def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
+        deadline = request.deadline
+        # 1. fast path: Newton/LM from the seed
+        q_fast, err_fast, stat_fast, iterations = self._refine(request.q_seed, request, self.fast_iterations,
+                                                               deadline)
+        if err_fast <= self._goal:
+            self._carry(q_fast[None], np.array([err_fast]))
+            return q_fast, iterations, "converged"
+        if time.perf_counter() >= deadline:
+            return q_fast, iterations, "time_limit"
+        # 2. evidence of a better basin: the archive's optima around the target and the carried elites,
+        #    one per reached point, the best few given `evidence_steps` vectorised steps
+        pool = [self._archive_candidates(request.target)]
+        if self.population is not None:
+            pool.append(self.population[: self.elite_count])
+        pool = np.concatenate(pool)
+        if len(pool):
+            pool, pool_cost = self._unique_by_position(pool, request)
+            pool, pool_cost = pool[: self.evidence_rows], pool_cost[: self.evidence_rows]
+            reached = None
+            if self.evidence_steps:
+                pool, pool_cost, _, _ = self._newton_rows(pool, request, self.evidence_steps, deadline)
+                order = np.argsort(pool_cost, kind="stable")
+                pool, pool_cost = pool[order], pool_cost[order]
+                reached = request.target - self._last_residual[order, :3]
+            # evidence: a point already better, or nearly as good in another basin (apart in joint
+            # space, and not the same point: a joint that does not move the tool proves nothing)
+            scale = self.robot.workspace.scale
+            # apart in the joints that move the tool here (a wrist roll on the tool axis does not)
+            moves_tool = np.linalg.norm(self.robot.jacobian(q_fast)[:3], axis=0) * self._span > 1e-6 * scale
+            apart = (np.abs(pool - q_fast) / self._span * moves_tool).max(axis=1) > 0.05
+            if reached is None:
+                reached = self.robot.fk_batch(pool)
+            moved = np.linalg.norm(reached - self.robot.position(q_fast), axis=1)
+            near = (pool_cost < err_fast + self.evidence_margin * scale) & apart & (moved > 1e-4 * scale)
+            evidence = (pool_cost < err_fast - self._ftol) | near
+            if not evidence.any():
+                pool, pool_cost = pool[:0], pool_cost[:0]
+            else:  # the evidence first: the first generation refines exactly these
+                order = np.argsort(~evidence, kind="stable")
+                pool, pool_cost = pool[order], pool_cost[order]
+        else:
+            pool_cost = np.empty(0)
+        if len(pool) == 0 and stat_fast:
+            self._carry(q_fast[None], np.array([err_fast]))
+            return q_fast, iterations, "stationary"
+        # 3. evolution
+        q, gens, reason = self._evolve(request, q_fast, err_fast, stat_fast, pool, pool_cost)
+        return q, iterations + gens, reason
+
+    def _unique_by_position(self, pool: np.ndarray, request: SolveRequest) -> tuple[np.ndarray, np.ndarray]:
+        """``pool`` rows sorted by cost, one per reached tool position: joints that do not move the
+        tool point (a wrist roll on its axis) must not make copies look like other basins."""
+        p = self.robot.fk_batch(pool)
+        cost = np.linalg.norm(self._residual_from_positions(p, pool, request), axis=1)
+        order = np.argsort(cost, kind="stable")
+        p = p[order]
+        step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        # equal cost and equal point sort next to each other: comparing neighbours is enough
+        keep = np.concatenate([[True], step > 1e-4 * self.robot.workspace.scale])
+        return pool[order[keep]], cost[order[keep]]
+
+    def _residual_from_positions(self, p, pool, request):
+        if request.rotation is None:
+            return request.target[None, :] - p
+        return self._residual(pool, request)
+
+    def _evolve(self, request, q_fast, err_fast, stat_fast, pool, pool_cost) -> tuple[np.ndarray, int, str]:
+        lower, upper, n = self.robot.lower, self.robot.upper, self.robot.n
+        size = self.population_size
+        pop = np.concatenate([q_fast[None], pool])
+        cost = np.concatenate([[err_fast], pool_cost])
+        pop, cost = pop[:size], cost[:size]
+        if len(pop) < size:
+            extra = self.rng.uniform(lower, upper, size=(size - len(pop), n))
+            pop, cost = np.concatenate([pop, extra]), np.concatenate([cost, self._cost(extra, request)])
+        done = np.zeros(size, dtype=bool)  # refined to a KKT point, or dropped as hopeless
+        done[0] = stat_fast
+        # the fast path's point is known: a generation that does not beat it counts as no gain
+        best_err, best_q = float(err_fast), q_fast.copy()
+        no_gain, generation, reason = 0, 0, "stationary"
+        while True:
+            if generation == 0:  # the fast path's point and the candidates with evidence, in order
+                elites = np.arange(min(self.elite_count, len(pop)))
+            else:
+                elites = self._distinct_best(pop, cost)
+            todo = elites[~done[elites]]
+            if len(todo):
+                q_e, err_e, _, _ = self._newton_rows(pop[todo], request, self.lm_steps, request.deadline)
+                pop[todo], cost[todo] = q_e, err_e
+                done[todo] = True  # stationary, hopeless or out of steps: not refined again
+            generation += 1
+            i = int(np.argmin(cost))
+            if cost[i] < best_err - self._ftol:
+                best_err, best_q, no_gain = float(cost[i]), pop[i].copy(), 0
+            else:
+                no_gain += 1
+            if best_err <= self._goal:
+                reason = "converged"
+                break
+            if no_gain >= self.stall_generations:
+                reason = "stationary"
+                break
+            if self.max_generations is not None and generation >= self.max_generations:
+                reason = "max_generations"
+                break
+            if time.perf_counter() >= request.deadline:
+                reason = "time_limit"
+                break
+            # breed the non-elites: the GA's operators, projected onto the limits (memetic keeps limits)
+            rest = size - len(elites)
+            pairs = (rest + 1) // 2
+            parents = pop[self.rng.permutation(sus_select(1.0 / (cost + FITNESS_EPS), 2 * pairs, self.rng))]
+            c1, c2 = hybrid_crossover(parents[:pairs], parents[pairs:], self.rng, self.crossover_switch)
+            children = mutate(np.concatenate([c1, c2])[:rest], self.mutation_rate, self.mutation_size,
+                               lower, upper, self.rng)
+            k = int(round(self.immigrant_fraction * rest))
+            if k:
+                children[-k:] = self.rng.uniform(lower, upper, size=(k, n))
+            children = np.clip(children, lower, upper)
+            pop = np.concatenate([pop[elites], children])
+            done = np.concatenate([done[elites], np.zeros(rest, dtype=bool)])
+            cost = np.concatenate([cost[elites], self._cost(children, request)])
+        order = np.argsort(cost, kind="stable")
+        self._carry(pop[order], cost[order])
+        i = int(order[0])
+        if cost[i] < best_err:
+            best_q = pop[i].copy()
+        return best_q, generation, reason
+
+    def _distinct_best(self, pop: np.ndarray, cost: np.ndarray) -> np.ndarray:
+        """Indices of up to ``elite_count`` lowest-cost rows with distinct costs: rows that refined to
+        the same optimum (or differ only in a joint that does not move the tool) count once."""
+        order = np.argsort(cost, kind="stable")
+        c = cost[order]
+        keep = np.concatenate([[True], np.diff(c) > self._ftol])
+        return order[keep][: self.elite_count]
+
+    def _carry(self, pop: np.ndarray, cost: np.ndarray) -> None:
+        """Keep the population (best first) for the next target; a fast-path solve refreshes its head."""
+        if len(pop) >= self.population_size or self.population is None:
+            self.population = pop[: self.population_size].copy()
+            return
+        rest = self.population[: self.population_size - len(pop)]
+        self.population = np.concatenate([pop, rest])

@@ -1,0 +1,72 @@
+"""The benchmark's pieces: the snake order, solver specs, the peers' models, one row's numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dhkit
+from dhkit.errors import InvalidParameterError, UnknownSolverError
+from dhkit.reports.bench import (
+    WITHIN,
+    IkpyPeer,
+    RTBPeer,
+    parse_solver_spec,
+    run_benchmark,
+    run_solver,
+    snake_order,
+)
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 8])
+def test_snake_order_visits_every_cell_once_by_unit_steps(n):
+    order = snake_order(n)
+    assert sorted(order.tolist()) == list(range(n**3))
+    cells = np.stack(np.unravel_index(order, (n, n, n)), axis=1)  # x slowest, as Workspace.grid
+    steps = np.abs(np.diff(cells, axis=0)).sum(axis=1)
+    assert np.all(steps == 1)
+
+
+def test_snake_order_matches_the_grid_layout():
+    robot = dhkit.load_robot("youbot")
+    grid = robot.workspace.grid(4)
+    walk = grid[snake_order(4)]
+    spacing = robot.workspace.extent / 3
+    jumps = np.abs(np.diff(walk, axis=0)) / spacing
+    assert np.allclose(np.sort(jumps, axis=1), [[0, 0, 1]] * (len(walk) - 1))
+
+
+def test_parse_solver_spec():
+    assert parse_solver_spec("dls") == ("dls", {})
+    assert parse_solver_spec("ga:refresh=false, population_size=60, x=abc") == (
+        "ga", {"refresh": False, "population_size": 60, "x": "abc"})
+    with pytest.raises(InvalidParameterError, match="key=value"):
+        parse_solver_spec("ga:refresh")
+
+
+def test_unknown_solver_fails_before_running():
+    with pytest.raises(UnknownSolverError):
+        run_benchmark(["youbot"], ["nope"], peers=())
+
+
+def test_run_solver_row_is_scored_against_the_best():
+    robot = dhkit.load_robot("youbot")
+    targets = robot.workspace.grid(3)[:6]
+    best = np.full(len(targets), 10.0)  # a fake reference no answer can be 1 mm worse than
+    row = run_solver(robot, "dls", targets, best, "cold", time_limit=5.0)
+    assert row.targets == 6 and row.within == 6 and row.violations == 0 and row.wrong_claims == 0
+    assert row.median_error <= row.p95_error <= row.max_error
+    strict = run_solver(robot, "dls", targets, np.zeros(len(targets)) - 2 * WITHIN, "cold", time_limit=5.0)
+    assert strict.within == 0  # nothing beats an impossible reference
+
+
+@pytest.mark.parametrize("name", ["youbot", "scara", "knuckle"])
+def test_peer_models_have_dhkit_fk(name):
+    robot = dhkit.load_robot(name)
+    pytest.importorskip("roboticstoolbox")
+    pytest.importorskip("ikpy")
+    rtb, ikpy = RTBPeer(robot), IkpyPeer(robot)  # each checks its FK against dhkit's on construction
+    q = robot.lower + 0.6 * (robot.upper - robot.lower)
+    np.testing.assert_allclose(rtb.model.fkine(q).A, robot.fk(q), atol=1e-9)
+    np.testing.assert_allclose(ikpy.chain.forward_kinematics(np.concatenate([[0], q, [0]])), robot.fk(q),
+                               atol=1e-9)

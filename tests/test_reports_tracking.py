@@ -1,0 +1,91 @@
+"""The tracking report: the live control loop on a scripted path, its measures and its files."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import dhkit
+from dhkit.control.mapping import Mapping
+from dhkit.devices.script import ScriptedPath
+from dhkit.reports.tracking import estimate_lag, run_tracking, write_report
+
+
+@pytest.fixture(autouse=True)
+def cache(monkeypatch, tmp_path_factory):
+    monkeypatch.setenv("DHKIT_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+@pytest.fixture(scope="module")
+def youbot():
+    return dhkit.load_robot("youbot")
+
+
+def test_lag_estimate_finds_a_known_delay():
+    t = np.arange(0, 6, 0.02)
+    desired = np.stack([np.cos(t), np.sin(t), 0.1 * t], axis=1)
+    delay = 0.26
+    actual = np.stack([np.cos(t - delay), np.sin(t - delay), 0.1 * (t - delay)], axis=1)
+    lag, rmse = estimate_lag(t, desired, actual)
+    assert lag == pytest.approx(delay, abs=0.005 + 1e-9)
+    assert rmse < 2e-3
+    assert estimate_lag(t, desired, desired)[0] == 0.0
+
+
+def test_position_mode_circle(youbot, tmp_path):
+    rate, duration = 25.0, 2.0
+    small = 0.2  # inside the youBot's reach all around
+    result = run_tracking(youbot, "circle", mode="position", solver="dls", rate=rate, duration=duration,
+                          period=4.0, radius=small)
+    steps = int(rate * duration)
+    assert result.t.shape == (steps,) and result.q.shape == (steps, youbot.n)
+    np.testing.assert_allclose(result.t, np.arange(steps) / rate)
+    # desired = the scripted path through the mapping; actual = FK of the simulated joints
+    mapping = Mapping.for_robot(youbot)
+    expected = ScriptedPath("circle", radius=small, period=4.0).tool_path(result.t, mapping)
+    np.testing.assert_allclose(result.desired, expected, atol=1e-12)
+    np.testing.assert_allclose(result.actual, youbot.fk_batch(result.q), atol=1e-12)
+    assert result.limit_violations == 0 and result.velocity_violations == 0
+    assert np.all(result.reachable)
+    # the joints keep up with a small slow circle: a few ticks behind it at most
+    assert result.rmse < 0.02
+    assert 0.0 <= result.lag <= 0.25
+    summary = result.summary()
+    assert summary["steps"] == steps and summary["rmse_m"] == pytest.approx(result.rmse)
+
+    files = write_report(result, tmp_path)
+    for key in ("xyz", "path3d"):
+        data = files[key].read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    page = files["html"].read_text()
+    assert page.count("data:image/png;base64,") == 2 and "<script" not in page
+    with files["csv"].open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == steps
+    assert list(rows[0])[:8] == ["t", "x_d", "y_d", "z_d", "x", "y", "z", "error"]
+    k = 17
+    assert float(rows[k]["x"]) == result.actual[k, 0] and float(rows[k]["z_d"]) == result.desired[k, 2]
+    assert float(rows[k]["error"]) == pytest.approx(result.error[k])
+    assert json.loads(files["summary"].read_text())["path"] == "circle"
+
+
+def test_velocity_mode_and_a_csv_path(youbot, tmp_path):
+    script = tmp_path / "wiggle.csv"
+    script.write_text("t,x,y,z\n0,0,0,0\n0.4,0.5,0,0\n0.8,0,0.5,0\n1.2,0,0,0\n")
+    result = run_tracking(youbot, str(script), mode="velocity", solver="dls", rate=20.0)
+    assert result.path == "wiggle.csv" and result.mode == "velocity"
+    assert result.t.size == 24  # the CSV's 1.2 s at 20 Hz
+    # desired: the start plus the integral of k_v * input, so it starts where the tool is
+    np.testing.assert_allclose(result.desired[0], result.actual[0], atol=1e-9)
+    assert result.limit_violations == 0 and result.velocity_violations == 0
+    moved = np.linalg.norm(result.actual[-1] - result.actual[0])
+    assert moved > 1e-3
+
+
+def test_same_run_same_numbers(youbot):
+    a = run_tracking(youbot, "line", solver="dls", rate=20.0, duration=1.0, radius=0.2)
+    b = run_tracking(youbot, "line", solver="dls", rate=20.0, duration=1.0, radius=0.2)
+    np.testing.assert_array_equal(a.q, b.q)

@@ -1,0 +1,287 @@
+"""The Meshcat view in a real browser: headless Chromium (Debian's) driven by playwright.
+
+Never ``playwright install``: the test uses ``/usr/bin/chromium`` (``scripts/ensure-chromium.sh``
+installs it in ``make test``) and skips, saying why, where it is missing.
+
+Run as a script to regenerate the screenshots in docs/screenshots/:
+``.venv/bin/python tests/test_viz_browser.py``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dhkit
+
+CHROMIUM = os.environ.get("DHKIT_CHROMIUM", "/usr/bin/chromium")
+ARGS = [
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-dev-shm-usage",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--no-first-run",
+    "--disable-default-apps",
+    "--disable-extensions",
+    "--mute-audio",
+]
+SCREENSHOTS = Path(__file__).resolve().parent.parent / "docs" / "screenshots"
+# Postures that show each robot's joints bent (SI: rad, m); the crane's hook on 12 m of rope.
+POSES = {
+    "knuckle": (np.radians([30.0, 35.0, -70.0, 0.0]) + np.array([0, 0, 0, 4.0]), np.array([12.0])),
+    "scara": (np.array([0.5, 1.0, 0.1, 0.0]), None),
+    "youbot": (np.array([0.5, 0.6, -0.9, 0.5, 0.0]), None),
+}
+
+pytestmark = pytest.mark.browser
+
+# A node of Meshcat's scene tree, without creating it (SceneNode.find would). Its placement is given in
+# the z-up frame of /meshcat (three.js's own world is y-up), column-major like three.js.
+JS_NODE = """(path) => {
+    const root = window.viewer.scene_tree.children["meshcat"];
+    if (root === undefined) return null;
+    let node = root;
+    for (const name of path) { node = node.children[name]; if (node === undefined) return null; }
+    root.object.updateMatrixWorld(true);
+    const inv = root.object.matrixWorld.clone().invert();
+    const m = inv.multiply(node.object.matrixWorld);
+    return {matrix: Array.from(m.elements), children: Object.keys(node.children)};
+}"""
+
+
+def chromium_missing_reason() -> str | None:
+    """Why the browser tests cannot run here, or None when they can."""
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "the playwright Python package is not installed (pip install 'dhkit[browser]')"
+    if not os.access(CHROMIUM, os.X_OK):
+        return (
+            f"{CHROMIUM} is missing: install Debian's chromium (scripts/ensure-chromium.sh, run by "
+            "`make test`); never `playwright install`"
+        )
+    return None
+
+
+def skip_without_chromium() -> None:
+    reason = chromium_missing_reason()
+    if reason:
+        print(f"browser test skipped: {reason}", file=sys.stderr)
+        pytest.skip(reason)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    skip_without_chromium()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+        yield b
+        b.close()
+
+
+def open_page(browser, url: str, viewport=(1200, 800)):
+    page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
+    page.goto(url)
+    page.wait_for_function(
+        "window.viewer !== undefined && window.viewer.scene_tree !== undefined", timeout=30_000
+    )
+    return page
+
+
+def node(page, path: list[str]):
+    return page.evaluate(JS_NODE, path)
+
+
+def wait_for(predicate, timeout: float = 20.0, what: str = "condition"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def robot_pixels(png: bytes) -> tuple[float, tuple[int, int, int, int]]:
+    """Fraction of the image in the links' yellow, and the bounding box of those pixels (x0, y0, x1, y1)."""
+    import io
+
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    yellow = (r > 150) & (g > 100) & (b < 90) & (r - b > 110)
+    ys, xs = np.nonzero(yellow)
+    if xs.size == 0:
+        return 0.0, (0, 0, 0, 0)
+    return float(yellow.mean()), (int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max()))
+
+
+def capture(browser, robot_name: str, path: Path | None = None) -> bytes:
+    """A screenshot of the robot's view in a posture of :data:`POSES`."""
+    from dhkit.viz.meshcat_view import open_view
+
+    robot = dhkit.load_robot(robot_name)
+    q, q_sub = POSES[robot_name]
+    with open_view(robot) as view:
+        page = open_page(browser, view.web_url)
+        try:
+            # The page asks the server for the whole scene when it connects; then our update arrives.
+            view.scene.update(q, q_sub, target=robot.position(q))
+            link = view.scene.link_paths[-1].split("/")
+            # In the page's world the scene is shifted by -view_center (see RobotScene.frame_camera).
+            expected = _segment_middle(view.scene, -1) - view.scene.view_center
+
+            def arrived():
+                found = node(page, link)
+                return found and np.allclose(
+                    np.array(found["matrix"]).reshape(4, 4).T[:3, 3],
+                    expected,
+                    atol=1e-3 * robot.workspace.reach,
+                )
+
+            wait_for(arrived, what="the posture to reach the page")
+            page.wait_for_timeout(300)
+            png = page.screenshot(path=None if path is None else str(path))
+        finally:
+            page.close()
+    return png
+
+
+def _segment_middle(scene, j: int) -> np.ndarray:
+    from dhkit.viz.meshcat_view import skeleton
+
+    pts = skeleton(scene.robot, scene.q).points
+    j = j % (len(pts) - 1)
+    return 0.5 * (pts[j] + pts[j + 1])
+
+
+@pytest.mark.parametrize("name", dhkit.shipped_robots())
+def test_each_robot_is_drawn_lit_and_framed(browser, name):
+    png = capture(browser, name)
+    fraction, (x0, y0, x1, y1) = robot_pixels(png)
+    assert fraction > 0.003, f"{name}: the robot's links hardly show ({fraction:.4f} of the image)"
+    # Framed: the links lie inside the picture, not cut by its edges, and fill a fair part of it.
+    assert x0 > 5 and y0 > 5 and x1 < 1195 and y1 < 795, (
+        f"{name}: the robot is cut by the frame {x0, y0, x1, y1}"
+    )
+    assert (x1 - x0) > 150 or (y1 - y0) > 150, f"{name}: the robot is tiny ({x1 - x0} x {y1 - y0} px)"
+
+
+def test_scene_tree_has_the_links_and_they_move(browser):
+    from dhkit.viz.meshcat_view import open_view
+
+    robot = dhkit.load_robot("knuckle")
+    with open_view(robot) as view:
+        page = open_page(browser, view.web_url)
+        try:
+            robot_node = wait_for(lambda: node(page, ["dhkit", "robot"]), what="the robot in the scene tree")
+            names = set(robot_node["children"])
+            expected = {p.split("/")[-1] for p in view.scene.link_paths}
+            assert expected <= names
+            assert {f"joint_{j.name}" for j in robot.joints} <= names and "tool" in names
+            assert node(page, ["dhkit", "winch", "hook"]) is not None
+            link = view.scene.link_paths[2].split("/")  # the main boom
+            before = np.array(node(page, link)["matrix"])
+            view.scene.update(robot.home + np.radians([40.0, 30.0, -20.0, 0.0]))
+            wait_for(
+                lambda: not np.allclose(np.array(node(page, link)["matrix"]), before),
+                what="the boom to move in the page",
+            )
+        finally:
+            page.close()
+
+
+def test_dhkit_run_drives_the_robot_in_the_page(browser):
+    """The whole chain: scripted input -> server -> Meshcat view client -> the browser's scene tree."""
+    import signal
+    import subprocess
+
+    env = dict(os.environ, COLUMNS="200")
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "dhkit_cli.main",
+            "run",
+            "--robot",
+            "knuckle",
+            "--input",
+            "script",
+            "--port",
+            "0",
+            "--period",
+            "8",
+            "--quiet",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+    try:
+        url, lines = None, []
+        deadline = time.monotonic() + 60
+        while url is None and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if "Meshcat view:" in line:
+                url = line.split("Meshcat view:")[1].strip()
+        assert url, "".join(lines)
+        page = open_page(browser, url)
+        try:
+            robot_node = wait_for(lambda: node(page, ["dhkit", "robot"]), what="the robot in the scene tree")
+            assert {"link_00", "link_01", "link_02", "link_03", "link_04", "tool", "joint_slew"} <= set(
+                robot_node["children"]
+            )
+            boom = ["dhkit", "robot", "link_02"]
+            hook = ["dhkit", "winch", "hook"]
+            first = np.array(wait_for(lambda: node(page, boom), what="the boom")["matrix"])
+            first_hook = np.array(node(page, hook)["matrix"])
+            wait_for(
+                lambda: not np.allclose(np.array(node(page, boom)["matrix"]), first, atol=1e-4),
+                what="the boom to move as commands arrive",
+            )
+            wait_for(
+                lambda: not np.allclose(np.array(node(page, hook)["matrix"]), first_hook, atol=1e-4),
+                what="the hook to move",
+            )
+        finally:
+            page.close()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 128 + signal.SIGTERM
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def main() -> None:
+    """Regenerate docs/screenshots/<robot>.png."""
+    reason = chromium_missing_reason()
+    if reason:
+        raise SystemExit(reason)
+    from playwright.sync_api import sync_playwright
+
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+        for name in dhkit.shipped_robots():
+            out = SCREENSHOTS / f"{name}.png"
+            capture(b, name, out)
+            print(out)
+        b.close()
+
+
+if __name__ == "__main__":
+    main()

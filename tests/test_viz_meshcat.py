@@ -1,0 +1,259 @@
+"""The Meshcat scene's geometry (from the D-H table), its sizes, the server's binding and cleanup."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+import dhkit
+from dhkit.viz.meshcat_view import (
+    MeshcatServer,
+    RobotScene,
+    SceneSizes,
+    segment_transform,
+    skeleton,
+    slide_offset,
+)
+
+ROBOTS = dhkit.shipped_robots()
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def robot(request):
+    return dhkit.load_robot(request.param)
+
+
+def test_skeleton_ends_at_the_tool_and_keeps_its_shape(robot):
+    rng = np.random.default_rng(1)
+    home = skeleton(robot, robot.home)
+    for q in rng.uniform(robot.lower, robot.upper, size=(20, robot.n)):
+        skel = skeleton(robot, q)
+        assert skel.kinds == home.kinds  # the same objects whatever q: the view only moves them
+        assert np.allclose(skel.points[-1], robot.position(q), atol=1e-9)
+        assert np.allclose(skel.points[0], robot.base[:3, 3])
+        # Each prismatic joint's slide is exactly as long as its travel q.
+        slides = [j for j, k in enumerate(skel.kinds) if k == "slide"]
+        prismatic = [i for i in range(robot.n) if not robot.revolute[i]]
+        assert len(slides) == len(prismatic)
+        for j, i in zip(slides, prismatic, strict=True):
+            assert np.linalg.norm(skel.points[j + 1] - skel.points[j]) == pytest.approx(abs(q[i]), abs=1e-9)
+
+
+def test_knuckle_skeleton_is_the_crane_of_the_file():
+    knuckle = dhkit.load_robot("knuckle")
+    skel = skeleton(knuckle, knuckle.home)
+    # The pedestal: 8 m up the slew axis, then 1.5 m out to the boom hinge, the 20 m boom, the 12 m jib.
+    assert np.allclose(skel.points[:3], [[0, 0, 0], [0, 0, 8], [1.5, 0, 8]])
+    assert np.allclose(skel.points[3], [21.5, 0, 8])
+    assert skel.kinds[-1] == "slide" and slide_offset(knuckle, 3) == pytest.approx(12.0)
+    sub = knuckle.end_effector
+    hook = skeleton(sub, [10.0], placement=sub.attachment(knuckle, knuckle.home))
+    assert np.allclose(hook.points[-1], sub.pose(knuckle, knuckle.home, [10.0]).tool_position)
+    assert np.allclose(hook.points[-1] - hook.points[0], [0, 0, -10.0])  # the rope hangs straight down
+
+
+def test_segment_transform_puts_a_unit_cylinder_between_the_points():
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        p0, p1 = rng.normal(size=3), rng.normal(size=3) * 10
+        m = segment_transform(p0, p1, 1e-6)
+        ends = m @ np.array([[0, -0.5, 0, 1], [0, 0.5, 0, 1]]).T  # Meshcat's cylinder: axis y, height 1
+        assert np.allclose(ends[:3].T, [p0, p1])
+        assert abs(np.linalg.norm(m[:3, 0]) - 1) < 1e-9 and abs(np.linalg.norm(m[:3, 2]) - 1) < 1e-9
+    assert np.linalg.norm(segment_transform(np.zeros(3), np.zeros(3), 1e-3)[:3, 1]) == pytest.approx(1e-3)
+
+
+def test_sizes_scale_with_the_reach():
+    crane, youbot = dhkit.load_robot("knuckle"), dhkit.load_robot("youbot")
+    big, small = SceneSizes.for_reach(crane.workspace.reach), SceneSizes.for_reach(youbot.workspace.reach)
+    ratio = crane.workspace.reach / youbot.workspace.reach
+    assert big.link_radius / small.link_radius == pytest.approx(ratio)
+    assert 0.005 < small.link_radius / youbot.workspace.reach < 0.05
+
+
+class FakeVis:
+    """Records what a scene sends, by path, like a Meshcat visualizer would receive it."""
+
+    def __init__(self, log=None, path=""):
+        self.log = {} if log is None else log
+        self.path = path
+
+    def __getitem__(self, key):
+        return FakeVis(self.log, key if key.startswith("/") else f"{self.path}/{key}".lstrip("/"))
+
+    def set_object(self, geometry, material=None):
+        self.log.setdefault(self.path, {})["object"] = geometry
+
+    def set_transform(self, matrix=None):
+        self.log.setdefault(self.path, {})["transform"] = np.eye(4) if matrix is None else np.array(matrix)
+
+    def set_property(self, key, value):
+        self.log.setdefault(self.path, {})[key] = value
+
+    def delete(self):
+        for path in [p for p in self.log if p.startswith(self.path)]:
+            del self.log[path]
+
+
+def test_scene_builds_every_part_and_moves_the_links(robot):
+    vis = FakeVis()
+    scene = RobotScene(vis, robot)
+    scene.build()
+    paths = set(vis.log)
+    assert set(scene.link_paths) <= paths
+    for joint in robot.joints:
+        assert f"dhkit/robot/joint_{joint.name}" in paths
+    for part in ("base", "tool", "frame_0", f"frame_{robot.n + 1}"):
+        assert f"dhkit/robot/{part}" in paths
+    assert {"dhkit/target", "dhkit/workspace"} <= paths
+    if robot.end_effector is not None:
+        assert f"dhkit/{robot.end_effector.name}/hook" in paths
+    camera = vis.log["/Cameras/default/rotated/<object>"]
+    assert camera["far"] > 2 * robot.workspace.reach  # the whole robot inside the clipping range
+    before = {p: vis.log[p]["transform"].copy() for p in scene.link_paths}
+    q = robot.clamp(robot.home + 0.3 * (robot.upper - robot.lower))
+    scene.update(q, target=robot.position(q))
+    moved = [p for p in scene.link_paths if not np.allclose(vis.log[p]["transform"], before[p])]
+    assert moved, "no link moved"
+    assert vis.log["dhkit/target"]["visible"] is True
+    assert np.allclose(vis.log["dhkit/robot/tool"]["transform"][:3, 3], robot.position(q))
+    for _ in range(3):
+        scene.update(robot.home)
+        time.sleep(0.11)
+    assert "dhkit/trail" in vis.log and len(scene.trail) >= 2
+
+
+def _listening_addresses(port: int) -> set[str]:
+    """Local addresses listening on ``port`` (IPv4), from /proc/net/tcp."""
+    out = set()
+    with open("/proc/net/tcp") as f:
+        for line in f.readlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            addr, p = local.split(":")
+            if int(p, 16) == port and state == "0A":  # LISTEN
+                out.add(".".join(str(int(addr[i : i + 2], 16)) for i in (6, 4, 2, 0)))
+    return out
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/net/tcp"), reason="needs Linux /proc/net/tcp")
+def test_server_binds_loopback_only_and_stops():
+    with MeshcatServer() as server:
+        port = int(server.web_url.split(":")[2].split("/")[0])
+        assert server.web_url.startswith("http://127.0.0.1:")
+        assert _listening_addresses(port) == {"127.0.0.1"}  # Meshcat alone would listen on 0.0.0.0
+        assert server.zmq_url.startswith("tcp://127.0.0.1:")
+        assert server.alive
+    assert not server.alive
+
+
+CHILD = textwrap.dedent("""
+    import sys, time, dhkit
+    from dhkit.viz.meshcat_view import open_view, MeshcatServer
+    if sys.argv[1] == "view":
+        with open_view(dhkit.load_robot("scara")) as view:
+            print(view.zmq_url, flush=True)
+            time.sleep(60)
+    else:
+        server = MeshcatServer()
+        print(server.process.pid, flush=True)
+        time.sleep(60)
+""")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def _meshcat_children(parent: int) -> list[int]:
+    """Pids of processes whose parent is ``parent`` (from /proc)."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == parent:
+                        pids.append(int(entry))
+            except OSError:
+                continue
+    return pids
+
+
+@pytest.mark.skipif(not os.path.exists("/proc"), reason="needs Linux /proc")
+def test_sigterm_to_the_view_stops_its_meshcat_server():
+    child = subprocess.Popen([sys.executable, "-c", CHILD, "view"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().startswith("tcp://127.0.0.1:")
+        servers = _meshcat_children(child.pid)
+        assert len(servers) == 1
+        child.send_signal(signal.SIGTERM)
+        assert child.wait(timeout=20) == 128 + signal.SIGTERM
+        # Gone at once: the view stopped (and reaped) it, it did not wait for the server's watchdog.
+        assert not _pid_alive(servers[0]), "the Meshcat server outlived a SIGTERM to its parent"
+    finally:
+        child.kill()
+        child.wait()
+
+
+def test_sigkill_to_the_parent_still_stops_the_server():
+    child = subprocess.Popen([sys.executable, "-c", CHILD, "server"], stdout=subprocess.PIPE, text=True)
+    try:
+        server_pid = int(child.stdout.readline())
+        assert _pid_alive(server_pid)
+        child.kill()  # no cleanup code runs: the server's watchdog must notice
+        child.wait()
+        deadline = time.monotonic() + 10
+        while _pid_alive(server_pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _pid_alive(server_pid), "the Meshcat server was orphaned"
+    finally:
+        child.kill()
+        child.wait()
+
+
+def test_meshcat_view_client_follows_commands_and_reports_state(tmp_path):
+    """The Meshcat view is a view client like the headless one: it moves and reports theta_a back."""
+    import asyncio
+    import json
+
+    from dhkit.devices.script import make_path
+    from dhkit.net.clients import InputClient
+    from dhkit.net.server import ControlServer, ServerConfig
+    from dhkit.viz.meshcat_view import run_view_async
+
+    robot = dhkit.load_robot("knuckle")
+    record = tmp_path / "rec.jsonl"
+    urls: list[str] = []
+
+    async def main():
+        server = ControlServer(robot, config=ServerConfig(port=0, record=str(record)))
+        host, port = await server.start()
+        try:
+            view = asyncio.create_task(run_view_async(robot, host, port, duration=3.0, on_ready=urls.append))
+            while not urls and not view.done():
+                await asyncio.sleep(0.05)
+            async with InputClient(host, port) as client:
+                await client.run(make_path("circle", radius=0.2, period=4.0), duration=2.0)
+            return await view
+        finally:
+            await server.stop()
+
+    result = asyncio.run(main())
+    assert urls and urls[0].startswith("http://127.0.0.1:")
+    assert result.commands > 20 and result.frames > 5
+    states = [json.loads(line) for line in record.read_text().splitlines()]
+    states = [m for m in states if m.get("kind") == "state" and m.get("theta_a") is not None]
+    assert len(states) > 20
+    theta = np.array([m["theta_a"] for m in states])
+    assert theta.shape[1] == robot.n and np.ptp(theta[:, 0]) > 1e-3  # the slew moved, and the server heard it
+    assert states[-1]["thetadot_a"] is not None and states[-1]["theta_sub_a"] is not None
