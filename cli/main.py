@@ -16,7 +16,7 @@ app = typer.Typer(
 
 for module in (robots, ik, serve, reports, live):
     module.register(app)
-robots.register_demo(app)  # issue 6 replaces this with the live teleoperation
+robots.register_tour(app)
 
 
 def main() -> None:

@@ -96,5 +96,11 @@ def test_urdf_to_stdout_and_file(tmp_path):
 
 
 def test_every_command_has_help():
-    for command in ("robots", "show", "fk", "urdf", "demo"):
+    for command in ("robots", "show", "fk", "urdf", "tour"):
         assert "Usage" in run(command, "--help").output
+
+
+def test_tour_shows_every_robot_with_its_home_fk():
+    out = run("tour").output
+    assert all(name in out for name in ("knuckle", "scara", "youbot"))
+    assert "[33.500, 0.000, 8.000]" in out  # the crane's home tool point, see test_model_golden

@@ -146,11 +146,11 @@ def register(app: typer.Typer) -> None:
             console.print(f"wrote {output} ({len(text)} bytes)")
 
 
-def register_demo(app: typer.Typer) -> None:
-    @app.command("demo")
+def register_tour(app: typer.Typer) -> None:
+    @app.command("tour")
     @errors_to_exit
-    def demo_cmd() -> None:
-        """The embedded demo: the shipped robots, their D-H tables and FK at a few poses."""
+    def tour_cmd() -> None:
+        """A quick tour: each shipped robot and its FK at a few poses (no server, no viewer)."""
         from dhkit import load_robot, shipped_robots
 
         for name in shipped_robots():

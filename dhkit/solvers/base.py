@@ -135,7 +135,7 @@ class Solver(ABC):
         xdot = _vector(xdot_target, 3, "xdot_target")
         if not dt > 0:
             raise InvalidParameterError(f"dt must be > 0 s, got {dt}")
-        x_actual = self.robot.fk_batch(q_actual[None])[0]
+        x_actual = self.robot.position(q_actual)
         result = self.position(x_actual + xdot * dt, q_seed=self.robot.clamp(q_actual), rpy=rpy,
                                orientation_weight=orientation_weight, time_limit=time_limit)
         qdot = (result.q - q_actual) / dt
@@ -145,7 +145,7 @@ class Solver(ABC):
         q = self.robot.clamp(np.asarray(q, dtype=float).reshape(self.robot.n))
         if not np.all(np.isfinite(q)):  # a solver that diverged falls back to where it started
             q, reason = request.q_seed.copy(), "diverged"
-        placement = self.robot.fk_batch_transforms(q[None])[0]
+        placement = self.robot.fk(q)  # Pinocchio: ~3 µs, a tenth of the numpy batch path for one q
         position = placement[:3, 3]
         error = float(np.linalg.norm(request.target - position))
         orientation_error = None
