@@ -21,6 +21,8 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/fk.py
+	$(PY) benchmarks/ik_grid.py --quick --no-peers
+	$(PY) benchmarks/loop.py
 
 lint: $(STAMP)
 	$(PY) -m pip install --quiet ruff

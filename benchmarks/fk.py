@@ -19,6 +19,24 @@ def per_call_us(fn, number: int, repeat: int = 7) -> float:
     return min(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
 
 
+def time_robot(robot, rng) -> tuple[float, ...]:
+    """µs per call: pin fk, pin raw, numpy 1, numpy 125, numpy 125 per config, numpy Jacobian 125."""
+    q = rng.uniform(robot.lower, robot.upper)
+    qs = rng.uniform(robot.lower, robot.upper, size=(125, robot.n))
+    model = robot.to_pinocchio()
+    data = model.createData()
+    tool = model.getFrameId("tool")
+
+    def raw():
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacement(model, data, tool)
+
+    t_batch = per_call_us(lambda: robot.fk_batch(qs), 2000)
+    return (per_call_us(lambda: robot.fk(q), 20000), per_call_us(raw, 20000),
+            per_call_us(lambda: robot.fk_batch(q[None]), 5000), t_batch, t_batch / 125,
+            per_call_us(lambda: robot.position_jacobian_batch(qs), 1000))
+
+
 def main() -> None:
     table = Table(title="Forward kinematics, µs per call (best of 7 repeats)")
     # pin fk: Robot.fk (checks q, returns 4x4); pin raw: forwardKinematics + updateFramePlacement alone;
@@ -28,23 +46,8 @@ def main() -> None:
     rng = np.random.default_rng(0)
     for name in dhkit.shipped_robots():
         robot = dhkit.load_robot(name)
-        q = rng.uniform(robot.lower, robot.upper)
-        qs = rng.uniform(robot.lower, robot.upper, size=(125, robot.n))
-        model = robot.to_pinocchio()
-        data = model.createData()
-        tool = model.getFrameId("tool")
-
-        def raw():
-            pin.forwardKinematics(model, data, q)
-            pin.updateFramePlacement(model, data, tool)
-
-        t_pin = per_call_us(lambda: robot.fk(q), 20000)
-        t_raw = per_call_us(raw, 20000)
-        t_np1 = per_call_us(lambda: robot.fk_batch(q[None]), 5000)
-        t_b = per_call_us(lambda: robot.fk_batch(qs), 2000)
-        t_j = per_call_us(lambda: robot.position_jacobian_batch(qs), 1000)
-        table.add_row(name, str(robot.n), f"{t_pin:.1f}", f"{t_raw:.1f}", f"{t_np1:.1f}", f"{t_b:.1f}",
-                      f"{t_b / 125:.2f}", f"{t_j:.1f}")
+        table.add_row(name, str(robot.n), *(f"{t:.2f}" if i == 4 else f"{t:.1f}"
+                                            for i, t in enumerate(time_robot(robot, rng))))
     Console(width=120).print(table)
 
 

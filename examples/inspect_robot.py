@@ -25,7 +25,8 @@ def main(name: str | None = None) -> None:
         name = str(path)
     robot = dhkit.load_robot(name)
     q = robot.lower + 0.6 * (robot.upper - robot.lower)  # SI: rad and m, inside the limits
-    print(f"{robot.name}: {robot.n} joints, {robot.convention} D-H, box {robot.workspace.lower} .. {robot.workspace.upper}")
+    ws = robot.workspace
+    print(f"{robot.name}: {robot.n} joints, {robot.convention} D-H, box {ws.lower} .. {ws.upper} m")
     print("Pinocchio FK :", robot.fk(q)[:3, 3])
     print("numpy batch  :", robot.fk_batch(q[None])[0])
     print("Jacobian     :\n", robot.jacobian(q)[:3].round(4))

@@ -110,7 +110,7 @@ def test_external_entity_cannot_read_local_files(tmp_path):
 
 
 def test_entity_expansion_bomb_is_refused_quickly():
-    lol = "".join(f'<!ENTITY l{i} "{("&l%d;" % (i - 1)) * 10}">' for i in range(1, 10))
+    lol = "".join(f'<!ENTITY l{i} "{f"&l{i - 1};" * 10}">' for i in range(1, 10))
     text = f'<?xml version="1.0"?><!DOCTYPE r [<!ENTITY l0 "lol">{lol}]><robot name="&l9;"/>'
     assert "not allowed" in str(error_of(text))
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import numpy as np
 import typer
@@ -11,7 +11,8 @@ from rich.table import Table
 
 from dhkit_cli.common import console, errors_to_exit, fmt, load, print_json
 
-RobotArg = Annotated[str, typer.Argument(help="A shipped robot name (knuckle, scara, youbot) or a path to a robot XML file.")]
+RobotArg = Annotated[
+    str, typer.Argument(help="A shipped robot name (knuckle, scara, youbot) or a path to a robot XML file.")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON (SI units: m, rad) for scripts.")]
 
 
@@ -108,11 +109,12 @@ def register(app: typer.Typer) -> None:
     @app.command("fk", context_settings={"ignore_unknown_options": True})
     @errors_to_exit
     def fk_cmd(robot: RobotArg,
-               q: Annotated[list[float], typer.Argument(help="Joint values in the robot file's units (deg or rad, m or mm); negative values work.")],
+               q: Annotated[list[float], typer.Argument(
+                   help="Joint values in the robot file's units (deg or rad, m or mm); negative values work.")],
                json_out: JsonOpt = False) -> None:
         """Forward kinematics: the tool point's position and orientation for joint values Q."""
-        from dhkit.model.dh import matrix_rpy
         from dhkit.errors import InvalidConfigurationError
+        from dhkit.model.dh import matrix_rpy
 
         r = load(robot)
         if len(q) != r.n:
@@ -135,7 +137,8 @@ def register(app: typer.Typer) -> None:
     @app.command("urdf")
     @errors_to_exit
     def urdf_cmd(robot: RobotArg,
-                 output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Write to this file instead of stdout.")] = None) -> None:
+                 output: Annotated[Path | None, typer.Option(
+                     "-o", "--output", help="Write to this file instead of stdout.")] = None) -> None:
         """Export the arm as a URDF (for ROS/RViz, Pinocchio, Placo, ...)."""
         r = load(robot)
         text = r.to_urdf()

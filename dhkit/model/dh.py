@@ -124,16 +124,3 @@ def chain_constants(joints, convention: Convention, base: np.ndarray, tool: np.n
     consts.append(splits[-1][1] @ tool)
     return np.array(consts), np.array([b for _, b in splits])
 
-
-def joint_motion_batch(q: np.ndarray, revolute: bool) -> np.ndarray:
-    """``(N, 4, 4)`` joint motions ``J(q)`` for a batch of values ``q`` of shape ``(N,)``."""
-    out = np.zeros((q.shape[0], 4, 4))
-    out[:, 3, 3] = 1.0
-    out[:, 2, 2] = 1.0
-    if revolute:
-        c, s = np.cos(q), np.sin(q)
-        out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
-    else:
-        out[:, 0, 0] = out[:, 1, 1] = 1.0
-        out[:, 2, 3] = q
-    return out

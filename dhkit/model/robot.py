@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from dhkit.errors import InvalidConfigurationError, RobotNotFoundError
-from dhkit.model.dh import DHJoint, chain_constants, joint_motion_batch
+from dhkit.model.dh import DHJoint, chain_constants
 from dhkit.model.robotfile import RobotSpec, SubChainSpec, parse_robot, read_robot_file
 
 
@@ -164,7 +164,7 @@ class SubChain(Chain):
         super().__init__(spec.joints, convention, spec.base, spec.tool)
         self.name, self.attach, self.orientation = spec.name, spec.attach, spec.orientation
 
-    def attachment(self, robot: "Robot", q_arm: np.ndarray) -> np.ndarray:
+    def attachment(self, robot: Robot, q_arm: np.ndarray) -> np.ndarray:
         """World placement ``(4, 4)`` the sub-chain hangs from, for arm joints ``q_arm``."""
         frames = robot.dh_frames(q_arm)
         index = -1 if self.attach == "tool" else 1 + robot.joint_names.index(self.attach)
@@ -173,7 +173,7 @@ class SubChain(Chain):
             place[:3, :3] = robot.base[:3, :3]
         return place
 
-    def pose(self, robot: "Robot", q_arm, q_sub) -> SubChainPose:
+    def pose(self, robot: Robot, q_arm, q_sub) -> SubChainPose:
         q_sub = _check_q(q_sub, self.n, "q_sub")
         attach = self.attachment(robot, _check_q(q_arm, robot.n))
         frames = attach @ self.dh_frames(q_sub)

@@ -27,7 +27,7 @@ class _Node:
     tag: str
     attrs: dict[str, str]
     line: int
-    children: list["_Node"] = field(default_factory=list)
+    children: list[_Node] = field(default_factory=list)
     text: str = ""
 
 
