@@ -61,12 +61,20 @@ def test_run_solver_row_is_scored_against_the_best():
 
 
 @pytest.mark.parametrize("name", ["youbot", "scara", "knuckle"])
-def test_peer_models_have_dhkit_fk(name):
+def test_ikpy_peer_has_dhkit_fk(name):
+    pytest.importorskip("ikpy")  # in the test extra: runs in CI
     robot = dhkit.load_robot(name)
-    pytest.importorskip("roboticstoolbox")
-    pytest.importorskip("ikpy")
-    rtb, ikpy = RTBPeer(robot), IkpyPeer(robot)  # each checks its FK against dhkit's on construction
+    ikpy = IkpyPeer(robot)  # checks its FK against dhkit's on construction
     q = robot.lower + 0.6 * (robot.upper - robot.lower)
-    np.testing.assert_allclose(rtb.model.fkine(q).A, robot.fk(q), atol=1e-9)
     np.testing.assert_allclose(ikpy.chain.forward_kinematics(np.concatenate([[0], q, [0]])), robot.fk(q),
                                atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["youbot", "scara", "knuckle"])
+def test_rtb_peer_has_dhkit_fk(name):
+    pytest.importorskip("roboticstoolbox", reason="roboticstoolbox-python is in the 'peers' extra only "
+                        "(its rtb-data dependency is 147 MB of meshes): pip install -e '.[peers]'")
+    robot = dhkit.load_robot(name)
+    rtb = RTBPeer(robot)
+    q = robot.lower + 0.6 * (robot.upper - robot.lower)
+    np.testing.assert_allclose(rtb.model.fkine(q).A, robot.fk(q), atol=1e-9)
