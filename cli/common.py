@@ -5,26 +5,33 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
+import sys
 from typing import Any
 
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from dhkit.errors import DHKitError
 
-console = Console()
-err_console = Console(stderr=True)
+# soft_wrap: a line printed to a pipe or log stays one line instead of breaking mid-unit; tables get
+# 120 columns there (rich's 80 squeezes the D-H tables), the terminal's own width otherwise.
+_PIPE_WIDTH = None if sys.stdout.isatty() or os.environ.get("COLUMNS") else 120
+console = Console(soft_wrap=True, width=_PIPE_WIDTH)
+err_console = Console(stderr=True, soft_wrap=True)
 
 
-def fail(message: str) -> None:
+def fail(message: str, code: int = 1) -> None:
     """One red line on stderr and exit code 1: the CLI's way of reporting a user's mistake."""
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
-    raise typer.Exit(1)
+    # escape: messages quote values such as "[nan, 0.0]" that rich would otherwise take for markup
+    err_console.print(f"[bold red]error:[/] {escape(' '.join(str(message).split()))}", highlight=False)
+    raise typer.Exit(code)
 
 
 def errors_to_exit(fn):
-    """Decorator: a :class:`DHKitError` becomes one red line and exit 1, never a traceback."""
+    """Decorator: a :class:`DHKitError` or a file-system error becomes one red line and exit 1."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
@@ -32,6 +39,9 @@ def errors_to_exit(fn):
             return fn(*args, **kwargs)
         except DHKitError as exc:
             fail(str(exc))
+        except OSError as exc:  # a path the user gave: missing folder, a directory, no permission
+            where = exc.filename if exc.filename is not None else ""
+            fail(f"{where}: {exc.strerror or exc}" if where else str(exc))
 
     return wrapper
 

@@ -26,6 +26,7 @@ def test_robots_table_and_json():
     rows = json.loads(run("robots", "--json").output)
     assert [r["name"] for r in rows] == ["knuckle", "scara", "youbot"]
     assert {r["name"]: r["joints"] for r in rows} == {"knuckle": "RRRP", "scara": "RRPR", "youbot": "RRRRR"}
+    assert rows[0]["end_effector"] == {"name": "winch", "joints": ["rope"]} and rows[1]["end_effector"] is None
 
 
 def test_show_json_keys_are_stable_and_si():
@@ -70,7 +71,8 @@ def test_fk_a_robot_file_by_path(tmp_path):
 @pytest.mark.parametrize("args, words", [
     (("fk", "youbot", "1", "2"), "youbot has 5 joints"),
     (("show", "nosuchbot"), "neither a robot file nor a shipped robot"),
-    (("fk", "scara", "0", "0", "nan", "0"), "non-finite"),
+    (("fk", "scara", "0", "0", "nan", "0"), "non-finite value: [0.0, 0.0, nan, 0.0]"),
+    (("urdf", "youbot", "-o", "/nonexistent-dir/y.urdf"), "/nonexistent-dir/y.urdf: No such file or directory"),
 ])
 def test_errors_are_one_red_line_exit_1(args, words):
     result = run(*args, ok=False)
@@ -104,3 +106,30 @@ def test_tour_shows_every_robot_with_its_home_fk():
     out = run("tour").output
     assert all(name in out for name in ("knuckle", "scara", "youbot"))
     assert "[33.500, 0.000, 8.000]" in out  # the crane's home tool point, see test_model_golden
+
+
+@pytest.mark.parametrize("argv, code, words", [
+    (["fk", "youbot", "abc", "0", "0", "0", "0"], 2, "Invalid value for 'q'"),
+    (["show"], 2, "Missing argument 'robot'. (see 'dhkit show --help')"),
+    (["nosuch"], 2, "No such command 'nosuch'"),
+    (["fk", "youbot", "1", "2"], 1, "youbot has 5 joints"),
+])
+def test_entry_point_turns_usage_errors_into_one_line(argv, code, words, capsys):
+    from dhkit_cli.main import main
+
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    err = capsys.readouterr().err
+    assert info.value.code == code
+    assert [line for line in err.splitlines() if line.strip()] == [err.strip()]
+    assert err.startswith("error: ") and words in err
+
+
+def test_version_and_help_exit_zero(capsys):
+    from dhkit_cli.main import main
+
+    for argv in (["--version"], ["fk", "--help"]):
+        with pytest.raises(SystemExit) as info:
+            main(argv)
+        assert info.value.code == 0
+    assert capsys.readouterr().out.startswith("dhkit ")

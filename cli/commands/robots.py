@@ -62,8 +62,9 @@ def register(app: typer.Typer) -> None:
         for name in shipped_robots():
             r = load_robot(name)
             types = "".join("R" if j.revolute else "P" for j in r.joints)
-            sub = f"+ {r.end_effector.name} ({r.end_effector.n})" if r.end_effector else ""
-            rows.append({"name": name, "dof": r.n, "joints": types, "end_effector": sub or None,
+            ee = r.end_effector
+            sub = {"name": ee.name, "joints": list(ee.joint_names)} if ee else None
+            rows.append({"name": name, "dof": r.n, "joints": types, "end_effector": sub,
                          "convention": r.convention, "reach": r.workspace.reach, "source": r.source})
         if json_out:
             print_json(rows)
@@ -72,7 +73,9 @@ def register(app: typer.Typer) -> None:
         for col in ("name", "DOF", "joints", "end effector", "D-H", "reach \\[m]", "source"):
             table.add_column(col, overflow="fold", no_wrap=col != "source")
         for row in rows:
-            table.add_row(row["name"], str(row["dof"]), row["joints"], row["end_effector"] or "-",
+            ee = row["end_effector"]
+            table.add_row(row["name"], str(row["dof"]), row["joints"],
+                          f"{ee['name']} ({', '.join(ee['joints'])})" if ee else "-",
                           row["convention"], f"{row['reach']:.3f}", _short(row["source"]))
         console.print(table)
 
@@ -95,7 +98,7 @@ def register(app: typer.Typer) -> None:
         au, lu = r.spec.angle_unit, r.spec.length_unit
         for title, chain in chains:
             table = Table(title=title, title_justify="left")
-            for col in ("joint", "type", f"θ [{au}]", f"d [{lu}]", f"a [{lu}]", f"α [{au}]", "min", "max",
+            for col in ("joint", "type", f"θ \\[{au}]", f"d \\[{lu}]", f"a \\[{lu}]", f"α \\[{au}]", "min", "max",
                         "velocity"):
                 table.add_column(col, justify="right" if col not in ("joint", "type") else "left")
             for j, vals in _joint_rows(r, chain):

@@ -218,10 +218,26 @@ def get_solver_class(name: str) -> type[Solver]:
     raise UnknownSolverError(f"no solver named '{name}'; available: {', '.join(available_solvers())}")
 
 
+def solver_parameters(cls: type[Solver]) -> dict[str, Any]:
+    """The keyword parameters a solver class takes, with their defaults (over its whole MRO)."""
+    import inspect
+
+    params: dict[str, Any] = {}
+    for klass in reversed(cls.__mro__):
+        init = klass.__dict__.get("__init__")
+        if init is None or klass is object:
+            continue
+        for p in list(inspect.signature(init).parameters.values())[2:]:  # past self, robot
+            if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD):
+                params[p.name] = None if p.default is p.empty else p.default
+    return params
+
+
 def make_solver(name: str | type[Solver], robot, **params) -> Solver:
     """An instance of the solver ``name`` for ``robot``; ``params`` are its documented parameters.
 
     ``name`` may also be a :class:`Solver` subclass itself (a solver not registered anywhere).
+    An unknown parameter raises :class:`InvalidParameterError` listing the valid ones.
     """
     if isinstance(name, type):
         if not issubclass(name, Solver):
@@ -229,6 +245,11 @@ def make_solver(name: str | type[Solver], robot, **params) -> Solver:
         cls, name = name, getattr(name, "name", name.__qualname__)
     else:
         cls = get_solver_class(name)
+    valid = solver_parameters(cls)
+    unknown = sorted(set(params) - set(valid))
+    if unknown:
+        listing = ", ".join(f"{k}={v!r}" for k, v in valid.items())
+        raise InvalidParameterError(f"solver '{name}' has no parameter '{unknown[0]}'; valid (defaults): {listing}")
     try:
         return cls(robot, **params)
     except TypeError as exc:

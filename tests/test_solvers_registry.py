@@ -1,0 +1,41 @@
+"""The solver registry: names, classes, and parameters checked before a solver is built."""
+
+from __future__ import annotations
+
+import pytest
+
+import dhkit
+from dhkit.errors import InvalidParameterError, UnknownSolverError
+from dhkit.solvers.base import Solver, available_solvers, get_solver_class, make_solver, solver_parameters
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return dhkit.load_robot("scara")
+
+
+def test_builtin_solvers_are_registered():
+    assert {"ga", "memetic", "dls", "placo"} <= set(available_solvers())
+    for name in ("ga", "memetic", "dls", "placo"):
+        assert issubclass(get_solver_class(name), Solver)
+
+
+def test_unknown_solver_lists_the_available_ones():
+    with pytest.raises(UnknownSolverError, match="available: .*dls.*ga.*memetic.*placo"):
+        get_solver_class("newton")
+
+
+def test_parameters_include_the_base_ones_with_defaults():
+    params = solver_parameters(get_solver_class("ga"))
+    assert params["population_size"] == 125 and params["time_limit"] == 0.1 and params["tolerance"] == 1e-3
+
+
+def test_unknown_parameter_is_refused_with_the_valid_ones(robot):
+    with pytest.raises(InvalidParameterError, match=r"solver 'ga' has no parameter 'pop'; valid .*population_size=125"):
+        make_solver("ga", robot, pop=5)
+
+
+@pytest.mark.parametrize("params", [{"tolerance": 0}, {"time_limit": -1}, {"orientation_weight": -1}])
+def test_base_parameters_are_checked(robot, params):
+    with pytest.raises(InvalidParameterError):
+        make_solver("dls", robot, **params)
