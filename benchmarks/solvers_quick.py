@@ -90,6 +90,8 @@ def main() -> None:
     print("errors in m; '<=1mm best': targets within 1 mm of the best achievable error; 'capped': stopped "
           "at the time limit; 'reach': reachable targets (best < 0.1 mm); 'r cost<1%': of those, how many "
           "end within the paper's 1 % of the box diagonal; 'r capped': of those, how many hit the time limit")
+    print("before each timed run: the solver's prepare() where it has one (memetic: the archive, built once "
+          "per instance, as a controller does at start) and one untimed warm-up solve, then reset()")
 
 
 if __name__ == "__main__":

@@ -153,7 +153,80 @@ def test_refine_reports_stationary_at_a_kkt_point(solvers):
 
 
 @pytest.mark.parametrize("bad", [dict(population_size=1), dict(elite_count=0), dict(lm_steps=0),
-                                 dict(damping=0.0), dict(immigrant_fraction=2.0)])
+                                 dict(damping=0.0), dict(immigrant_fraction=2.0),
+                                 dict(candidate_damping=0.0)])
 def test_bad_parameters_are_named(solvers, bad):
     with pytest.raises(InvalidParameterError, match=next(iter(bad))):
         MemeticSolver(solvers["scara"].robot, **bad)
+
+
+def test_prepare_builds_the_archive_and_its_kinematics_match_pinocchio(solvers):
+    solver = solvers["youbot"]
+    robot = solver.robot
+    solver.prepare()
+    assert "_archive" in solver.__dict__  # built now, not on the first solve
+    rng = np.random.default_rng(4)
+    target = robot.workspace.center + rng.uniform(-0.3, 0.3, 3) * robot.workspace.extent
+    qs, points, jac, axes = solver._archive_candidates(target)
+    assert qs.shape == (8 * solver.archive_neighbours, robot.n)
+    assert all(robot.within_limits(q, tol=0.0) for q in qs)
+    for b in rng.choice(len(qs), size=5, replace=False):
+        np.testing.assert_allclose(points[b], robot.position(qs[b]), atol=1e-12)
+        np.testing.assert_allclose(jac[b], robot.jacobian(qs[b])[:3], atol=1e-12)
+        angular = robot.jacobian(qs[b])[3:] * robot.revolute
+        np.testing.assert_allclose(axes[b], angular.T, atol=1e-12)
+
+
+def test_newton_rows_with_known_kinematics_equals_computing_them(solvers):
+    solver = solvers["knuckle"]
+    robot = solver.robot
+    target = robot.workspace.upper  # out of reach: the rows end on the boundary
+    request = SolveRequest(target, robot.home, np.inf)
+    qs, _, _, _ = solver._archive_candidates(target)
+    kin = solver._kin_rows(qs[:6], request, True)
+    a = solver._newton_rows(qs[:6], request, 4, np.inf)
+    b = solver._newton_rows(qs[:6], request, 4, np.inf, kin)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    assert np.all(a[1] <= np.linalg.norm(kin[0], axis=1))  # accepted steps only lower the error
+
+
+def test_cold_start_begins_at_the_archive_not_home(solvers):
+    solver = solvers["scara"]
+    robot = solver.robot
+    solver.prepare()
+    qs, points, _, _ = solver._archive_candidates(robot.workspace.center)
+    target = robot.position(qs[3])  # reached by that archive optimum exactly
+    solver.reset()
+    cold = solver.position(target)
+    assert cold.iterations == 0 and cold.reason == "converged"
+    # one of the archive's rows reaching that point is the start, not home
+    assert np.linalg.norm(robot.position(cold.q) - target) <= 1e-9
+    assert not np.array_equal(cold.q, robot.home)
+    # an explicit seed is honoured: home reaches its own point in 0 iterations
+    solver.reset()
+    seeded = solver.position(robot.position(robot.home), q_seed=robot.home)
+    assert seeded.iterations == 0
+    np.testing.assert_array_equal(seeded.q, robot.home)
+    # warm: the previous solution is the seed, whatever the archive holds
+    warm = solver.position(robot.position(robot.home))
+    np.testing.assert_array_equal(warm.q, robot.home)
+
+
+def test_first_solve_gets_its_whole_time_limit_even_while_the_archive_is_built():
+    """Regression: the archive used to be built inside the first stalled solve, which then ran out of
+    time (``dhkit ik knuckle 20 5 15 --solver memetic`` answered 4.5 m off, ``time_limit``)."""
+    import time as _time
+
+    from dhkit.solvers.memetic import MemeticSolver
+
+    class SlowArchive(MemeticSolver):
+        def prepare(self):
+            if "_archive" not in self.__dict__:
+                _time.sleep(0.3)  # a build slower than the solve's whole time limit
+            super().prepare()
+
+    robot = dhkit.load_robot("knuckle")
+    solver = SlowArchive(robot, seed=0, time_limit=0.25)
+    result = solver.position([20.0, 5.0, 15.0])  # from home this stalls: it needs the archive
+    assert result.success and result.reason != "time_limit", result

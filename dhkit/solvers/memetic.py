@@ -4,14 +4,20 @@ The BioIK idea (evolution for the global search, a gradient step for the local o
 100-500 Hz loop. Each solve:
 
 1. **Fast path.** Bounded damped Gauss-Newton/Newton from ``q_seed`` (the previous solution when
-   warm). Most targets along a path end here in a few iterations: ``converged``.
+   warm; on a cold start, without a previous solution or a given ``q_seed``, the archive's basin
+   optimum nearest to the target rather than the robot's home, one arbitrary basin, once the
+   archive is built). Most targets end here in a few iterations: ``converged``.
 2. **Evidence check.** If it stalls away from the target (on a limit, or the target is out of
    reach), candidates of other basins are looked up: the *archive* (built once per solver from a
    seeded sample of the joint box, half of it with joints on their limits: for each cell centre of
    a ``archive_grid``^3 grid over the workspace box, the optima of up to ``archive_neighbours``
-   distinct basins) gives those of the 8 cells around the target; the carried elites are added.
-   One row per reached point, the best ``evidence_rows`` take ``evidence_steps`` vectorised steps.
-   A candidate that is then better, or nearly as good (``evidence_margin``) in another basin, is
+   distinct basins, with their tool points, Jacobians and joint axes, so that reading them costs
+   no FK) gives those of the 8 cells around the target; the carried elites are added. One row per
+   reached point; rows of the fast path's own basin (not apart in joint space) are left out when
+   the fast path ended on a KKT point, since they can only refine back to it. The best
+   ``evidence_rows`` take ``evidence_steps`` vectorised steps; a row that, at its last gain, cannot
+   get below the fast path's error plus the margin within the steps left is dropped early. A
+   candidate that is then better, or nearly as good (``evidence_margin``) in another basin, is
    evidence. Without evidence the stalled point is returned: ``stationary``.
 3. **Evolution.** Otherwise a population of ``population_size`` (the stalled point, the candidates,
    random immigrants) evolves: the first generation refines the evidence, later ones the
@@ -33,20 +39,32 @@ gains less than ``1e-3 * tolerance``.
 
 Kinematics: Pinocchio per configuration (``computeFrameJacobian``, ~2 us) for the fast path and
 the elites, because for a handful of rows it is ~20x faster than the numpy batch FK; the
-population's costs and the archive use ``robot.fk_batch`` / ``robot.position_jacobian_batch``.
+population's costs and the archive's refinement use ``robot.fk_batch`` /
+``robot.position_jacobian_batch``. At 0.5-1 ms per solve numpy's per-call overhead (1-2 us) is the
+cost that matters: the code keeps the number of numpy calls per step low (vectorised rows, no
+gathering of live rows for the arithmetic, one einsum where three calls would do).
+
+Call :meth:`MemeticSolver.prepare` once before a control loop (and before timing it): it builds the
+archive (0.3-0.7 s), which otherwise happens on the first stalled target, and cold starts use it
+only once it exists.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
 from dhkit.errors import InvalidParameterError
-from dhkit.solvers.base import Solver, SolveRequest
+from dhkit.solvers.base import IKResult, Solver, SolveRequest
 from dhkit.solvers.ga import FITNESS_EPS, hybrid_crossover, mutate, sus_select
 
+_LEVI_CIVITA = np.zeros((3, 3, 3))  # eps[i, j, k]: (a x b)_i = eps[i, j, k] a_j b_k; read-only
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _LEVI_CIVITA[_i, _j, _k], _LEVI_CIVITA[_i, _k, _j] = 1.0, -1.0
+_LEVI_CIVITA.setflags(write=False)
 _PIN_BATCH = 8  # below this many configurations, Pinocchio per config beats the numpy batch FK
 
 
@@ -68,6 +86,21 @@ def _log3_batch(rotation_error: np.ndarray) -> np.ndarray:
     return out
 
 
+@dataclass(frozen=True)
+class _Archive:
+    """The archive, stored per cell of the workspace box between the centres of a ``grid``^3 grid:
+    the ``8 K`` basin optima of the cell's 8 corner centres (K per centre, each refined towards its
+    centre), ``optima`` ``((grid - 1)^3, 8 K, n)``, their tool points ``(.., 8 K, 3)``, position
+    Jacobians ``(.., 8 K, 3, n)`` and joint axes ``(.., 8 K, n, 3)`` (world frame, zero for a slide),
+    as :meth:`MemeticSolver._kin_rows` gives them: a solve reads one cell's rows without FK or copies."""
+
+    optima: np.ndarray
+    points: np.ndarray
+    jacobians: np.ndarray
+    axes: np.ndarray
+    grid: int
+
+
 class MemeticSolver(Solver):
     """Evolution plus bounded Newton/LM refinement of distinct elites; fast path, carried population.
 
@@ -78,22 +111,26 @@ class MemeticSolver(Solver):
     * ``archive_size`` = 8000 samples, ``archive_seed`` = 0 (independent of ``seed``: ``reset``
       never changes it), ``archive_grid`` = 10 cells per axis, ``archive_neighbours`` = 4 basins kept
       per cell; built on the first stalled target (or by :meth:`prepare`), ~0.3-0.7 s.
-    * ``evidence_rows`` = 8 candidates, ``evidence_steps`` = 3 steps each, ``evidence_margin`` =
+    * ``evidence_rows`` = 8 candidates, ``evidence_steps`` = 2 steps each, ``evidence_margin`` =
       0.0005 of the workspace diagonal (0.9 mm on the youBot, 67 mm on the crane).
     * ``stall_generations`` = 1; ``immigrant_fraction`` = 0.25; ``mutation_rate`` = 0.25,
       ``mutation_size`` = 0.1 (of the joint range), ``crossover_switch`` = 0.5 (the GA's operators).
-    * ``max_generations`` = None; ``damping`` = 1e-3 (initial ``mu``).
+    * ``max_generations`` = None; ``damping`` = 1e-3 (initial ``mu`` of the fast path, which starts
+      near its optimum when warm); ``candidate_damping`` = 0.03 (initial ``mu`` of the vectorised
+      rows: archive candidates and elites start far off, and with 1e-3 their first steps overshoot
+      and are rejected, which a 2-step evidence check cannot afford).
     """
 
     name = "memetic"
 
     def __init__(self, robot, *, population_size: int = 16, elite_count: int = 4, lm_steps: int = 10,
                  fast_iterations: int = 30, archive_size: int = 8000, archive_seed: int = 0,
-                 archive_neighbours: int = 4, archive_grid: int = 10, evidence_steps: int = 3,
+                 archive_neighbours: int = 4, archive_grid: int = 10, evidence_steps: int = 2,
                  evidence_rows: int = 8, immigrant_fraction: float = 0.25,
                  evidence_margin: float = 0.0005, stall_generations: int = 1, mutation_rate: float = 0.25,
                  mutation_size: float = 0.1, crossover_switch: float = 0.5,
-                 max_generations: int | None = None, damping: float = 1e-3, **common):
+                 max_generations: int | None = None, damping: float = 1e-3, candidate_damping: float = 0.03,
+                 **common):
         super().__init__(robot, **common)
         checks = [
             (population_size >= 2, f"population_size must be >= 2, got {population_size}"),
@@ -115,6 +152,7 @@ class MemeticSolver(Solver):
             (max_generations is None or max_generations >= 0,
              f"max_generations must be None or >= 0, got {max_generations}"),
             (damping > 0, f"damping must be > 0, got {damping}"),
+            (candidate_damping > 0, f"candidate_damping must be > 0, got {candidate_damping}"),
         ]
         for ok, message in checks:
             if not ok:
@@ -137,7 +175,9 @@ class MemeticSolver(Solver):
         self.crossover_switch = float(crossover_switch)
         self.max_generations = max_generations
         self.damping = float(damping)
+        self.candidate_damping = float(candidate_damping)
         self.population: np.ndarray | None = None  # (<= population_size, n), best first
+        self._cold = False  # set by position() for the duration of a cold solve
         self._last_residual = np.empty((0, 3))
         span = np.maximum(robot.upper - robot.lower, 1e-12)
         self._span = span
@@ -185,27 +225,26 @@ class MemeticSolver(Solver):
         """Per row (Pinocchio, ~2 us each): residual ``r`` ``(B, m)``, ``J = -dr/dq`` ``(B, m, n)`` and,
         if asked, the joints' rotation axes in the world ``(B, n, 3)`` (zero for a slide)."""
         pin, model, data, tool = self._pinocchio
-        n, count = self.robot.n, len(qs)
+        count = len(qs)
         rot = request.rotation
-        m = 3 if rot is None else 6
-        r = np.empty((count, m))
-        jac = np.empty((count, m, n))
-        omega = np.zeros((count, n, 3)) if axes else None
-        revolute = self._revolute_mask
-        for b, q in enumerate(qs):
-            j6 = pin.computeFrameJacobian(model, data, q, tool, pin.LOCAL_WORLD_ALIGNED)
+        j6 = np.empty((count, 6, self.robot.n))
+        points = np.empty((count, 3))
+        rotations = np.empty((count, 3, 3)) if rot is not None else None
+        jacobian = pin.computeFrameJacobian
+        frame = pin.LOCAL_WORLD_ALIGNED
+        for b, q in enumerate(qs):  # the loop does only what must be per row: numpy works on the batch
+            j6[b] = jacobian(model, data, q, tool, frame)
             placement = data.oMf[tool]
-            r[b, :3] = request.target - placement.translation
-            jac[b] = j6[:m]
+            points[b] = placement.translation
             if rot is not None:
-                r[b, 3:] = pin.log3(rot @ placement.rotation.T)
-            if axes:  # a revolute joint's axis is its column of the angular Jacobian
-                omega[b] = (j6[3:] * revolute).T
-        if rot is not None:
-            w = request.orientation_weight
-            r[:, 3:] *= w
-            jac[:, 3:] *= w
-        return r, jac, omega
+                rotations[b] = placement.rotation
+        r = request.target - points
+        omega = np.transpose(j6[:, 3:] * self._revolute_mask, (0, 2, 1)) if axes else None
+        if rot is None:
+            return r, j6[:, :3], omega
+        w = request.orientation_weight
+        log = _log3_batch(rot[None] @ np.transpose(rotations, (0, 2, 1)))
+        return np.concatenate([r, w * log], axis=1), np.concatenate([j6[:, :3], w * j6[:, 3:]], axis=1), omega
 
     @cached_property
     def _revolute_mask(self) -> np.ndarray:
@@ -217,34 +256,35 @@ class MemeticSolver(Solver):
         ``d2p/dqi dqj = w_a x J_b`` with ``a = min(i, j)``, ``b = max(i, j)`` (``w`` = the joint's rotation
         axis, zero for a slide), so ``r . d2p/dqi dqj = (r x w_a) . J_b``: one cross and one product.
         """
-        rp = r[:, :3]
-        c = np.empty_like(omega)  # r x w, per joint
-        c[..., 0] = rp[:, None, 1] * omega[..., 2] - rp[:, None, 2] * omega[..., 1]
-        c[..., 1] = rp[:, None, 2] * omega[..., 0] - rp[:, None, 0] * omega[..., 2]
-        c[..., 2] = rp[:, None, 0] * omega[..., 1] - rp[:, None, 1] * omega[..., 0]
+        c = np.einsum("ijk,bj,bak->bai", _LEVI_CIVITA, r[:, :3], omega)  # c[b, a] = r_b x w_a
         m = c @ jac[:, :3, :]  # m[a, b] = (r x w_a) . J_b
-        upper, strict = self._triangles
-        return m * upper + np.transpose(m * strict, (0, 2, 1))
+        return np.where(self._upper_mask, m, np.transpose(m, (0, 2, 1)))
+
+    def _curvature1(self, r: np.ndarray, jac: np.ndarray, angular: np.ndarray) -> np.ndarray:
+        """:meth:`_curvature` of one configuration ``(n, n)``, from its angular Jacobian ``(3, n)``."""
+        skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])  # skew @ w = r x w
+        m = (skew @ (angular * self._revolute_mask)).T @ jac[:3]  # m[a, b] = (r x w_a) . J_b
+        return np.where(self._upper_mask, m, m.T)
 
     @cached_property
-    def _triangles(self) -> tuple[np.ndarray, np.ndarray]:
-        n = self.robot.n
-        return np.triu(np.ones((n, n))), np.triu(np.ones((n, n)), 1)
+    def _upper_mask(self) -> np.ndarray:
+        return np.triu(np.ones((self.robot.n, self.robot.n), dtype=bool))
 
     def _kin1(self, q: np.ndarray, request: SolveRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Residual ``(m,)``, ``J = -dr/dq`` ``(m, n)``, joint axes ``(1, n, 3)`` of one configuration."""
+        """Residual ``(m,)``, ``J = -dr/dq`` ``(m, n)``, angular Jacobian ``(3, n)`` of one configuration."""
         pin, model, data, tool = self._pinocchio
         j6 = pin.computeFrameJacobian(model, data, q, tool, pin.LOCAL_WORLD_ALIGNED)
         placement = data.oMf[tool]
         r = request.target - placement.translation
-        omega = (j6[3:] * self._revolute_mask).T[None]
+        omega = j6[3:]  # the joint axes are its revolute columns: see _curvature1
         if request.rotation is None:
             return r, j6[:3], omega
         w = request.orientation_weight
         return np.concatenate([r, w * pin.log3(request.rotation @ placement.rotation.T)]), \
             np.concatenate([j6[:3], w * j6[3:]]), omega
 
-    def _newton_rows(self, qs: np.ndarray, request: SolveRequest, steps: int, deadline: float):
+    def _newton_rows(self, qs: np.ndarray, request: SolveRequest, steps: int, deadline: float, kin=None,
+                     bar: float = np.inf):
         """Bounded damped Gauss-Newton/Newton on rows ``qs`` ``(B, n)``, vectorised; returns
         ``(qs, err, stationary, iterations)``; ``stationary`` is True for rows at a KKT point.
 
@@ -256,67 +296,73 @@ class MemeticSolver(Solver):
         step, /3 on an accepted one) scales the largest eigenvalue, plus whatever shift makes the
         matrix positive definite, so each step is a descent step. A row that, at its last gain,
         cannot catch up with the best row within the steps left is dropped (it would lose anyway).
+        ``kin`` = ``(r, J, axes)`` of ``qs`` as :meth:`_kin_rows` gives them, when already known;
+        ``bar`` [m]: a row that cannot get below it either is dropped too (the evidence check: a row
+        that cannot beat the fast path's point proves nothing).
         """
         lower, upper, span = self.robot.lower, self.robot.upper, self._span
-        qs = np.clip(qs, lower, upper)
+        qs = np.minimum(np.maximum(qs, lower), upper)
         count, n = qs.shape
         position_only = request.rotation is None
-        r, jac, omega = self._kin_rows(qs, request, position_only)
-        err = np.linalg.norm(r, axis=1)
-        mu = np.full(count, self.damping)
+        if kin is None:
+            kin = self._kin_rows(qs, request, position_only)
+        r, jac, omega = (a.copy() if a is not None else None for a in kin)
+        err = np.sqrt(np.einsum("bi,bi->b", r, r))
+        mu = np.full(count, self.candidate_damping)
         newton = np.zeros(count, dtype=bool)
         stationary = np.zeros(count, dtype=bool)
         done = err <= self._goal
         it = 0
-        eye = np.eye(n)
-        outer = np.outer(span, span)
+        eye, outer = self._eye, self._outer
+        # every row takes part in the arithmetic (cheaper than gathering the live ones on a handful of
+        # rows); only the live rows' trials are evaluated and accepted
         while it < steps and time.perf_counter() < deadline:
             live = np.flatnonzero(~done)
             if live.size == 0:
                 break
             it += 1
-            q, res = qs[live], r[live]
-            ju = jac[live] * span
-            g = np.einsum("bmn,bm->bn", ju, res)  # descent direction: minus the gradient of |r|^2 / 2
-            blocked = ((q <= lower) & (g < 0)) | ((q >= upper) & (g > 0))
-            g[blocked] = 0.0
-            hess = np.transpose(ju, (0, 2, 1)) @ ju
-            if position_only and newton[live].any():
-                curv = self._curvature(res, jac[live], omega[live]) * outer
-                hess = hess - curv * newton[live][:, None, None]
-            kkt = np.sqrt(np.einsum("bi,bi->b", g, g)) <= 1e-9 * (err[live] * np.sqrt(np.einsum(
-                "bmn,bmn->b", ju, ju)) + 1e-15)
+            ju = jac * span
+            g = np.einsum("bmn,bm->bn", ju, r)  # descent direction: minus the gradient of |r|^2 / 2
+            blocked = ((qs <= lower) & (g < 0)) | ((qs >= upper) & (g > 0))
             any_blocked = bool(blocked.any())
             if any_blocked:
+                g[blocked] = 0.0
+            hess = np.einsum("bmi,bmj->bij", ju, ju)
+            any_newton = bool(newton[live].any())
+            if position_only and any_newton:
+                hess -= self._curvature(r, jac, omega) * (outer * newton[:, None, None])
+            kkt = np.einsum("bi,bi->b", g, g) <= (1e-9 * (err * np.sqrt(np.einsum("bmn,bmn->b", ju, ju))
+                                                           + 1e-15)) ** 2
+            if any_blocked:
                 free = ~blocked
-                hess = hess * (free[:, :, None] & free[:, None, :])
+                hess *= free[:, :, None] & free[:, None, :]
             size = np.maximum(np.abs(hess).max(axis=(1, 2)), 1e-12)
             if any_blocked:
-                # frozen joints: decoupled, a zero step
-                hess = hess + (blocked * size[:, None])[:, :, None] * eye
-            if newton[live].any():  # the Hessian may be indefinite: shift it by its lowest eigenvalue
+                hess += (blocked * size[:, None])[:, :, None] * eye  # frozen joints: decoupled, a zero step
+            if any_newton:  # the Hessian may be indefinite: shift it by its lowest eigenvalue
                 evals, evecs = np.linalg.eigh(hess)
-                lam = mu[live] * size + 1e-9 * size - np.minimum(evals[:, 0], 0.0)
+                lam = (mu + 1e-9) * size - np.minimum(evals[:, 0], 0.0)
                 d = np.einsum("bij,bj->bi", evecs, np.einsum("bij,bi->bj", evecs, g) / (evals + lam[:, None]))
             else:  # J^T J is positive semi-definite: the damping alone makes it definite
-                lam = mu[live] * size + 1e-9 * size
+                lam = (mu + 1e-9) * size
                 d = np.linalg.solve(hess + lam[:, None, None] * eye, g[..., None])[..., 0]
-            trial = np.clip(q + d * span, lower, upper)
+            trial = np.minimum(np.maximum(qs[live] + d[live] * span, lower), upper)
             r_t, jac_t, omega_t = self._kin_rows(trial, request, position_only)
-            err_t = np.linalg.norm(r_t, axis=1)
+            err_t = np.sqrt(np.einsum("bi,bi->b", r_t, r_t))
             e_old = err[live]
             better = err_t < e_old
             acc = live[better]
             qs[acc], r[acc], jac[acc], err[acc] = trial[better], r_t[better], jac_t[better], err_t[better]
             if position_only:
                 omega[acc] = omega_t[better]
-            small = mu[live] <= 1e-2
-            stalled = kkt | (better & (e_old - err_t < self._ftol) & small) | (~better & (mu[live] > 1e8))
+            mu_live = mu[live]
+            small = mu_live <= 1e-2
+            stalled = kkt[live] | (better & (e_old - err_t < self._ftol) & small) | (~better & (mu_live > 1e8))
             newton[live] = ~better | (err_t > 0.7 * e_old)
-            mu[live] = np.where(better, np.maximum(mu[live] / 3.0, 1e-12), mu[live] * 4.0)
+            mu[live] = np.where(better, np.maximum(mu_live / 3.0, 1e-12), mu_live * 4.0)
             stationary[live[stalled]] = True
             # a row that, at its last gain, cannot reach the best row within the steps left is dropped
-            best = float(err.min())
+            best = min(float(err.min()), bar)
             gain = np.where(better, e_old - err_t, 0.0)
             # only for a nearly undamped accepted step: a rejected or damped one says nothing yet
             hopeless = better & small & (err[live] - best > gain * (steps - it) + self._ftol)
@@ -325,11 +371,15 @@ class MemeticSolver(Solver):
         self._last_residual = r  # the rows' residuals, for callers that need the reached points
         return qs, err, stationary, it
 
+    @cached_property
+    def _eye(self) -> np.ndarray:
+        return np.eye(self.robot.n)
+
     def _refine(self, q: np.ndarray, request: SolveRequest, steps: int, deadline: float):
         """:meth:`_newton_rows` for one configuration, written with 2-D arrays (about 3x fewer numpy
         calls: this is the fast path every target takes); ``(q, error, stationary, iterations)``."""
         lower, upper, span = self.robot.lower, self.robot.upper, self._span
-        q = np.clip(q, lower, upper)
+        q = np.minimum(np.maximum(q, lower), upper)
         position_only = request.rotation is None
         r, jac, omega = self._kin1(q, request)
         err = float(np.sqrt(r @ r))
@@ -343,12 +393,12 @@ class MemeticSolver(Solver):
             any_blocked = bool(blocked.any())
             if any_blocked:
                 g[blocked] = 0.0
-            if float(np.sqrt(g @ g)) <= 1e-9 * (err * float(np.sqrt((ju * ju).sum())) + 1e-15):
+            if float(g @ g) <= (1e-9 * (err * float(np.sqrt((ju * ju).sum())) + 1e-15)) ** 2:
                 stationary = True  # KKT: no descent direction left inside the box
                 break
             hess = ju.T @ ju
             if newton and position_only:
-                hess -= self._curvature(r[None], jac[None], omega)[0] * self._outer
+                hess -= self._curvature1(r, jac, omega) * self._outer
             if any_blocked:
                 free = ~blocked
                 hess *= free[:, None] & free[None, :]
@@ -361,7 +411,7 @@ class MemeticSolver(Solver):
                 d = evecs @ ((evecs.T @ g) / (evals + lam))
             else:  # J^T J is positive semi-definite: the damping alone makes it definite
                 d = np.linalg.solve(hess + (mu * size + 1e-9 * size) * eye, g)
-            trial = np.clip(q + d * span, lower, upper)
+            trial = np.minimum(np.maximum(q + d * span, lower), upper)
             r_t, jac_t, omega_t = self._kin1(trial, request)
             err_t = float(np.sqrt(r_t @ r_t))
             if err_t < err:
@@ -417,7 +467,17 @@ class MemeticSolver(Solver):
             chosen += [chosen[0]] * (k - len(chosen))
             starts[c] = q[chosen]
         flat = self._lm_many(starts.reshape(-1, robot.n), np.repeat(centres, k, axis=0), 25)
-        return flat.reshape(len(centres), k, robot.n), g
+        # their tool points, Jacobians and joint axes: a solve starts refining them without any FK
+        minus_points, jac, axes = self._kin_rows(flat, SolveRequest(np.zeros(3), flat[0], np.inf), True)
+        # rows of each cell between centres: those of its 8 corner centres
+        base = np.stack(np.meshgrid(*(3 * [np.arange(g - 1)]), indexing="ij"), axis=-1).reshape(-1, 3)
+        corners = ((base[:, 0] * g + base[:, 1]) * g + base[:, 2])[:, None] + np.array(
+            [(i * g + j) * g + m for i in (0, 1) for j in (0, 1) for m in (0, 1)])[None, :]
+        rows = (corners[:, :, None] * k + np.arange(k)).reshape(len(base), 8 * k)
+        arrays = [np.ascontiguousarray(a[rows]) for a in (flat, -minus_points, jac, axes)]
+        for a in arrays:  # solves read views of these: never write through one
+            a.setflags(write=False)
+        return _Archive(*arrays, g)
 
     def _lm_many(self, qs: np.ndarray, targets: np.ndarray, steps: int) -> np.ndarray:
         """Vectorised bounded LM on rows ``qs`` ``(B, n)``, row ``b`` towards ``targets[b]`` (positions).
@@ -450,61 +510,58 @@ class MemeticSolver(Solver):
             mu = np.where(better, np.maximum(mu / 3.0, 1e-9), mu * 4.0)
         return qs
 
-    def _archive_candidates(self, target: np.ndarray) -> np.ndarray:
-        """The archive's basin optima ``(8 K, n)`` of the 8 cell centres around ``target``."""
+    def _archive_candidates(self, target: np.ndarray):
+        """The archive's basin optima around ``target``, those of the 8 cell centres around it:
+        ``(q (8 K, n), points (8 K, 3), J (8 K, 3, n), axes (8 K, n, 3))``, empty without an archive."""
+        n = self.robot.n
         if self.archive_neighbours == 0 or self.archive_size == 0:
-            return np.empty((0, self.robot.n))
-        optima, g = self._archive
+            return np.empty((0, n)), np.empty((0, 3)), np.empty((0, 3, n)), np.empty((0, n, 3))
+        archive = self._archive
+        g = archive.grid
         ws = self.robot.workspace
         cell = np.floor((target - ws.lower) / np.maximum(ws.extent, 1e-12) * (g - 1))
-        base = np.clip(cell, 0, g - 2).astype(int)
-        corners = base[None, :] + np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
-        return optima[(corners[:, 0] * g + corners[:, 1]) * g + corners[:, 2]].reshape(-1, self.robot.n)
+        i, j, k = (min(max(int(c), 0), g - 2) for c in cell)
+        index = (i * (g - 1) + j) * (g - 1) + k
+        return archive.optima[index], archive.points[index], archive.jacobians[index], archive.axes[index]
 
     # ---- the solve -----------------------------------------------------------------------------------------
+    def position(self, x_target, *, q_seed=None, **options) -> IKResult:
+        """:meth:`Solver.position`; a cold start (no previous solution, no ``q_seed``) begins at the
+        archive's basin optimum nearest to the target instead of the robot's home, once the archive
+        is built.
+
+        The first call builds the archive (0.3-0.7 s, once per solver) *before* its clock starts, so
+        that the solve still gets its whole ``time_limit``; call :meth:`prepare` to pay that up front.
+        """
+        if self.archive_size and self.archive_neighbours:
+            self.prepare()
+        self._cold = q_seed is None and self._last_q is None
+        try:
+            return super().position(x_target, q_seed=q_seed, **options)
+        finally:
+            self._cold = False
+
     def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
         deadline = request.deadline
+        archive = None
+        q_start = request.q_seed
+        if self._cold and self.archive_size and self.archive_neighbours and "_archive" in self.__dict__:
+            # home is one arbitrary basin; the archive knows the nearest optimum of every basin around.
+            archive = self._archive_candidates(request.target)
+            d = archive[1] - request.target
+            q_start = archive[0][int(np.argmin(np.einsum("bi,bi->b", d, d)))]
         # 1. fast path: Newton/LM from the seed
-        q_fast, err_fast, stat_fast, iterations = self._refine(request.q_seed, request, self.fast_iterations,
-                                                               deadline)
+        q_fast, err_fast, stat_fast, iterations = self._refine(q_start, request, self.fast_iterations, deadline)
         if err_fast <= self._goal:
             self._carry(q_fast[None], np.array([err_fast]))
             return q_fast, iterations, "converged"
         if time.perf_counter() >= deadline:
             return q_fast, iterations, "time_limit"
-        # 2. evidence of a better basin: the archive's optima around the target and the carried elites,
-        #    one per reached point, the best few given `evidence_steps` vectorised steps
-        pool = [self._archive_candidates(request.target)]
-        if self.population is not None:
-            pool.append(self.population[: self.elite_count])
-        pool = np.concatenate(pool)
-        if len(pool):
-            pool, pool_cost = self._unique_by_position(pool, request)
-            pool, pool_cost = pool[: self.evidence_rows], pool_cost[: self.evidence_rows]
-            reached = None
-            if self.evidence_steps:
-                pool, pool_cost, _, _ = self._newton_rows(pool, request, self.evidence_steps, deadline)
-                order = np.argsort(pool_cost, kind="stable")
-                pool, pool_cost = pool[order], pool_cost[order]
-                reached = request.target - self._last_residual[order, :3]
-            # evidence: a point already better, or nearly as good in another basin (apart in joint
-            # space, and not the same point: a joint that does not move the tool proves nothing)
-            scale = self.robot.workspace.scale
-            # apart in the joints that move the tool here (a wrist roll on the tool axis does not)
-            moves_tool = np.linalg.norm(self.robot.jacobian(q_fast)[:3], axis=0) * self._span > 1e-6 * scale
-            apart = (np.abs(pool - q_fast) / self._span * moves_tool).max(axis=1) > 0.05
-            if reached is None:
-                reached = self.robot.fk_batch(pool)
-            moved = np.linalg.norm(reached - self.robot.position(q_fast), axis=1)
-            near = (pool_cost < err_fast + self.evidence_margin * scale) & apart & (moved > 1e-4 * scale)
-            evidence = (pool_cost < err_fast - self._ftol) | near
-            if not evidence.any():
-                pool, pool_cost = pool[:0], pool_cost[:0]
-            else:  # the evidence first: the first generation refines exactly these
-                order = np.argsort(~evidence, kind="stable")
-                pool, pool_cost = pool[order], pool_cost[order]
-        else:
-            pool_cost = np.empty(0)
+        # 2. evidence of a better basin: the archive's optima around the target and the carried elites
+        if archive is None:
+            archive = self._archive_candidates(request.target)
+        pool, kin = self._candidates(request, archive)
+        pool, pool_cost = self._evidence(request, q_fast, err_fast, stat_fast, pool, kin, deadline)
         if len(pool) == 0 and stat_fast:
             self._carry(q_fast[None], np.array([err_fast]))
             return q_fast, iterations, "stationary"
@@ -512,22 +569,73 @@ class MemeticSolver(Solver):
         q, gens, reason = self._evolve(request, q_fast, err_fast, stat_fast, pool, pool_cost)
         return q, iterations + gens, reason
 
-    def _unique_by_position(self, pool: np.ndarray, request: SolveRequest) -> tuple[np.ndarray, np.ndarray]:
-        """``pool`` rows sorted by cost, one per reached tool position: joints that do not move the
-        tool point (a wrist roll on its axis) must not make copies look like other basins."""
-        p = self.robot.fk_batch(pool)
-        cost = np.linalg.norm(self._residual_from_positions(p, pool, request), axis=1)
-        order = np.argsort(cost, kind="stable")
-        p = p[order]
-        step = np.linalg.norm(np.diff(p, axis=0), axis=1)
-        # equal cost and equal point sort next to each other: comparing neighbours is enough
-        keep = np.concatenate([[True], step > 1e-4 * self.robot.workspace.scale])
-        return pool[order[keep]], cost[order[keep]]
+    def _apart(self, pool: np.ndarray, q_fast: np.ndarray, jac_fast: np.ndarray) -> np.ndarray:
+        """Rows of ``pool`` in another basin than ``q_fast``: apart in the joints that move the tool
+        here (a wrist roll on the tool axis does not)."""
+        scale = self.robot.workspace.scale
+        moves_tool = np.linalg.norm(jac_fast[:3], axis=0) * self._span > 1e-6 * scale
+        return (np.abs(pool - q_fast) / self._span * moves_tool).max(axis=1) > 0.05
 
-    def _residual_from_positions(self, p, pool, request):
-        if request.rotation is None:
-            return request.target[None, :] - p
-        return self._residual(pool, request)
+    def _candidates(self, request, archive):
+        """The evidence candidates ``(B, n)`` and their kinematics ``(r, J, axes)`` (:meth:`_kin_rows`):
+        the archive's (precomputed, position targets) and the carried elites'."""
+        position_only = request.rotation is None
+        qs = archive[0]
+        if position_only:
+            kin = [(request.target - archive[1], archive[2], archive[3])]
+        else:
+            kin = [self._kin_rows(qs, request, False)]
+        if self.population is not None:
+            elites = self.population[: self.elite_count]
+            qs = np.concatenate([qs, elites])
+            kin.append(self._kin_rows(elites, request, position_only))
+        if len(kin) == 1:
+            return qs, kin[0]
+        return qs, tuple(None if a[0] is None else np.concatenate(a) for a in zip(*kin, strict=True))
+
+    def _evidence(self, request, q_fast, err_fast, stat_fast, pool, kin, deadline):
+        """Candidates ``pool`` ``(B, n)`` (kinematics ``kin``) that are evidence of a better basin than
+        ``q_fast``'s, evidence first, with their costs; empty ``(0, n)``, ``(0,)`` when none is.
+
+        One row per reached point; when ``q_fast`` is a KKT point, rows of its own basin (not apart)
+        are left out unless already better: they can only refine to it. The best ``evidence_rows``
+        take ``evidence_steps`` vectorised steps. Evidence: a point better by more than ``1e-3
+        tolerance``, or nearly as good (``evidence_margin``) in another basin (apart in joint space,
+        and not the same point: a joint that does not move the tool proves nothing)."""
+        if len(pool) == 0:
+            return pool, np.empty(0)
+        r, jac, axes = kin
+        cost = np.sqrt(np.einsum("bi,bi->b", r, r))
+        order = np.argsort(cost, kind="stable")
+        points = request.target - r[order, :3]
+        scale = self.robot.workspace.scale
+        # equal cost and equal point sort next to each other: comparing neighbours is enough
+        keep = np.ones(len(order), dtype=bool)
+        keep[1:] = np.einsum("bi,bi->b", *(2 * [np.diff(points, axis=0)])) > (1e-4 * scale) ** 2
+        order = order[keep]
+        r_fast, jac_fast, _ = self._kin1(q_fast, request)
+        if stat_fast:
+            own = ~self._apart(pool[order], q_fast, jac_fast) & (cost[order] >= err_fast - self._ftol)
+            order = order[~own]
+        order = order[: self.evidence_rows]
+        if len(order) == 0:
+            return pool[:0], np.empty(0)
+        pool, pool_cost = pool[order], cost[order]
+        kin = tuple(None if a is None else a[order] for a in kin)
+        if self.evidence_steps:
+            bar = err_fast + self.evidence_margin * scale  # the most a row may end at to be evidence
+            pool, pool_cost, _, _ = self._newton_rows(pool, request, self.evidence_steps, deadline, kin, bar)
+            reached = request.target - self._last_residual[:, :3]
+        else:
+            reached = request.target - kin[0][:, :3]
+        apart = self._apart(pool, q_fast, jac_fast)
+        moved = np.linalg.norm(reached - (request.target - r_fast[:3]), axis=1)
+        near = (pool_cost < err_fast + self.evidence_margin * scale) & apart & (moved > 1e-4 * scale)
+        evidence = (pool_cost < err_fast - self._ftol) | near
+        if not evidence.any():
+            return pool[:0], pool_cost[:0]
+        order = np.lexsort((pool_cost, ~evidence))  # the evidence first, best first: generation 0 refines these
+        return pool[order], pool_cost[order]
 
     def _evolve(self, request, q_fast, err_fast, stat_fast, pool, pool_cost) -> tuple[np.ndarray, int, str]:
         lower, upper, n = self.robot.lower, self.robot.upper, self.robot.n

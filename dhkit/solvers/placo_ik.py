@@ -2,10 +2,24 @@
 
 The arm is loaded from the URDF that :meth:`Robot.to_urdf` derives from the D-H table. Placo always
 adds a floating base to a robot: it is masked so that only the arm's joints move. Joint limits are
-hard constraints of each QP step; the tool point is a soft position task; a regularisation task
-(a small penalty on the step) keeps the steps bounded where the position task is singular or
-unreachable, where Placo otherwise oscillates. One ``solve`` is one linearised step, so the step is
-repeated until the error stops improving; the best iterate is returned.
+hard constraints of each QP step; the tool point is a soft position task; Placo's regularisation task
+(a penalty ``mu |dq|^2`` on the step) keeps the steps bounded where the position task is singular or
+unreachable, where Placo otherwise oscillates.
+
+One ``solve`` is one linearised step, so the step is iterated to convergence. A fixed ``mu`` is either
+too weak (steps overshoot and oscillate on unreachable targets, and a stop rule sees no progress) or
+too strong (a crawl: on the crane the telescope's metres are penalised like the slew's radians, and a
+fixed 1e-2 left targets metres short after 300 steps), so ``mu`` is adapted the Levenberg-Marquardt
+way: a step that lowers the error is kept and ``mu`` shrinks, a step that does not is undone (the best
+iterate is reloaded into Placo's robot state) and ``mu`` grows. The iteration stops when the error is negligible,
+when ``patience`` kept steps in a row each gain less than ``stall``, or when ``mu`` exceeds
+:data:`MU_MAX` (no step of any size lowers the error: a stationary point, often on a joint limit).
+
+This is a *local* method: what it cannot do is leave the basin it starts in. On the benchmark grid
+most of its misses are unreachable targets where it converges, verifiably (a bounded LM polish from
+its answer gains nothing), to a local minimum: the other arm branch, or a joint limit in the way.
+A warm start carries such a branch along a path. ``restarts`` adds starts: the robot's home first
+(what a cold start would do), then uniform random ones.
 """
 
 from __future__ import annotations
@@ -18,28 +32,38 @@ import numpy as np
 from dhkit.errors import InvalidParameterError, MissingDependencyError
 from dhkit.solvers.base import Solver, SolveRequest
 
+MU_MIN = 1e-6  # lower bound of the adaptive regularisation weight: keeps each QP strictly convex
+MU_MAX = 1e4  # above this no step lowers the error: the iterate is stationary
+MU_DOWN = 3.0  # mu /= MU_DOWN after a kept step (the Marquardt factors: quick to trust, quicker to doubt)
+MU_UP = 4.0  # mu *= MU_UP after an undone step
+
 
 class PlacoSolver(Solver):
     """Placo ``KinematicsSolver`` iterated to convergence (position task on ``tool``, limits on).
 
-    Parameters (beyond the common ones): ``regularization`` (1e-2), the weight of the step penalty
-    relative to the position task, whose errors are normalised by the workspace diagonal so the
-    weight means the same on a 1.7 m arm and a 134 m crane; ``max_iterations`` (300) QP steps per
-    call; ``stall`` [m] (``tolerance / 1000``): converged once two steps in a row improve the best
-    error by less; ``restarts`` (0: the plain baseline): extra uniform random starts when the first
-    one ends outside the tolerance, within the time limit.
+    Parameters (beyond the common ones): ``regularization`` (1e-2), the starting weight of Placo's
+    regularisation task relative to the position task, whose errors are normalised by the workspace
+    diagonal so the weight means the same on a 1.7 m arm and a 134 m crane; it then adapts within
+    [:data:`MU_MIN`, :data:`MU_MAX`]. ``max_iterations`` (300) QP steps per start; ``stall`` [m]
+    (``tolerance / 10_000``) and ``patience`` (5): converged once ``patience`` kept steps in a row
+    each lower the error by less than ``stall``; ``restarts`` (0: the plain baseline): extra starts
+    when the first one ends outside the tolerance, within the time limit: the robot's home (unless
+    it was the seed), then uniform random ones from the seeded RNG.
     """
 
     name = "placo"
 
     def __init__(self, robot, *, regularization: float = 1e-2, max_iterations: int = 300,
-                 stall: float | None = None, restarts: int = 0, **common):
+                 stall: float | None = None, patience: int = 5, restarts: int = 0, **common):
         super().__init__(robot, **common)
-        if not regularization > 0:
-            raise InvalidParameterError(f"placo: regularization must be > 0, got {regularization}")
-        if max_iterations < 1 or restarts < 0:
-            raise InvalidParameterError(f"placo: need max_iterations >= 1 and restarts >= 0; got "
-                                        f"{max_iterations}, {restarts}")
+        if not MU_MIN <= regularization <= MU_MAX:
+            raise InvalidParameterError(f"placo: regularization must be in [{MU_MIN:g}, {MU_MAX:g}], "
+                                        f"got {regularization}")
+        if max_iterations < 1 or restarts < 0 or patience < 1:
+            raise InvalidParameterError(f"placo: need max_iterations >= 1, patience >= 1 and restarts >= 0;"
+                                        f" got {max_iterations}, {patience}, {restarts}")
+        if stall is not None and not stall >= 0:
+            raise InvalidParameterError(f"placo: stall must be >= 0 m, got {stall}")
         try:
             import placo
         except ImportError as exc:  # pragma: no cover - placo is a core dependency
@@ -47,7 +71,8 @@ class PlacoSolver(Solver):
                                          "'pin==3.8.0'") from exc
         self.regularization = float(regularization)
         self.max_iterations = int(max_iterations)
-        self.stall = float(stall) if stall is not None else self.tolerance / 1000.0
+        self.stall = float(stall) if stall is not None else self.tolerance / 10_000.0
+        self.patience = int(patience)
         self.restarts = int(restarts)
         self._scale = float(robot.workspace.scale)
         # RobotWrapper(path, flags, urdf_content): with content given the path is only a base for meshes.
@@ -60,10 +85,13 @@ class PlacoSolver(Solver):
         self._position.configure("tool_position", "soft", 1.0 / self._scale**2)
         self._orientation = self._ik.add_orientation_task("tool", np.eye(3))
         self._orientation.configure("tool_orientation", "soft", 0.0)
+        # In Placo 0.10 the argument (and set_weight) is the penalty's magnitude; the task's own
+        # configure() weight multiplies it, so that one is left at 1.
         self._regularization = self._ik.add_regularization_task(self.regularization)
         self._qp_error = getattr(placo, "QPError", RuntimeError)
 
     def _set_q(self, q: np.ndarray) -> None:
+        """Load ``q`` into Placo's robot state (the floating base stays at the origin)."""
         state = self._wrapper.state.q.copy()
         state[self._offsets] = q
         self._wrapper.state.q = state
@@ -79,31 +107,47 @@ class PlacoSolver(Solver):
         angle = math.acos(min(1.0, max(-1.0, (np.trace(delta) - 1.0) / 2.0)))
         return math.hypot(err, request.orientation_weight * angle), err
 
-    def _run(self, q0: np.ndarray, request: SolveRequest) -> tuple[np.ndarray, float, float, int]:
-        """QP steps from ``q0`` until stationary: ``(best q, objective, position error, steps)``."""
-        self._set_q(q0)
+    def _run(self, q0: np.ndarray, request: SolveRequest, trace: list | None = None
+             ) -> tuple[np.ndarray, float, float, int, str]:
+        """QP steps from ``q0`` to convergence: ``(best q, objective, position error, steps, reason)``.
+
+        ``trace``, if given, receives ``(objective [m], |dq|, mu, kept)`` per step (for diagnosis).
+        """
+        self._set_q(q0)  # the warm start: Placo's state is the seed, not whatever the last call left
         best_q, (best, best_err) = q0.copy(), self._objective(request)
-        slow, steps = 0, 0
-        while steps < self.max_iterations and time.perf_counter() < request.deadline:
+        mu, slow, steps = self.regularization, 0, 0
+        while True:
             if request.rotation is None and best_err <= self.tolerance / 100.0:
-                break
+                return best_q, best, best_err, steps, "converged"
+            if steps >= self.max_iterations:
+                return best_q, best, best_err, steps, "iteration limit"
+            if time.perf_counter() >= request.deadline:
+                return best_q, best, best_err, steps, "time limit"
+            self._regularization.set_weight(mu)
             try:
-                self._ik.solve(True)  # True: apply the step to the wrapper's state
+                dq = self._ik.solve(True)  # True: apply the step to the wrapper's state
             except self._qp_error:  # an infeasible QP: keep the best iterate so far
-                break
+                return best_q, best, best_err, steps, "stationary"
             self._wrapper.update_kinematics()
             steps += 1
             value, err = self._objective(request)
-            gain = best - value
-            if value < best:
+            kept = math.isfinite(value) and value < best
+            if trace is not None:
+                trace.append((value, float(np.linalg.norm(dq)), mu, kept))
+            if kept:
+                slow = slow + 1 if best - value <= self.stall else 0
                 best, best_err = value, err
                 best_q = self._wrapper.state.q[self._offsets].copy()
-            slow = slow + 1 if gain <= self.stall else 0
-            if slow >= 2:
-                break
-        return best_q, best, best_err, steps
+                mu = max(mu / MU_DOWN, MU_MIN)
+                if slow >= self.patience:
+                    return best_q, best, best_err, steps, "stationary"
+            else:  # undo the step and ask for a shorter one
+                self._set_q(best_q)
+                mu *= MU_UP
+                if mu > MU_MAX:
+                    return best_q, best, best_err, steps, "stationary"
 
-    def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
+    def _configure(self, request: SolveRequest) -> None:
         self._position.target_world = request.target
         if request.rotation is not None:
             self._orientation.R_world_frame = request.rotation
@@ -111,13 +155,21 @@ class PlacoSolver(Solver):
                                         (request.orientation_weight / self._scale) ** 2)
         else:
             self._orientation.configure("tool_orientation", "soft", 0.0)
-        q, best, err, steps = self._run(request.q_seed, request)
-        reason = "converged" if err <= self.tolerance else "stationary"
+
+    def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
+        self._configure(request)
+        q, best, err, steps, reason = self._run(request.q_seed, request)
+        if reason == "converged" or err <= self.tolerance:
+            reason = "converged"
+        # the first restart is the robot's home (what a cold start would do), unless that was the
+        # seed; the others are uniform random
+        home_first = not np.array_equal(request.q_seed, self.robot.clamp(self.robot.home))
         for k in range(self.restarts):
             if err <= self.tolerance or time.perf_counter() >= request.deadline:
                 break
-            q_r, best_r, err_r, steps_r = self._run(
-                self.rng.uniform(self.robot.lower, self.robot.upper), request)
+            start = (self.robot.clamp(self.robot.home) if home_first and k == 0
+                     else self.rng.uniform(self.robot.lower, self.robot.upper))
+            q_r, best_r, err_r, steps_r, _ = self._run(start, request)
             steps += steps_r
             if best_r < best:
                 q, best, err = q_r, best_r, err_r
