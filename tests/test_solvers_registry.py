@@ -39,3 +39,37 @@ def test_unknown_parameter_is_refused_with_the_valid_ones(robot):
 def test_base_parameters_are_checked(robot, params):
     with pytest.raises(InvalidParameterError):
         make_solver("dls", robot, **params)
+
+
+PLUGIN = '''
+import numpy as np
+from dhkit.solvers.base import Solver
+
+
+class HomeSolver(Solver):
+    """Always answers the robot's home (a plugin only needs _solve)."""
+
+    name = "home"
+
+    def _solve(self, request):
+        return self.robot.home, 0, "home"
+
+
+class NotASolver:
+    pass
+'''
+
+
+def test_third_party_solvers_plug_in_through_the_entry_point_group(tmp_path, monkeypatch, robot):
+    (tmp_path / "dhkit_plugin_demo.py").write_text(PLUGIN)
+    dist = tmp_path / "dhkit_plugin_demo-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: dhkit-plugin-demo\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(
+        "[dhkit.solvers]\nhome = dhkit_plugin_demo:HomeSolver\nbroken = dhkit_plugin_demo:NotASolver\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert {"home", "broken"} <= set(available_solvers())
+    result = make_solver("home", robot).position([0.3, 0.2, 0.3])
+    assert result.reason == "home" and result.solver == "home" and result.error > 0 and not result.success
+    with pytest.raises(UnknownSolverError, match="'broken' .* is not a Solver subclass"):
+        get_solver_class("broken")
