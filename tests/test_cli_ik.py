@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
-from dhkit_cli.main import app
 from typer.testing import CliRunner
 
 import dhkit
+from dhkit_cli.main import app
 
 runner = CliRunner()
 KEYS = {"target", "q", "position", "error", "success", "solver", "time_s", "reason"}  # docs/cli-json.md
@@ -45,9 +45,12 @@ def test_ik_table_prints_file_units_and_reachability():
 
 
 def test_ik_negative_coordinates_and_rpy():
-    out = json.loads(run("ik", "youbot", 0.2, -0.1, 0.4, "--rpy", 0, 90, -10, "--json").output)
+    # the orientation is weighed against the position: the position may then miss (exit code 3)
+    result = run("ik", "youbot", 0.2, -0.1, 0.4, "--rpy", 0, 90, -10, "--json", ok=False)
+    out = json.loads(result.output)
     assert out["target"] == [0.2, -0.1, 0.4]
     assert "orientation_error" in out
+    assert result.exit_code == (0 if out["achieved"] else 3)
 
 
 def test_ik_targets_csv_warm_started_list(tmp_path):
@@ -57,8 +60,9 @@ def test_ik_targets_csv_warm_started_list(tmp_path):
     assert [r["target"] for r in rows] == [[0.2, 0.1, 0.3], [0.21, 0.1, 0.3], [2.0, 0.0, 0.0]]
     assert all(KEYS <= set(r) and r["solver"] == "placo" for r in rows)
     assert rows[2]["success"] is False and rows[2]["reachable"] is False
-    table = run("ik", "youbot", "--targets", path, "--no-reference").output
-    assert "3 targets" in table
+    table = run("ik", "youbot", "--targets", path, "--no-reference", ok=False)
+    assert "3 targets" in table.output
+    assert table.exit_code == 3  # without a reference, the unreachable row counts as missed
 
 
 @pytest.mark.parametrize("content, where", [
@@ -97,3 +101,65 @@ def test_bench_quick_subset_writes_json(tmp_path):
 def test_bench_bad_solver_is_an_error():
     result = run("bench", "--robot", "scara", "--solver", "nope", "--no-peers", "--quick", ok=False)
     assert result.exit_code == 1 and "nope" in result.output
+
+
+# ---- the new-user trial's findings ---------------------------------------------------------------
+def test_ik_negative_seed_is_one_red_line():
+    result = run("ik", "youbot", 0.2, 0.1, 0.3, "--seed", -1, ok=False)
+    assert result.exit_code == 1 and "--seed" in result.output and "Traceback" not in result.output
+
+
+def test_ik_targets_not_utf8_names_the_line(tmp_path):
+    path = tmp_path / "bin.csv"
+    path.write_bytes(b"x,y,z\n0.2,0.1,0.3\n0.2,\xff\xfe,0.3\n")
+    result = run("ik", "youbot", "--targets", path, ok=False)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert f"{path}:3: not UTF-8 text" in " ".join(result.output.split())
+
+
+def test_ik_solver_spec_with_typed_parameters():
+    target = dhkit.load_robot("youbot").position(dhkit.load_robot("youbot").home)
+    out = json.loads(run("ik", "youbot", *target, "-s", "ga:population_size=20.0,max_generations=3,refresh=false",
+                         "--json", ok=False).output)
+    assert out["solver"] == "ga" and out["iterations"] <= 3 and out["reason"] in ("max_generations", "converged")
+    bad = run("ik", "youbot", *target, "-s", "ga:max_generations=abc", ok=False)
+    assert bad.exit_code == 1 and "max_generations" in bad.output and "integer" in bad.output
+    assert "no solver named" not in bad.output
+
+
+def test_ik_ga_stop_is_told_honestly_and_a_miss_exits_3():
+    # the GA stops on its own cost (1 % of the box diagonal: 1.3 m on the crane), far outside 1 mm
+    result = run("ik", "knuckle", 25, 5, 15, "-s", "ga", "--time-limit", 5, ok=False)
+    assert result.exit_code == 3, result.output
+    text = " ".join(result.output.split())
+    assert "position error:" in text and "outside the 1 mm tolerance" in text
+    assert "stopped: cost < 0.01" in text
+    assert not any(line.startswith("error:") for line in result.output.splitlines())
+    assert "Exit code 3" in " ".join(run("ik", "--help").output.split())
+
+
+def test_ik_best_achievable_is_never_worse_than_the_answer():
+    # far outside the youBot's reach: the reference's estimate (85.985 m) was once worse than dls's answer
+    out = json.loads(run("ik", "youbot", 50, 50, 50, "--json").output)
+    assert out["best_error"] <= out["error"] and out["achieved"] is True and out["reachable"] is False
+    text = " ".join(run("ik", "youbot", 50, 50, 50).output.split())
+    assert "85.98 m from the target" in text and "mm away" not in text
+
+
+def test_bench_table_keeps_solver_names_and_puts_notes_below(monkeypatch):
+    import io
+
+    from rich.console import Console
+
+    from dhkit.reports.bench import BenchRow
+    from dhkit_cli.commands import ik as ikcmd
+
+    rows = [BenchRow("scara", "ga:refresh=False", "warm", 64, 0.1, 0.1, 0.129091, 0.5, 0.6, 64, 64, 0, 0, 44),
+            BenchRow("scara", "rtb ikine_LM", "cold", 64, note="not installed: No module named 'roboticstoolbox'")]
+    buf = io.StringIO()
+    monkeypatch.setattr(ikcmd, "console", Console(file=buf, width=60, color_system=None))  # a narrow pipe
+    ikcmd.print_table(ikcmd.bench_table(rows))
+    out = buf.getvalue()
+    assert "ga:refresh=False" in out and "within 1 mm of best" in out and "129 mm" in out
+    assert "note 1: scara rtb ikine_LM cold: not installed: No module named 'roboticstoolbox'" in out
+    assert all(len(line) == len(out.splitlines()[2]) for line in out.splitlines()[2:6])  # rows not wrapped

@@ -40,7 +40,7 @@ def test_parse_solver_spec():
     assert parse_solver_spec("dls") == ("dls", {})
     assert parse_solver_spec("ga:refresh=false, population_size=60, x=abc") == (
         "ga", {"refresh": False, "population_size": 60, "x": "abc"})
-    with pytest.raises(InvalidParameterError, match="key=value"):
+    with pytest.raises(InvalidParameterError, match="KEY=VALUE"):
         parse_solver_spec("ga:refresh")
 
 
@@ -78,3 +78,19 @@ def test_rtb_peer_has_dhkit_fk(name):
     rtb = RTBPeer(robot)
     q = robot.lower + 0.6 * (robot.upper - robot.lower)
     np.testing.assert_allclose(rtb.model.fkine(q).A, robot.fk(q), atol=1e-9)
+
+
+def test_solver_spec_values_take_the_type_of_the_default():
+    from dhkit.reports.bench import solver_spec
+
+    name, params = solver_spec("ga:population_size=60.0,target_cost=1,refresh=FALSE,max_generations=none")
+    assert name == "ga" and params == {"population_size": 60, "target_cost": 1.0, "refresh": False,
+                                       "max_generations": None}
+    assert type(params["population_size"]) is int and type(params["target_cost"]) is float
+    for bad, words in (("ga:max_generations=abc", "an integer"), ("ga:refresh=3", "true/false"),
+                       ("ga:population_size=1.5", "an integer"), ("dls:damping=abc", "a number"),
+                       ("ga:time_limit=none", "a number")):
+        with pytest.raises(InvalidParameterError, match=words):
+            solver_spec(bad)
+    with pytest.raises(InvalidParameterError, match="no solver name"):
+        parse_solver_spec(":a=1")

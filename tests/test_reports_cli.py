@@ -7,10 +7,10 @@ import json
 
 import numpy as np
 import pytest
-from dhkit_cli.main import app
 from typer.testing import CliRunner
 
 from dhkit.solvers import base
+from dhkit_cli.main import app
 
 runner = CliRunner()
 
@@ -116,3 +116,77 @@ def test_track_report(tmp_path):
 def test_track_report_bad_path_is_one_red_line(tmp_path):
     bad = run("track-report", "--robot", "youbot", "--path", "spiral", "--out", tmp_path, ok=False)
     assert bad.exit_code == 1 and "spiral" in bad.output
+
+
+# ---- the new-user trial's findings ---------------------------------------------------------------
+def _one_red_line(result, *words):
+    text = " ".join(result.output.split())
+    assert result.exit_code == 1, result.output
+    assert "Traceback" not in result.output
+    for word in words:
+        assert word in text, text
+    # checked before the work starts: no progress bar was drawn
+    import re
+
+    assert not re.search(r"(^|\s)\d+/(\d+|\?)(\s|$)", text), text  # "0/? ticks", "0/512 targets"
+    assert "best achievable (cached)" not in text
+
+
+@pytest.mark.parametrize("n", [-3, 0, 1, 41, 1000])
+def test_grid_report_n_out_of_range(tmp_path, n):
+    _one_red_line(run("grid-report", "-r", "youbot", "--n", n, "-o", tmp_path, ok=False), "from 2 to 40")
+
+
+def test_reports_out_is_a_file(tmp_path):
+    afile = tmp_path / "passwd"
+    afile.write_text("x")
+    _one_red_line(run("grid-report", "-r", "youbot", "--n", 2, "-o", afile, ok=False), "is a file, not a folder")
+    _one_red_line(run("track-report", "-r", "youbot", "-o", afile, ok=False), "is a file, not a folder")
+
+
+def test_track_report_duration_is_bounded(tmp_path):
+    _one_red_line(run("track-report", "-r", "youbot", "--duration", 1e9, "-o", tmp_path, ok=False),
+                  "at most 100000")
+
+
+def test_solver_parameters_are_typed_by_their_default(tmp_path):
+    _one_red_line(run("grid-report", "-r", "youbot", "-p", "max_generations=abc", "--n", 2, "-o", tmp_path, ok=False),
+                  "max_generations", "integer")
+    _one_red_line(run("grid-report", "-r", "youbot", "-s", "ga:max_generations=abc", "--n", 2, "-o", tmp_path,
+                      ok=False), "max_generations", "integer")
+    _one_red_line(run("track-report", "-r", "youbot", "-s", "dls:max_iterations=1.5", "-o", tmp_path, ok=False),
+                  "max_iterations", "integer")
+    out = tmp_path / "ok"
+    run("grid-report", "-r", "scara", "-s", "dls:restarts=2.0", "--n", 2, "-o", out)
+    assert json.loads((out / "summary.json").read_text())["settings"]["params"] == {"restarts": 2}
+
+
+def test_track_report_csv_checked_before_the_run(tmp_path):
+    path = tmp_path / "bin.csv"
+    path.write_bytes(b"t,x,y,z\n0,0,0,0\n1,\xff,0,0\n")
+    _one_red_line(run("track-report", "-r", "youbot", "--path", path, "-o", tmp_path / "o", ok=False),
+                  ":3: not UTF-8 text")
+    _one_red_line(run("track-report", "-r", "youbot", "--seed", -1, "-o", tmp_path / "o", ok=False), "--seed")
+
+
+def test_help_units_are_escaped():
+    import re
+
+    import typer.main
+
+    cmd = typer.main.get_command(app)
+    for name in ("grid-report", "track-report", "ik", "bench"):
+        for param in cmd.commands[name].params:
+            # rich would eat an unescaped "[s]": "per solve  (default ...)"
+            assert not re.search(r"(?<!\\)\[(s|m|Hz|deg)\]", param.help or ""), (name, param.name, param.help)
+
+
+def test_track_report_default_path_is_reachable_and_lengths_fit(tmp_path):
+    out = tmp_path / "t"
+    result = run("track-report", "--robot", "scara", "--solver", "dls", "--rate", 10, "--duration", 2,
+                 "--out", out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["settings"]["radius_auto"] is True and summary["settings"]["radius"] < 0.5
+    assert "largest wholly reachable" in result.output
+    assert "e+" not in result.output and "e-" not in result.output  # no scientific notation
+    assert "mm" in result.output

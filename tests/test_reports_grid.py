@@ -184,9 +184,40 @@ def test_comparison_report(scara, tmp_path):
 
 
 def test_bad_arguments(scara):
-    with pytest.raises(InvalidParameterError, match="n must be >= 2"):
+    with pytest.raises(InvalidParameterError, match="n must be an integer from 2 to 40"):
         solve_grid(scara, "tiny", n=1)
     with pytest.raises(InvalidParameterError, match="jobs"):
         solve_grid(scara, "tiny", n=2, jobs=0)
     with pytest.raises(InvalidParameterError, match="reference has"):
         solve_grid(scara, "tiny", n=2, reference=reference(scara, scara.workspace.grid(3)))
+
+
+class ReasonSolver(Solver):
+    """Answers at home, stopping for its time limit with and without details."""
+
+    name = "reasons"
+
+    def _solve(self, request):
+        self.calls = getattr(self, "calls", 0) + 1
+        return request.q_seed, 1, "time_limit" if self.calls % 2 else "time_limit: after 3 restarts"
+
+
+def test_summary_reasons_are_the_solvers_reason_words(scara):
+    res = solve_grid(scara, ReasonSolver, n=2)
+    s = res.summary()
+    assert set(s["reasons"]) == {"time_limit"}  # the word before the details
+    assert sum(s["reasons"].values()) == 8 and s["time_limit_hits"] == 8
+    assert set(res.reason) <= {"time_limit", "time_limit: after 3 restarts"}
+    assert gridmod.reason_kind("stationary: 3 restarts used") == "stationary"
+
+
+def test_lengths_read_in_the_unit_that_fits():
+    from dhkit.reports import html
+    from dhkit.reports.units import duration_text, length_text
+
+    assert length_text(1.055e-13) == "0 mm" and html._mm(1.055e-13) == "0 mm"  # below a µm: round-off
+    assert length_text(0.129091) == "129 mm" and length_text(4.12e-4) == "0.412 mm"
+    assert length_text(5.78) == "5.78 m" and length_text(11_400.0) == "11400 m"
+    assert duration_text(1.38) == "1.38 s" and duration_text(0.02) == "20 ms"
+    for v in np.logspace(-9, 5, 60):
+        assert "e" not in length_text(v) and "e" not in duration_text(v)

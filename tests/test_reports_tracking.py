@@ -89,3 +89,28 @@ def test_same_run_same_numbers(youbot):
     a = run_tracking(youbot, "line", solver="dls", rate=20.0, duration=1.0, radius=0.2)
     b = run_tracking(youbot, "line", solver="dls", rate=20.0, duration=1.0, radius=0.2)
     np.testing.assert_array_equal(a.q, b.q)
+
+
+def test_default_radius_keeps_the_whole_path_reachable(youbot):
+    from dhkit.reports.reference import reference
+    from dhkit.reports.tracking import RADIUS_CHECK_POINTS, plan_tracking
+
+    plan = plan_tracking(youbot, "circle", solver="dls")
+    assert plan.radius_auto and plan.radius < 0.5  # 0.5 leaves 45 % of the youBot's circle unreachable
+    t = np.linspace(0, plan.period, 2 * RADIUS_CHECK_POINTS)
+    assert np.all(reference(youbot, plan.script.tool_path(t, plan.mapping, x_start=plan.mapping.x_w)).reachable)
+    wide = plan_tracking(youbot, "circle", solver="dls", radius=0.5)
+    assert not wide.radius_auto and wide.radius == 0.5
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"duration": 1e9}, "at most"), ({"rate": 0.0}, "rate"), ({"radius": 1.5}, "radius"),
+    ({"lag": -1.0}, "lag"), ({"mode": "torque"}, "mode"), ({"seed": -1}, "seed"),
+    ({"params": {"nope": 1}}, "nope"),
+])
+def test_plan_refuses_bad_options(youbot, kwargs, words):
+    from dhkit.errors import DHKitError
+    from dhkit.reports.tracking import plan_tracking
+
+    with pytest.raises(DHKitError, match=words):
+        plan_tracking(youbot, "circle", **{"solver": "dls", "radius": 0.2, **kwargs})

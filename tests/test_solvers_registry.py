@@ -73,3 +73,16 @@ def test_third_party_solvers_plug_in_through_the_entry_point_group(tmp_path, mon
     assert result.reason == "home" and result.solver == "home" and result.error > 0 and not result.success
     with pytest.raises(UnknownSolverError, match="'broken' .* is not a Solver subclass"):
         get_solver_class("broken")
+
+
+@pytest.mark.parametrize("name", ["ga", "memetic", "dls", "placo"])
+def test_every_reason_starts_with_one_of_the_documented_words(name, robot):
+    from dhkit.solvers.base import REASONS
+
+    solver = make_solver(name, robot, seed=1, time_limit=0.05)
+    ws = robot.workspace
+    for target in (robot.position(robot.lower + 0.3 * (robot.upper - robot.lower)), ws.upper + 1.0, ws.lower):
+        reason = solver.position(target).reason
+        assert reason.split(":")[0] in REASONS, reason
+    tight = make_solver(name, robot, seed=1, time_limit=1e-6)  # the deadline passes at once
+    assert tight.position(ws.upper + 1.0).reason.split(":")[0] in REASONS

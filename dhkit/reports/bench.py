@@ -8,6 +8,10 @@ order, so that consecutive targets are neighbours, carrying the solver's state: 
 population). Per run: median and p95 solve time, median/p95/max error, how many targets end within
 1 mm of the best achievable, and how many returned joint vectors violate the limits.
 
+A solver with a ``prepare()`` method (the memetic solver's archive, 0.3-0.7 s) has it called once
+before its run, outside the timed solves, as a controller does at start; its rows say
+``prepared=True``. The times are each result's own ``time_s``.
+
 Peers (roboticstoolbox-python's ``ikine_LM`` and ikpy) run on the same targets where they are
 installed; they are wrapped here, not registered as dhkit solvers, and their raw answers are scored
 (a peer's out-of-limit answer counts as a violation; dhkit solvers always clamp).
@@ -21,7 +25,7 @@ import ast
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -50,6 +54,7 @@ class BenchRow:
     violations: int | None = None  # returned joint vectors outside the limits
     at_time_limit: int | None = None  # answers that stopped at the time limit (dhkit solvers)
     note: str | None = None
+    prepared: bool | None = None  # the solver's prepare() ran before the timed solves
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -68,21 +73,121 @@ def snake_order(n: int) -> np.ndarray:
 
 
 def parse_solver_spec(spec: str) -> tuple[str, dict]:
-    """``"ga:refresh=False,population_size=60"`` -> ``("ga", {...})``; values are Python literals."""
+    """``"ga:refresh=False,population_size=60"`` -> ``("ga", {...})``; values are Python literals.
+
+    ``true``/``false``/``none``/``null`` in any case are booleans and None; a value that is not a
+    literal stays a string. :func:`coerce_params` then converts by the parameter's default type.
+    """
     name, _, rest = spec.partition(":")
     params: dict = {}
     for item in filter(None, (p.strip() for p in rest.split(","))):
         key, eq, value = item.partition("=")
         if not eq or not key.strip():
-            raise InvalidParameterError(f"solver spec '{spec}': '{item}' is not key=value "
-                                        "(e.g. ga:refresh=False)")
-        text = value.strip()
-        lowered = {"true": "True", "false": "False", "none": "None"}.get(text.lower(), text)
-        try:
-            params[key.strip()] = ast.literal_eval(lowered)
-        except (ValueError, SyntaxError):
-            params[key.strip()] = text
+            raise InvalidParameterError(f"solver spec '{spec}': '{item}' is not KEY=VALUE "
+                                        "(e.g. ga:refresh=false,population_size=60)")
+        params[key.strip()] = parse_value(value)
+    if not name.strip():
+        raise InvalidParameterError(f"solver spec '{spec}' has no solver name (e.g. ga:refresh=false)")
     return name.strip(), params
+
+
+def parse_value(text: str):
+    """``"60"`` -> 60, ``"0.5"`` -> 0.5, ``"False"``/``"false"`` -> False, ``"none"`` -> None, else the text."""
+    text = text.strip()
+    lowered = {"true": "True", "false": "False", "none": "None", "null": "None"}.get(text.lower(), text)
+    try:
+        value = ast.literal_eval(lowered)
+    except (ValueError, SyntaxError, MemoryError, RecursionError):
+        return text
+    return value if isinstance(value, (bool, int, float, type(None))) else text
+
+
+def solver_parameters(name) -> dict[str, tuple]:
+    """The keyword parameters of solver ``name`` (or class): ``{key: (default, annotation text)}``."""
+    import inspect
+
+    from dhkit.solvers.base import get_solver_class
+
+    cls = name if isinstance(name, type) else get_solver_class(name)
+    out: dict[str, tuple] = {}
+    for klass in cls.__mro__:  # a subclass's own default wins over its base's (GA's time_limit)
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        try:
+            sig = inspect.signature(init)
+        except (TypeError, ValueError):
+            continue
+        for p in sig.parameters.values():
+            if p.kind is p.KEYWORD_ONLY or (p.kind is p.POSITIONAL_OR_KEYWORD and p.default is not p.empty):
+                out.setdefault(p.name, (p.default, str(p.annotation)))
+    return out
+
+
+def _kinds(default, annotation: str) -> set[type]:
+    """The types a parameter accepts, from its default's type and its annotation's text."""
+    kinds = {type(default)} if default is not None else set()
+    for word, kind in (("bool", bool), ("int", int), ("float", float), ("str", str), ("None", type(None))):
+        if word in annotation.replace("Optional", "None"):
+            kinds.add(kind)
+    if default is None:
+        kinds.add(type(None))
+    return kinds
+
+
+def coerce_params(name, params: dict) -> dict:
+    """``params`` converted to the type of each parameter's default (``3`` -> ``3.0`` for a float).
+
+    Raises :class:`InvalidParameterError` naming the parameter, the value, the expected type and the
+    default. Unknown names pass through: :func:`dhkit.solvers.make_solver` reports them.
+    """
+    known = solver_parameters(name)
+    label = name if isinstance(name, str) else getattr(name, "name", name.__qualname__)
+    out = {}
+    for key, value in params.items():
+        if key not in known:
+            out[key] = value
+            continue
+        default, annotation = known[key]
+        kinds = _kinds(default, annotation)
+        if not kinds - {type(None)}:  # no type information: keep the literal as given
+            out[key] = value
+            continue
+        converted = _convert(value, kinds)
+        if converted is _INVALID:
+            wanted = " or ".join(sorted(_KIND_WORDS[k] for k in kinds if k in _KIND_WORDS))
+            raise InvalidParameterError(f"solver '{label}': {key}={value!r} is not {wanted} "
+                                        f"(default {default!r})")
+        out[key] = converted
+    return out
+
+
+_INVALID = object()
+_KIND_WORDS = {bool: "true/false", int: "an integer", float: "a number", str: "text", type(None): "none"}
+
+
+def _convert(value, kinds: set[type]):
+    if value is None:
+        return None if type(None) in kinds else _INVALID
+    if isinstance(value, bool):
+        return value if bool in kinds else _INVALID
+    if isinstance(value, int):
+        if int in kinds:
+            return value
+        return float(value) if float in kinds else _INVALID
+    if isinstance(value, float):
+        if float in kinds:
+            return value
+        if int in kinds and value.is_integer():
+            return int(value)
+        return _INVALID
+    return value if str in kinds else _INVALID
+
+
+def solver_spec(spec: str) -> tuple[str, dict]:
+    """:func:`parse_solver_spec` then :func:`coerce_params`: ``"ga:population_size=60"`` -> ``("ga", {...})``."""
+    name, params = parse_solver_spec(spec)
+    return name, coerce_params(name, params)
 
 
 # ---- peers --------------------------------------------------------------------------------------
@@ -194,11 +299,14 @@ def run_solver(robot, spec: str, targets, best, mode: str, *, seed: int = 0,
     """One dhkit solver (``spec`` as in :func:`parse_solver_spec`) over ``targets`` in that order."""
     from dhkit.solvers import make_solver
 
-    name, params = parse_solver_spec(spec)
+    name, params = solver_spec(spec)
     params.setdefault("seed", seed)
     if time_limit is not None:
         params.setdefault("time_limit", time_limit)
     solver = make_solver(name, robot, **params)
+    prepared = callable(getattr(solver, "prepare", None))
+    if prepared:
+        solver.prepare()  # one-time set-up (the memetic archive) outside the timed solves
     errors, times, qs, claimed, at_limit = [], [], [], [], 0
     for target in targets:
         if mode == "cold":
@@ -209,7 +317,8 @@ def run_solver(robot, spec: str, targets, best, mode: str, *, seed: int = 0,
         qs.append(res.q)
         claimed.append(res.success)
         at_limit += "time" in res.reason
-    return _summary(robot, spec, mode, errors, times, best, qs, claimed, solver.tolerance, at_limit)
+    row = _summary(robot, spec, mode, errors, times, best, qs, claimed, solver.tolerance, at_limit)
+    return replace(row, prepared=prepared)
 
 
 def run_peer(robot, name: str, targets, best, mode: str, tolerance: float = 1e-3) -> BenchRow:
@@ -247,6 +356,7 @@ def run_benchmark(robots, solvers, *, peers=PEERS, modes=("cold", "warm"), grid:
         name, _ = parse_solver_spec(spec)
         if name not in known:
             raise UnknownSolverError(f"no solver named '{name}'; available: {', '.join(known)}")
+        solver_spec(spec)  # a badly typed value fails now too
     for peer in peers:
         if peer not in PEERS:
             raise InvalidParameterError(f"no peer named '{peer}'; peers: {', '.join(PEERS)}")

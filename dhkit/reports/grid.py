@@ -32,6 +32,7 @@ import numpy as np
 from dhkit.errors import InvalidParameterError
 
 WITHIN = 1e-3  # [m] "within 1 mm of the best achievable", the benchmark's count
+GRID_MIN, GRID_MAX = 2, 40  # targets per axis: corners need 2; 40**3 = 64 000 targets is minutes already
 WARMUP_SEED = 2**31 - 1  # RNG of the throw-away warm-up solve; never a target's stream
 
 
@@ -78,8 +79,14 @@ class GridResult:
         return self.error - self.best
 
     @property
+    def spec(self) -> str:
+        """The solver as ``--solver`` takes it: ``ga`` or ``ga:max_generations=30`` (its parameters)."""
+        params = self.settings.get("params", {})
+        return self.solver + (":" + ",".join(f"{k}={v}" for k, v in sorted(params.items())) if params else "")
+
+    @property
     def label(self) -> str:
-        return f"{self.robot} · {self.solver}" + (" (warm)" if self.warm else "")
+        return f"{self.robot} · {self.spec}" + (" (warm)" if self.warm else "")
 
     def settings_text(self) -> str:
         """The solver and its settings in one line, for plot titles."""
@@ -93,7 +100,7 @@ class GridResult:
         """Counts and percentiles, SI units. Keys are stable (``summary.json``)."""
         reach = self.reachable
         excess = self.excess
-        reasons = Counter(_reason_kind(r) for r in self.reason)
+        reasons = Counter(reason_kind(r) for r in self.reason)
 
         def stats(values: np.ndarray) -> dict[str, float | None]:
             if values.size == 0:
@@ -109,7 +116,7 @@ class GridResult:
             "success_reachable": int((self.success & reach).sum()),
             "within_1mm_of_best": int((excess <= WITHIN).sum()),
             "limit_violations": int(self.limit_violations),
-            "time_limit_hits": int(reasons.get("time limit", 0)),
+            "time_limit_hits": int(sum(is_time_limit(r) for r in self.reason)),
             "reasons": dict(sorted(reasons.items())),
             "error_m": stats(self.error), "error_reachable_m": stats(self.error[reach]),
             "excess_m": stats(excess), "time_s": stats(self.time_s),
@@ -131,12 +138,25 @@ class GridResult:
         return out
 
 
-def _reason_kind(reason: str) -> str:
-    """``"stationary: 3 restarts used"`` -> ``"stationary"``: reasons grouped for the summary."""
-    head = reason.split(":")[0].strip().replace("_", " ")
-    for word in (" after ", " at "):
-        head = head.split(word)[0]
-    return head or "?"
+def reason_kind(reason: str) -> str:
+    """The solver's reason up to its details, spelled as the solver spells it (``summary["reasons"]``).
+
+    Solvers spell a reason as one of :data:`dhkit.solvers.base.REASONS`, optionally followed by
+    ``": details"``: ``"stationary: 3 restarts used"`` -> ``"stationary"``.
+    """
+    return reason.split(":")[0].strip() or "?"
+
+
+def is_time_limit(reason: str) -> bool:
+    """Whether a solver's reason says its wall-clock time limit stopped it."""
+    return reason_kind(reason) == "time_limit"
+
+
+def check_grid_size(n) -> None:
+    """``n`` targets per axis must be an integer in ``[GRID_MIN, GRID_MAX]``."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not GRID_MIN <= n <= GRID_MAX:
+        raise InvalidParameterError(f"grid size n must be an integer from {GRID_MIN} to {GRID_MAX} "
+                                    f"(n^3 targets, corners included); got {n}")
 
 
 def snake_order(n: int) -> np.ndarray:
@@ -222,8 +242,9 @@ def solve_grid(robot, solver_name="memetic", *, n: int = 8, seed: int = 0, jobs:
     from dhkit.reports.reference import robot_fingerprint
     from dhkit.solvers.base import make_solver
 
-    if n < 2:
-        raise InvalidParameterError(f"grid size n must be >= 2 (corners included), got {n}")
+    check_grid_size(n)
+    if seed < 0:
+        raise InvalidParameterError(f"seed must be >= 0, got {seed}")
     if jobs < 1:
         raise InvalidParameterError(f"jobs must be >= 1, got {jobs}")
     if warm and jobs > 1:
@@ -350,7 +371,7 @@ def write_comparison(results: list[GridResult], out: str | Path) -> dict[str, Pa
 def comparison_row(result: GridResult) -> dict[str, Any]:
     """The comparison table's row for one run (SI units)."""
     s = result.summary()
-    return {"robot": result.robot, "solver": result.solver, "warm": result.warm, "targets": s["targets"],
+    return {"robot": result.robot, "solver": result.solver, "spec": result.spec, "warm": result.warm, "targets": s["targets"],
             "reachable": s["reachable"], "within_1mm_of_best": s["within_1mm_of_best"],
             "success": s["success"], "limit_violations": s["limit_violations"],
             "time_limit_hits": s["time_limit_hits"], "excess_p95_m": s["excess_m"]["p95"],

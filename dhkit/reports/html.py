@@ -71,11 +71,16 @@ def _write(path: str | Path, text: str) -> Path:
 
 
 def _mm(value) -> str:
-    return "–" if value is None else f"{value * 1e3:.4g} mm"
+    """A length [m] in mm or m as fits (0 below a µm: round-off, not a measurement)."""
+    from dhkit.reports.units import length_text
+
+    return "–" if value is None else length_text(value, 4)
 
 
 def _ms(value) -> str:
-    return "–" if value is None else f"{value * 1e3:.3g} ms"
+    from dhkit.reports.units import duration_text
+
+    return "–" if value is None else duration_text(value)
 
 
 def grid_report(result, summary: dict[str, Any], images: list[Path], path: str | Path) -> Path:
@@ -108,7 +113,7 @@ def grid_report(result, summary: dict[str, Any], images: list[Path], path: str |
 
 
 COMPARISON_COLUMNS = [
-    ("robot", "robot"), ("solver", "solver"), ("targets", "targets"), ("reachable", "reachable"),
+    ("robot", "robot"), ("spec", "solver"), ("targets", "targets"), ("reachable", "reachable"),
     ("within_1mm_of_best", "≤ 1 mm of best"), ("success", "success"), ("limit_violations", "limit viol."),
     ("time_limit_hits", "time-limit hits"), ("excess_p95_mm", "excess p95 [mm]"),
     ("excess_max_mm", "excess max [mm]"), ("time_median_ms", "time median [ms]"),
@@ -143,8 +148,14 @@ def comparison_report(results, rows: list[dict[str, Any]], plot: Path, path: str
 
 
 def run_folder(result) -> str:
-    """The sub-folder name of one run in a comparison: ``<robot>-<solver>[-warm]``."""
-    return f"{result.robot}-{result.solver}" + ("-warm" if result.warm else "")
+    """The sub-folder name of one run in a comparison: ``<robot>-<solver>[-KEY=VALUE...][-warm]``."""
+    return folder_name(result.robot, result.solver, result.settings.get("params", {}), result.warm)
+
+
+def folder_name(robot: str, solver: str, params: dict[str, Any] | None = None, warm: bool = False) -> str:
+    """``youbot-ga``, ``youbot-ga-max_generations=30``, ``youbot-dls-warm``: one folder per run."""
+    extra = "".join(f"-{k}={v}" for k, v in sorted((params or {}).items()) if k not in ("tolerance", "time_limit"))
+    return f"{robot}-{solver}{extra}" + ("-warm" if warm else "")
 
 
 def tracking_report(result, summary: dict[str, Any], images: list[Path], path: str | Path) -> Path:

@@ -1,7 +1,8 @@
 """PNG plots of the reports (matplotlib, headless: a ``Figure`` on the Agg canvas, no pyplot state).
 
 Every plot names the robot and the solver with its settings in its title, and labels its axes with
-units (positions and errors in metres, times in milliseconds).
+units: positions in metres; errors on log axes carry the unit on each tick (µm, mm, m), a linear
+error axis is in mm below 1 m, else m; times in milliseconds.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ ERROR_FLOOR = 1e-6  # [m] errors below 1 µm are drawn as 1 µm on log scales (t
 TOLERANCE_LINE = 1e-3  # [m] the benchmark's "within 1 mm of the best achievable"
 DPI = 110
 REACHABLE_COLOUR, UNREACHABLE_COLOUR = "#2a7ab9", "#e07b39"
+# the closest reachable path: drawn last, dotted orange, so it shows where it leaves "desired"
+CLOSEST_STYLE = dict(color=UNREACHABLE_COLOUR, ls=(0, (1, 1.2)), lw=2.2, zorder=5, label="closest reachable")
 
 
 def _figure(width: float, height: float) -> Figure:
@@ -43,6 +46,11 @@ def _metres(value: float, _pos=None) -> str:
     return f"{value:.0e} m"
 
 
+def _length_unit(largest: float) -> tuple[str, float]:
+    """``(unit, metres per unit)`` for a linear axis whose values reach ``largest`` [m]: mm below 1 m."""
+    return ("mm", 1e-3) if largest < 1.0 else ("m", 1.0)
+
+
 def _plain_number(value: float, _pos=None) -> str:
     """Tick label on a log axis without powers of ten: 0.1, 1, 10, 100."""
     return f"{value:g}"
@@ -53,6 +61,13 @@ def _log_ms_axis(axis) -> None:
     axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
     axis.set_major_formatter(FuncFormatter(_plain_number))
     axis.set_minor_formatter(NullFormatter())
+
+
+def _ms_text(ms: float) -> str:
+    """A bar's value label: ``"0.35 ms"``, ``"12 ms"``, ``"1.4 s"``."""
+    from dhkit.reports.units import duration_text
+
+    return duration_text(ms * 1e-3)
 
 
 def _box_aspect(extent: np.ndarray) -> tuple[float, float, float]:
@@ -86,8 +101,8 @@ def grid_error_scatter(result, path: str | Path) -> Path:
     fig = _figure(14.0, 6.2)
     reach = result.reachable
     panels = [
-        ("solver error |x_t − FK(q)|", result.error, "error [m]"),
-        ("excess over the best achievable", np.maximum(result.excess, 0.0), "excess error [m]"),
+        ("solver error |x_t − FK(q)|", result.error, "error"),
+        ("excess over the best achievable", np.maximum(result.excess, 0.0), "excess error"),
     ]
     vmax = max(float(result.error.max()), ERROR_FLOOR * 10)
     norm = LogNorm(vmin=ERROR_FLOOR, vmax=vmax)
@@ -114,7 +129,7 @@ def grid_error_scatter(result, path: str | Path) -> Path:
             handle.set_facecolor("0.6")
         ax.view_init(elev=22, azim=-60)
         bar = fig.colorbar(last, ax=ax, shrink=0.72, pad=0.1, extend="min")
-        bar.set_label(f"{label} (log scale, below 1 µm drawn at 1 µm)")
+        bar.set_label(f"{label}, units on the ticks (log scale, below 1 µm drawn at 1 µm)")
         bar.ax.yaxis.set_major_formatter(FuncFormatter(_metres))
     s = result.summary()
     fig.suptitle(f"{result.robot}: error over {result.n}³ = {s['targets']} targets in the workspace box\n"
@@ -147,7 +162,7 @@ def grid_excess_histogram(result, path: str | Path) -> Path:
     ax.text(TOLERANCE_LINE, 0.97, f"{within}/{excess.size} within 1 mm  ",
             transform=ax.get_xaxis_transform(), color="crimson", va="top", ha="right", fontsize=9)
     ax.set_xlim(right=max(ax.get_xlim()[1], 3 * TOLERANCE_LINE))  # the 1 mm line always in view
-    ax.set_xlabel("excess error = solver error − best achievable [m] (log scale, ≤ 1 µm in the first bin)")
+    ax.set_xlabel("excess error = solver error − best achievable, units on the ticks (log scale, ≤ 1 µm in the first bin)")
     ax.set_ylabel("targets")
     ax.legend(frameon=False)
     ax.grid(alpha=0.3)
@@ -183,7 +198,7 @@ def grid_time_distribution(result, path: str | Path) -> Path:
     ax2.set_xscale("log")
     _log_ms_axis(ax2.xaxis)
     ax2.set_xlabel("solve time [ms] (log scale)")
-    ax2.set_ylabel("targets solved within that time [%]")
+    ax2.set_ylabel("targets finished within that time [%]\n(solved or not)")
     ax2.set_ylim(0, 100)
     ax2.grid(alpha=0.3)
     fig.suptitle(f"{result.robot}: solve time per target — {result.settings_text()}", fontsize=10)
@@ -200,8 +215,11 @@ def grid_comparison(results, path: str | Path) -> Path:
     within = np.array([(r.excess <= TOLERANCE_LINE).mean() * 100 for r in results])
     ax.barh(y, within, color=REACHABLE_COLOUR)
     for yi, (w, r) in enumerate(zip(within, results, strict=True)):
-        ax.text(min(w, 98), yi, f"{int((r.excess <= TOLERANCE_LINE).sum())}/{r.error.size} ",
-                va="center", ha="right", color="white", fontsize=9)
+        text = f" {int((r.excess <= TOLERANCE_LINE).sum())}/{r.error.size} "
+        if w >= 25:  # inside a long bar, beside a short one (the label would hide it)
+            ax.text(min(w, 98), yi, text, va="center", ha="right", color="white", fontsize=9)
+        else:
+            ax.text(w, yi, text, va="center", ha="left", color="k", fontsize=9)
     ax.set_yticks(y, labels)
     ax.invert_yaxis()
     ax.set_xlim(0, 100)
@@ -210,14 +228,22 @@ def grid_comparison(results, path: str | Path) -> Path:
     ax2 = fig.add_subplot(1, 2, 2)
     med = np.array([np.median(r.time_s) * 1e3 for r in results])
     p95 = np.array([np.percentile(r.time_s, 95) * 1e3 for r in results])
-    ax2.barh(y - 0.18, med, height=0.36, label="median", color="0.35")
-    ax2.barh(y + 0.18, p95, height=0.36, label="p95", color="0.7")
+    # a log axis has no zero: start the bars a decade below the smallest value so that every bar is
+    # visibly long, and write each value at its bar's end
+    floor = 10.0 ** np.floor(np.log10(max(float(min(med.min(), p95.min())), 1e-4)) - 1)
+    top = float(max(med.max(), p95.max()))
+    for offset, values, name, colour in ((-0.18, med, "median", "0.35"), (0.18, p95, "p95", "0.7")):
+        ax2.barh(y + offset, values - floor, left=floor, height=0.36, label=name, color=colour)
+        for yi, v in zip(y, values, strict=True):
+            ax2.text(v * 1.08, yi + offset, _ms_text(v), va="center", ha="left", fontsize=8)
     ax2.set_xscale("log")
+    ax2.set_xlim(floor, top * 6)  # room for the value labels
     _log_ms_axis(ax2.xaxis)
     ax2.set_yticks(y, [""] * len(y))
     ax2.invert_yaxis()
     ax2.set_xlabel("solve time per target [ms] (log scale)")
-    ax2.legend(frameon=False, fontsize=8)
+    ax2.legend(frameon=False, fontsize=8, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2,
+               borderaxespad=0.2)  # above the axes: inside, it would cover the longest bars' labels
     ax2.grid(axis="x", alpha=0.3)
     fig.suptitle("grid report: solvers compared (n³ targets in each robot's workspace box)", fontsize=10)
     fig.tight_layout()
@@ -236,24 +262,26 @@ def tracking_xyz(result, path: str | Path) -> Path:
     for k, name in enumerate("XYZ"):
         ax = axes[k]
         ax.plot(t, result.desired[:, k], color="k", ls="--", lw=1.2, label="desired")
-        if partly:
-            ax.plot(t, result.reachable_path[:, k], color="0.55", ls=":", lw=1.6, label="closest reachable")
         ax.plot(t, result.actual[:, k], color=REACHABLE_COLOUR, lw=1.4, label="actual")
+        if partly:  # on top of the others (where the path is reachable it coincides with "desired")
+            ax.plot(t, result.reachable_path[:, k], **CLOSEST_STYLE)
         ax.set_ylabel(f"{name} [m]")
         ax.grid(alpha=0.3)
         lo, hi = float(allpts[:, k].min()), float(allpts[:, k].max())
         mid, half = 0.5 * (lo + hi), 0.5 * max(hi - lo, min_span)
         ax.set_ylim(mid - 1.08 * half, mid + 1.08 * half)
-        if k == 0:
-            ax.legend(loc="upper right", frameon=False, ncol=3, fontsize=9)
+        if k == 0:  # above the panel, not over the curves
+            ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), frameon=False, ncol=3, fontsize=9,
+                      borderaxespad=0.2)
     ax = axes[3]
-    ax.plot(t, result.error, color="crimson", lw=1.2, label="|desired − actual|")
+    unit, per = _length_unit(float(result.error.max()))
+    ax.plot(t, result.error / per, color="crimson", lw=1.2, label="|desired − actual|")
     if partly:
-        ax.plot(t, result.excess, color="0.3", lw=1.2, label="|closest reachable − actual|")
-    ax.axhline(result.rmse, color="crimson", ls="--", lw=0.8, label=f"RMSE {_metres(result.rmse)}")
-    ax.set_ylabel("tracking error [m]")
+        ax.plot(t, result.excess / per, color="0.3", lw=1.2, label="|closest reachable − actual|")
+    ax.axhline(result.rmse / per, color="crimson", ls="--", lw=0.8, label=f"RMSE {_metres(result.rmse)}")
+    ax.set_ylabel(f"tracking error [{unit}]")
     ax.set_xlabel("time [s]")
-    ax.set_ylim(bottom=0, top=max(float(result.error.max()), 1e-9) * 1.3)
+    ax.set_ylim(bottom=0, top=max(float(result.error.max()), 1e-9) / per * 1.3)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", frameon=False, ncol=3, fontsize=9)
     s = result.summary()
@@ -272,27 +300,36 @@ def tracking_path_3d(result, path: str | Path) -> Path:
     partly = not bool(np.all(result.reachable))
     ax = fig.add_subplot(1, 2, 1)
     ax.plot(result.desired[:, 0], result.desired[:, 1], "k--", lw=1.2, label="desired")
-    if partly:
-        ax.plot(result.reachable_path[:, 0], result.reachable_path[:, 1], color="0.55", ls=":", lw=1.6,
-                label="closest reachable")
     ax.plot(result.actual[:, 0], result.actual[:, 1], color=REACHABLE_COLOUR, lw=1.4, label="actual")
-    ax.plot(*result.actual[0, :2], "o", color=REACHABLE_COLOUR, ms=5, label="start")
+    if partly:
+        ax.plot(result.reachable_path[:, 0], result.reachable_path[:, 1], **CLOSEST_STYLE)
+    ax.plot(*result.actual[0, :2], "o", color=REACHABLE_COLOUR, ms=5, label="start", zorder=6)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
-    ax.legend(frameon=False, fontsize=8)
+    # below the axes: inside, it would cover the path (a circle's middle is empty, a line's is not)
+    ax.legend(frameon=False, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=4)
     ax.set_title("top view", fontsize=10)
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
     ax3.plot(*result.desired.T, "k--", lw=1.0, label="desired")
     ax3.plot(*result.actual.T, color=REACHABLE_COLOUR, lw=1.4, label="actual")
+    if partly:
+        ax3.plot(*result.reachable_path.T, **CLOSEST_STYLE)
     ax3.set_xlabel("x [m]")
     ax3.set_ylabel("y [m]")
     ax3.set_zlabel("z [m]")
     for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
         axis.set_major_locator(MaxNLocator(5))
-    ext = np.ptp(np.concatenate([result.desired, result.actual]), axis=0)
-    ax3.set_box_aspect(_box_aspect(ext))
+    pts = np.concatenate([result.desired, result.actual, result.reachable_path])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    # a flat path keeps a flat axis: no axis spans less than a tenth of the longest (no µm wiggles blown up)
+    half = 0.5 * np.maximum(hi - lo, 0.1 * float(np.max(hi - lo)) + 1e-9)
+    mid = 0.5 * (lo + hi)
+    ax3.set_xlim(mid[0] - half[0], mid[0] + half[0])
+    ax3.set_ylim(mid[1] - half[1], mid[1] + half[1])
+    ax3.set_zlim(mid[2] - half[2], mid[2] + half[2])
+    ax3.set_box_aspect(_box_aspect(2 * half))
     ax3.set_title("3D", fontsize=10)
     fig.suptitle(f"{result.robot}: tool path, {result.path} in {result.mode} mode\n{result.settings_text()}",
                  fontsize=10)

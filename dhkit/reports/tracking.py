@@ -36,6 +36,9 @@ from dhkit.errors import InvalidParameterError
 
 LAG_WINDOW = 2.0  # [s] longest lag searched (also at most half the run)
 REFERENCE_POINTS = 500  # ticks at which the closest reachable point is computed exactly
+MAX_STEPS = 100_000  # duration x rate at most: 33 min at 50 Hz (memory and time stay small)
+RADII = (0.5, 0.4, 0.3, 0.25, 0.2, 0.15, 0.1, 0.05)  # default radius: the largest fully reachable
+RADIUS_CHECK_POINTS = 96  # points of the path checked against the reference for the default radius
 
 
 @dataclass(frozen=True)
@@ -201,36 +204,130 @@ def _start_configuration(robot, point: np.ndarray) -> np.ndarray:
     return np.array(reference(robot, np.asarray(point, dtype=float)[None]).q[0])
 
 
+@dataclass(frozen=True)
+class TrackingPlan:
+    """A tracking run's options, validated and resolved (defaults filled in) before any work."""
+
+    script: Any
+    mapping: Any
+    solver: str
+    params: dict[str, Any]
+    mode: str
+    rate: float  # [Hz]
+    duration: float  # [s]
+    steps: int
+    radius: float | None  # input units; None for a CSV path
+    radius_auto: bool  # the radius was chosen so that the whole path is reachable
+    period: float | None  # [s]; None for a CSV path
+    lag: float | None  # [s]
+
+
+def _check_positive(name: str, value, unit: str) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise InvalidParameterError(f"{name} must be a finite value > 0 {unit}, got {value}")
+
+
+def default_radius(robot, path: str, mapping, mode: str, period: float | None = None) -> float:
+    """The largest of :data:`RADII` whose whole scripted path the robot can reach (the reference).
+
+    Checked at :data:`RADIUS_CHECK_POINTS` points of one period; if none is fully reachable the
+    smallest. A path the robot cannot follow would measure the workspace, not the solver.
+    """
+    from dhkit.devices.script import make_path
+    from dhkit.reports.reference import reference
+
+    for radius in RADII:
+        per = period if period is not None else default_period(mapping, radius, mode)
+        script = make_path(path, mode=mode, radius=radius, period=per)
+        t = np.linspace(0.0, per, RADIUS_CHECK_POINTS, endpoint=False)
+        pts = script.tool_path(t, mapping, x_start=mapping.x_w)
+        if bool(np.all(reference(robot, pts).reachable)):
+            return radius
+    return RADII[-1]
+
+
+def plan_tracking(robot, path: str = "circle", *, mode: str = "position", solver: str = "memetic",
+                  rate: float = 50.0, duration: float | None = None, period: float | None = None,
+                  radius: float | None = None, lag: float | None = None, seed: int = 0,
+                  params: dict[str, Any] | None = None, mapping=None) -> TrackingPlan:
+    """Check every option of :func:`run_tracking` and fill in the defaults; raises before any work.
+
+    Bounds: ``rate`` and ``duration`` > 0 and ``duration * rate`` at most :data:`MAX_STEPS` ticks;
+    ``radius`` in (0, 1] (default: :func:`default_radius`); ``period``, ``lag`` > 0; ``seed`` >= 0;
+    the solver and its parameters as :func:`dhkit.solvers.make_solver` accepts them; a CSV path
+    readable (UTF-8) and well formed.
+    """
+    from dhkit.control.mapping import MODES, Mapping
+    from dhkit.devices.script import PATHS, make_path
+    from dhkit.solvers.base import make_solver
+
+    if mode not in MODES:
+        raise InvalidParameterError(f"mode '{mode}' is not one of {', '.join(MODES)}")
+    _check_positive("rate", rate, "Hz")
+    _check_positive("duration", duration, "s")
+    _check_positive("period", period, "s")
+    _check_positive("lag", lag, "s")
+    if radius is not None and not (math.isfinite(radius) and 0 < radius <= 1):
+        raise InvalidParameterError(f"radius must be in (0, 1] input units, got {radius}")
+    if seed < 0:
+        raise InvalidParameterError(f"seed must be >= 0, got {seed}")
+    if duration is not None and duration * rate > MAX_STEPS:
+        raise InvalidParameterError(f"duration x rate = {duration:g} s x {rate:g} Hz = {duration * rate:.3g} ticks; "
+                                    f"at most {MAX_STEPS} (e.g. {MAX_STEPS / rate:g} s at {rate:g} Hz)")
+    params = dict(params or {})
+    params.pop("seed", None)
+    make_solver(solver, robot, seed=seed, **params)  # unknown solver or bad parameter: fail now
+    mapping = mapping if mapping is not None else Mapping.for_robot(robot)
+    scripted = path in PATHS
+    auto = scripted and radius is None
+    if scripted:
+        if radius is None:
+            radius = default_radius(robot, path, mapping, mode, period)
+        if period is None:
+            period = default_period(mapping, radius, mode)
+    try:
+        script = make_path(path, mode=mode, radius=radius if radius is not None else 0.5,
+                           period=period if period is not None else 8.0)
+    except UnicodeDecodeError as exc:
+        data = Path(path).read_bytes()
+        line = data[:exc.start].count(b"\n") + 1
+        raise InvalidParameterError(f"{path}:{line}: not UTF-8 text (a CSV file with a header row t,x,y,z)") from None
+    if duration is None:
+        duration = float(getattr(script, "period", None) or script.duration)
+        _check_positive("duration (the CSV's length)", duration, "s")
+        if duration * rate > MAX_STEPS:
+            raise InvalidParameterError(f"the path lasts {duration:g} s: {duration * rate:.3g} ticks at {rate:g} Hz; "
+                                        f"at most {MAX_STEPS}: give --duration or a lower --rate")
+    steps = max(2, int(round(duration * rate)))
+    return TrackingPlan(script=script, mapping=mapping, solver=solver, params=params, mode=mode,
+                        rate=float(rate), duration=float(duration), steps=steps,
+                        radius=radius if scripted else None, radius_auto=auto,
+                        period=period if scripted else None, lag=lag)
+
+
 def run_tracking(robot, path: str = "circle", *, mode: str = "position", solver: str = "memetic",
                  rate: float = 50.0, duration: float | None = None, period: float | None = None,
-                 radius: float = 0.5, lag: float | None = None, seed: int = 0,
+                 radius: float | None = None, lag: float | None = None, seed: int = 0,
                  params: dict[str, Any] | None = None, mapping=None, time_budget: float | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> TrackingResult:
+                 progress: Callable[[int, int], None] | None = None,
+                 plan: TrackingPlan | None = None) -> TrackingResult:
     """Drive the control loop along ``path`` (``circle``, ``line``, ``figure8`` or a CSV file).
 
     ``period`` [s] of a scripted path defaults to :func:`default_period`; ``duration`` [s] to one
-    period (or the CSV file's length).
+    period (or the CSV file's length); ``radius`` to :func:`default_radius` (the largest whose path
+    is wholly reachable). ``plan``: the result of :func:`plan_tracking` for these options (skips
+    the checks a second time).
     """
     from dhkit.control.actuators import SimulatedActuators
     from dhkit.control.controller import DEFAULT_BUDGET_FRACTION, Controller
-    from dhkit.control.mapping import Mapping
-    from dhkit.devices.script import make_path
     from dhkit.solvers.base import make_solver
 
-    if not (math.isfinite(rate) and rate > 0):
-        raise InvalidParameterError(f"rate must be > 0 Hz, got {rate}")
-    mapping = mapping if mapping is not None else Mapping.for_robot(robot)
-    if period is None:
-        period = default_period(mapping, radius, mode)
-    script = make_path(path, mode=mode, radius=radius, period=period)
-    if duration is None:
-        duration = float(getattr(script, "period", None) or script.duration)
-    if not (math.isfinite(duration) and duration > 0):
-        raise InvalidParameterError(f"duration must be > 0 s, got {duration}")
+    if plan is None:
+        plan = plan_tracking(robot, path, mode=mode, solver=solver, rate=rate, duration=duration,
+                             period=period, radius=radius, lag=lag, seed=seed, params=params, mapping=mapping)
+    script, mapping, params, steps, rate = plan.script, plan.mapping, plan.params, plan.steps, plan.rate
+    mode, solver, lag = plan.mode, plan.solver, plan.lag
     dt = 1.0 / rate
-    steps = max(2, int(round(duration * rate)))
-    params = dict(params or {})
-    params.pop("seed", None)
     solver_obj = make_solver(solver, robot, seed=seed, **params)
     controller = Controller(robot, solver_obj, mapping, mode=mode, time_budget=time_budget)
     t = np.arange(steps) * dt
@@ -263,7 +360,8 @@ def run_tracking(robot, path: str = "circle", *, mode: str = "position", solver:
     # the controller's rule: the given budget or a share of the tick, never above the solver's limit
     budget = min(time_budget if time_budget is not None else DEFAULT_BUDGET_FRACTION * dt, solver_obj.time_limit)
     settings = {"name": solver_obj.name, "tolerance": solver_obj.tolerance, "time_limit": solver_obj.time_limit,
-                "budget": budget, "lag": lag,
+                "budget": budget, "lag": lag, "radius": plan.radius, "radius_auto": plan.radius_auto,
+                "period": plan.period,
                 "params": {k: v for k, v in params.items() if k not in ("tolerance", "time_limit")}}
     arrays = dict(t=t, desired=desired, actual=actual, reachable_path=closest, q=q, qdot=qdot, q_cmd=q_cmd, qdot_cmd=qdot_cmd,
                   solve_time_s=solve_time, hold=hold)
@@ -315,4 +413,5 @@ def write_report(result: TrackingResult, out: str | Path) -> dict[str, Path]:
     return files
 
 
-__all__ = ["TrackingResult", "estimate_lag", "run_tracking", "write_csv", "write_report"]
+__all__ = ["TrackingPlan", "TrackingResult", "default_radius", "estimate_lag", "plan_tracking", "run_tracking",
+           "write_csv", "write_report"]

@@ -20,6 +20,8 @@ from dhkit.errors import InvalidParameterError, UnknownSolverError
 from dhkit.model.dh import matrix_rpy, rpy_matrix
 
 DEFAULT_TOLERANCE = 1e-3  # [m] a target counts as reached within 1 mm
+# Every IKResult.reason is one of these words, optionally followed by ": details".
+REASONS = ("converged", "stationary", "time_limit", "max_iterations", "max_generations", "diverged")
 ENTRY_POINT_GROUP = "dhkit.solvers"
 
 

@@ -289,13 +289,13 @@ class DLSSolver(Solver):
                 if best_err <= self.tolerance:
                     break
             if best_err <= self.tolerance:
-                return best_q, iterations, f"converged after {started} restarts"
+                return best_q, iterations, f"converged: after {started} restarts"
             best = math.sqrt(best_cost) * self._scale
             agreeing = int(np.sum(np.abs(np.asarray(finals) - best) <= self.agree))
             if agreeing >= self.confirm:
                 return best_q, iterations, (f"stationary: closest point confirmed by {agreeing} of "
                                             f"{len(finals)} starts")
-        return best_q, iterations, f"time limit after {started} restarts"
+        return best_q, iterations, f"time_limit: after {started} restarts"
 
 
 def _log3_batch(rot: np.ndarray) -> np.ndarray:

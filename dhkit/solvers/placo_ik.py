@@ -120,9 +120,9 @@ class PlacoSolver(Solver):
             if request.rotation is None and best_err <= self.tolerance / 100.0:
                 return best_q, best, best_err, steps, "converged"
             if steps >= self.max_iterations:
-                return best_q, best, best_err, steps, "iteration limit"
+                return best_q, best, best_err, steps, "max_iterations"
             if time.perf_counter() >= request.deadline:
-                return best_q, best, best_err, steps, "time limit"
+                return best_q, best, best_err, steps, "time_limit"
             self._regularization.set_weight(mu)
             try:
                 dq = self._ik.solve(True)  # True: apply the step to the wrapper's state
@@ -173,7 +173,7 @@ class PlacoSolver(Solver):
             steps += steps_r
             if best_r < best:
                 q, best, err = q_r, best_r, err_r
-            reason = f"{'converged' if err <= self.tolerance else 'stationary'} after {k + 1} restarts"
+            reason = f"{'converged' if err <= self.tolerance else 'stationary'}: after {k + 1} restarts"
         if time.perf_counter() >= request.deadline and err > self.tolerance:
-            reason = "time limit"
+            reason = "time_limit"
         return q, steps, reason
