@@ -278,8 +278,9 @@ def test_joystick_source_reads_axes_hat_and_buttons_through_pygame(vjoy):
 
 
 def test_input_list_shows_the_virtual_joystick_and_its_axes(vjoy):
-    from dhkit_cli.main import app
     from typer.testing import CliRunner
+
+    from dhkit_cli.main import app
 
     vjoy.axis(0, 0.5)
     result = CliRunner().invoke(app, ["input", "--list"], env={"COLUMNS": "200"})
@@ -347,8 +348,9 @@ def test_an_unplugged_joystick_stops_the_input_instead_of_sending_zeros():
 
 
 def test_input_list_live_follows_the_axes(vjoy):
-    from dhkit_cli.commands import live
     from rich.console import Console
+
+    from dhkit_cli.commands import live
 
     record = Console(record=True, width=200, force_terminal=False)
     original = live.console

@@ -9,8 +9,9 @@ import sys
 import time
 from pathlib import Path
 
-from dhkit_cli.main import app
 from typer.testing import CliRunner
+
+from dhkit_cli.main import app
 
 WAIT = 60.0  # [s] only reached when something is broken
 

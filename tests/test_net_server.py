@@ -307,8 +307,11 @@ def test_view_queue_drops_oldest():
         c = _Client(None, W(), queue_size=3)
         for i in range(5):
             c.send({"i": i})
-        got = [json.loads(c.queue.get_nowait())["i"] for _ in range(3)]
-        assert got == [2, 3, 4] and c.dropped == 2
+        c.send({"error": 1}, droppable=False)  # an error is never dropped ...
+        for i in range(5, 8):
+            c.send({"i": i})  # ... whatever comes after it
+        got = [json.loads(d) for d in c.pending()]
+        assert got == [{"error": 1}, {"i": 5}, {"i": 6}, {"i": 7}] and c.dropped == 5
 
     run(main())
 

@@ -10,8 +10,9 @@ import sys
 import time
 
 import pytest
-from dhkit_cli.main import app
 from typer.testing import CliRunner
+
+from dhkit_cli.main import app
 
 DHKIT = [sys.executable, "-m", "dhkit_cli.main"]
 

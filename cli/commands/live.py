@@ -6,15 +6,16 @@
 
 from __future__ import annotations
 
-import signal
 import time
 from contextlib import ExitStack, contextmanager
 from typing import Annotated
 
 import typer
-from dhkit_cli.common import console, err_console, errors_to_exit, print_json
 from rich.live import Live
 from rich.table import Table
+
+from dhkit_cli.commands.serve import _run, check_options, console, err_console
+from dhkit_cli.common import errors_to_exit, print_json
 
 DEVICES = ("auto", "joystick", "keyboard", "script")
 
@@ -54,11 +55,7 @@ def list_input_devices(
         console.print("No joystick found (SDL sees none).")
         console.print(
             "Keyboard: "
-            + (
-                "available (this terminal)"
-                if terminal_available()
-                else "not available (stdin is not a terminal)"
-            )
+            + ("available (this terminal)" if terminal_available() else "not available (stdin is not a terminal)")
         )
         return
     live = console.is_terminal if live is None else live
@@ -102,15 +99,22 @@ def open_device(
     profile: str | None = None,
     profiles_file: str | None = None,
     step: float = 0.1,
+    option: str = "--input",
 ):
     """A source ``t -> ControlInput`` for ``joystick`` or ``keyboard``; closed on exit (terminal restored).
 
-    Yields the source; its ``description`` says what it is.
+    Yields the source; its ``description`` says what it is. A device that cannot open says which
+    other ``option`` values to use (``--input`` for ``dhkit run``, ``--device`` for ``dhkit input``).
     """
+    from dhkit.devices.joystick import DeviceError
+
     if device == "joystick":
         from dhkit.devices.joystick import JoystickSource
 
-        source = JoystickSource.open(joystick_index, profile=profile, profiles_file=profiles_file)
+        try:
+            source = JoystickSource.open(joystick_index, profile=profile, profiles_file=profiles_file)
+        except DeviceError as exc:
+            raise DeviceError(f"{exc}, or use {option} keyboard or {option} script") from None
         try:
             yield source
         finally:
@@ -119,7 +123,11 @@ def open_device(
         from dhkit.devices.keyboard import TerminalKeyboard
 
         sub = robot.end_effector.n if robot is not None and robot.end_effector is not None else 0
-        with TerminalKeyboard(step=step, sub_joints=sub) as source:
+        try:
+            keyboard = TerminalKeyboard(step=step, sub_joints=sub)
+        except DeviceError as exc:
+            raise DeviceError(f"{exc}; use {option} script or {option} joystick") from None
+        with keyboard as source:
             console.print(keyboard_help())
             yield source
     else:
@@ -174,24 +182,18 @@ class DemoSource:
 def _scripted_source(
     welcome: dict, *, path: str, mode: str, radius: float, period: float | None, duration: float | None
 ):
-    from dhkit.devices.script import PATHS, make_path, suggested_period
+    from dhkit.devices.script import PATHS, default_period, make_path
 
     m = welcome["mapping"]
     kind = path if path in PATHS else "circle"
-    # A demo to watch: the robot's comfortable period, but never slower than 40 s nor faster than 8 s
-    # (a crane's comfortable figure 8 takes minutes; where the path outruns it, the joints' limits hold it).
-    p = (
-        period
-        if period is not None
-        else min(40.0, max(8.0, suggested_period(radius, m["k_p"], m["k_v"], mode, kind)))
-    )
+    # The same rule as `dhkit input`: the robot's comfortable period, at least 8 s.
+    p = period if period is not None else default_period(radius, m["k_p"], m["k_v"], mode, kind)
     sub = welcome["robot"].get("sub")
     source = DemoSource(
         make_path(path, mode=mode, radius=radius, period=p, duration=duration), int(sub["m"]) if sub else 0, p
     )
     source.description = (
-        f"the scripted {path} ({mode} mode, radius {radius:g}, period {p:.1f} s"
-        + (", hook swinging)" if sub else ")")
+        f"the scripted {path} ({mode} mode, radius {radius:g}, period {p:.1f} s" + (", hook swinging)" if sub else ")")
         if path in PATHS
         else f"the CSV path {path}"
     )
@@ -221,72 +223,78 @@ async def live_session(
     profiles_file: str | None,
     headless: bool,
     quiet: bool,
+    out=None,
 ) -> dict:
-    """Server, view (Meshcat, or headless) and input in one event loop; returns a summary."""
+    """Server, view (Meshcat, or headless) and input in one event loop; returns a summary.
+
+    ``out`` is the console for the banners (stderr when stdout carries JSON)."""
     import asyncio
 
     from dhkit.net.clients import InputClient, ViewClient
     from dhkit.net.server import ControlServer, ServerConfig
     from dhkit.viz.meshcat_view import run_view_async
 
+    out = out or console
+
     def status(msg: dict) -> None:
-        if not quiet and msg.get("type") == "status":
-            console.print(f"[cyan]server[/]: {msg.get('message')}", highlight=False)
+        if not quiet and msg.get("type") == "status" and msg.get("event") != "stopping":
+            out.print(f"[cyan]server[/]: {msg.get('message')}", highlight=False)
 
     config = ServerConfig(host=host, port=port, rate=rate, token=token)
     server = ControlServer(robot, solver=solver, mode=mode, config=config)
     summary: dict = {"robot": robot.name, "input": device, "why": why}
+    view_task = waiter = None
     with ExitStack() as stack:
-        bound_host, bound_port = await server.start()
-        # Clients on this machine reach a server bound to every interface through the loopback.
-        local = "127.0.0.1" if bound_host in ("0.0.0.0", "::", "") else bound_host
-        summary["server"] = f"{bound_host}:{bound_port}"
-        console.print(
-            f"[bold]dhkit run[/]: {robot.name} ({robot.n} joints) with {server.controller.solver.name} "
-            f"at {rate:g} Hz; server on {bound_host}:{bound_port}" + (" (token required)" if token else "")
-        )
-        ready = asyncio.Event()
-
-        def on_ready(url: str) -> None:
-            summary["url"] = url
-            console.print(f"[bold green]Meshcat view: {url}[/]", highlight=False)
-            ready.set()
-
-        if headless:
-            view = ViewClient(robot, local, bound_port, token=token, lag=lag, on_status=status)
-            await view.connect()
-            view_task = asyncio.create_task(view.run())
-            ready.set()
-        else:
-            view_task = asyncio.create_task(
-                run_view_async(
-                    robot,
-                    local,
-                    bound_port,
-                    token=token,
-                    lag=lag,
-                    meshcat_host=meshcat_host,
-                    meshcat_port=meshcat_port,
-                    on_ready=on_ready,
-                    on_status=status,
+        device_cm = None
+        if device in ("joystick", "keyboard"):  # first: a missing device fails before anything starts
+            device_cm = stack.enter_context(
+                open_device(
+                    device,
+                    robot=robot,
+                    joystick_index=joystick_index,
+                    profile=profile,
+                    profiles_file=profiles_file,
                 )
             )
-        waiter = asyncio.create_task(ready.wait())
+        bound_host, bound_port = await server.start()
         try:
+            # Clients on this machine reach a server bound to every interface through the loopback.
+            local = "127.0.0.1" if bound_host in ("0.0.0.0", "::", "") else bound_host
+            summary["server"] = f"{bound_host}:{bound_port}"
+            out.print(
+                f"[bold]dhkit run[/]: {robot.name} ({robot.n} joints) with {server.controller.solver.name} "
+                f"at {rate:g} Hz; server on {bound_host}:{bound_port}" + (" (token required)" if token else "")
+            )
+            ready = asyncio.Event()
+
+            def on_ready(url: str) -> None:
+                summary["url"] = url
+                out.print(f"[bold green]Meshcat view: {url}[/]", highlight=False)
+                ready.set()
+
+            if headless:
+                view = ViewClient(robot, local, bound_port, token=token, lag=lag, on_status=status)
+                await view.connect()
+                view_task = asyncio.create_task(view.run())
+                ready.set()
+            else:
+                view_task = asyncio.create_task(
+                    run_view_async(
+                        robot,
+                        local,
+                        bound_port,
+                        token=token,
+                        lag=lag,
+                        meshcat_host=meshcat_host,
+                        meshcat_port=meshcat_port,
+                        on_ready=on_ready,
+                        on_status=status,
+                    )
+                )
+            waiter = asyncio.create_task(ready.wait())
             await asyncio.wait({view_task, waiter}, return_when=asyncio.FIRST_COMPLETED)
             if view_task.done():
                 view_task.result()  # the view failed to start: its error, not a hang
-            device_cm = None
-            if device in ("joystick", "keyboard"):
-                device_cm = stack.enter_context(
-                    open_device(
-                        device,
-                        robot=robot,
-                        joystick_index=joystick_index,
-                        profile=profile,
-                        profiles_file=profiles_file,
-                    )
-                )
             async with InputClient(local, bound_port, token=token, name=f"dhkit run ({device})") as client:
                 welcome = client.welcome
                 if device_cm is None:
@@ -295,37 +303,27 @@ async def live_session(
                     )
                 else:
                     source = device_cm.for_robot(welcome["robot"])
-                console.print(f"input: {source.description}, {why}. Ctrl-C stops.", highlight=False)
+                out.print(f"input: {source.description}, {why}. Ctrl-C stops.", highlight=False)
                 summary["inputs"] = await client.run(source, rate=rate, duration=duration)
                 for err in client.errors:
-                    err_console.print(f"[red]server error[/]: {err.get('field') or ''} {err.get('message')}")
+                    err_console.print(
+                        f"[red]server error[/]: {err.get('field') or ''} {err.get('message')}", highlight=False
+                    )
         finally:
-            waiter.cancel()
-            view_task.cancel()
-            try:
-                result = await view_task
-                if result is not None and hasattr(result, "commands"):
-                    summary["commands"] = result.commands
-            except (asyncio.CancelledError, Exception):  # stopping: the view's own errors were reported
-                pass
+            # Every part stops here, whatever stopped the session (the end, Ctrl-C, SIGTERM, an error).
+            if waiter is not None:
+                waiter.cancel()
+            if view_task is not None:
+                view_task.cancel()
+                try:
+                    result = await view_task
+                    if result is not None and hasattr(result, "commands"):
+                        summary["commands"] = result.commands
+                except (asyncio.CancelledError, Exception):  # stopping: the view's own errors were reported
+                    pass
             summary["stats"] = dict(server.stats)
             await server.stop()
     return summary
-
-
-async def _stop_on_sigterm(coro):
-    """Run ``coro``; SIGTERM cancels it as cleanly as Ctrl-C (every part shut down), then exit 143."""
-    import asyncio
-
-    from dhkit.viz.meshcat_view import sigterm_cancels
-
-    with sigterm_cancels() as terminated:
-        try:
-            return await coro
-        except asyncio.CancelledError:
-            if terminated:
-                raise SystemExit(128 + signal.SIGTERM) from None
-            raise
 
 
 def register(app: typer.Typer) -> None:
@@ -343,9 +341,7 @@ def register(app: typer.Typer) -> None:
                 "scripted demo), joystick, keyboard or script.",
             ),
         ] = "auto",
-        solver: Annotated[
-            str, typer.Option(help="Mapping solver: dls, memetic, ga, placo, or a plug-in.")
-        ] = "dls",
+        solver: Annotated[str, typer.Option(help="Mapping solver: dls, memetic, ga, placo, or a plug-in.")] = "dls",
         mode: Annotated[
             str, typer.Option(help="Starting mode: position or velocity (a button toggles it).")
         ] = "position",
@@ -371,79 +367,84 @@ def register(app: typer.Typer) -> None:
         period: Annotated[
             float | None,
             typer.Option(
-                help="Scripted path period \\[s] (default: the robot's comfortable period within 8..40 s)."
+                help="Scripted path period \\[s] (default: the robot's comfortable period, at least 8 s; "
+                "the same rule as `dhkit input`)."
             ),
         ] = None,
-        lag: Annotated[
-            float | None, typer.Option(help="First-order lag of the simulated joints \\[s].")
-        ] = None,
+        lag: Annotated[float | None, typer.Option(help="First-order lag of the simulated joints \\[s].")] = None,
         meshcat_host: Annotated[str, typer.Option(help="Address the Meshcat page binds to.")] = "127.0.0.1",
         meshcat_port: Annotated[
             int | None, typer.Option(help="Meshcat page port (default: 7000 or the next free one).")
         ] = None,
         joystick: Annotated[int, typer.Option(help="Joystick index (--input joystick).")] = 0,
-        profile: Annotated[
-            str | None, typer.Option(help="Joystick profile (default: by device name).")
-        ] = None,
+        profile: Annotated[str | None, typer.Option(help="Joystick profile (default: by device name).")] = None,
         profiles: Annotated[str | None, typer.Option(help="A TOML file of extra joystick profiles.")] = None,
         keyboard: Annotated[
             bool,
             typer.Option(
                 "--keyboard/--no-keyboard",
-                help="Whether --input auto may pick "
-                "the keyboard on a terminal (`make demo`: no, the scripted demo).",
+                help="Whether --input auto may pick the keyboard on a terminal (`make demo`: no, the scripted demo).",
             ),
         ] = True,
-        headless: Annotated[
-            bool, typer.Option("--headless", help="No Meshcat: the headless view only.")
-        ] = False,
+        headless: Annotated[bool, typer.Option("--headless", help="No Meshcat: the headless view only.")] = False,
         quiet: Annotated[
             bool, typer.Option("--quiet", "-q", help="Do not print the server's status messages.")
         ] = False,
         as_json: Annotated[bool, typer.Option("--json", help="Print a summary as JSON at the end.")] = False,
     ) -> None:
         """Live teleoperation on one machine: control server, Meshcat view and input together."""
-        import asyncio
-
-        from dhkit_cli.common import load
-
+        from dhkit.control.mapping import MODES
+        from dhkit.devices.script import make_path
         from dhkit.errors import InvalidParameterError
         from dhkit.net.server import token_from_env
+        from dhkit_cli.common import load
 
+        # Every option is checked before anything starts (no server, no view, no banner first).
         if input_ not in DEVICES:
             raise InvalidParameterError(f"--input '{input_}' is not one of {', '.join(DEVICES)}")
+        if mode not in MODES:
+            raise InvalidParameterError(f"--mode '{mode}' is not one of {', '.join(MODES)}")
+        check_options(
+            rate=rate,
+            port=port,
+            port_zero=True,
+            duration=duration,
+            lag=lag,
+            meshcat_port=meshcat_port,
+            period=period,
+        )
         r = load(robot)
         device, why = choose_device(input_, keyboard=keyboard)
-        try:
-            summary = asyncio.run(
-                _stop_on_sigterm(
-                    live_session(
-                        r,
-                        device=device,
-                        why=why,
-                        solver=solver,
-                        mode=mode,
-                        rate=rate,
-                        host=host,
-                        port=port,
-                        token=token_from_env(token),
-                        duration=duration,
-                        lag=lag,
-                        meshcat_host=meshcat_host,
-                        meshcat_port=meshcat_port,
-                        path=path,
-                        radius=radius,
-                        period=period,
-                        joystick_index=joystick,
-                        profile=profile,
-                        profiles_file=profiles,
-                        headless=headless,
-                        quiet=quiet,
-                    )
-                )
+        if device == "script":  # a bad path, radius or period fails here, not after the server started
+            make_path(path, mode=mode, radius=radius, period=period if period is not None else 8.0)
+        out = err_console if as_json else console  # with --json, stdout carries only the JSON
+        summary = _run(
+            live_session(
+                r,
+                device=device,
+                why=why,
+                solver=solver,
+                mode=mode,
+                rate=rate,
+                host=host,
+                port=port,
+                token=token_from_env(token),
+                duration=duration,
+                lag=lag,
+                meshcat_host=meshcat_host,
+                meshcat_port=meshcat_port,
+                path=path,
+                radius=radius,
+                period=period,
+                joystick_index=joystick,
+                profile=profile,
+                profiles_file=profiles,
+                headless=headless,
+                quiet=quiet,
+                out=out,
             )
-        except KeyboardInterrupt:
-            err_console.print("stopped")
+        )
+        if summary is None:  # Ctrl-C: _run said "stopped"
             return
         if as_json:
             print_json(summary)

@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
-import asyncio
 import logging
 import time
 from typing import Annotated
 
 import typer
-from dhkit_cli.common import console, err_console, errors_to_exit, fmt, load
+from rich.console import Console
+
+from dhkit_cli.common import errors_to_exit, fmt, load
+
+# Status lines must not be hard-wrapped when stdout is a pipe or a file (a log, `make demo | tee`).
+console = Console(soft_wrap=True)
+err_console = Console(stderr=True, soft_wrap=True)
 
 HostOpt = Annotated[str, typer.Option(help="Server address. Anything but 127.0.0.1/localhost needs --token.")]
 PortOpt = Annotated[int, typer.Option(help="Server TCP port.")]
-TokenOpt = Annotated[
-    str | None, typer.Option(help="Shared secret (default: the DHKIT_TOKEN environment variable).")
-]
+TokenOpt = Annotated[str | None, typer.Option(help="Shared secret (default: the DHKIT_TOKEN environment variable).")]
 
 
 def _logging(verbose: bool) -> None:
@@ -25,12 +28,58 @@ def _logging(verbose: bool) -> None:
 
 
 def _run(coro):
-    """Run until done or Ctrl-C (a clean exit, not a traceback)."""
-    try:
-        return asyncio.run(coro)
-    except KeyboardInterrupt:
+    """Run until done, Ctrl-C or SIGTERM: a clean shutdown, never a traceback.
+
+    Ctrl-C prints ``stopped`` and returns ``None``; SIGTERM stops as cleanly, then exits with 143.
+    """
+    import signal
+
+    from dhkit.net.session import run_until_signalled
+
+    result, signum = run_until_signalled(coro)
+    if signum is not None:
         err_console.print("stopped")
-        return None
+        if signum == signal.SIGTERM:
+            raise typer.Exit(128 + signal.SIGTERM)
+    return result
+
+
+def check_options(
+    *,
+    rate: float | None = None,
+    port: int | None = None,
+    port_zero: bool = False,
+    duration: float | None = None,
+    lag: float | None = None,
+    meshcat_port: int | None = None,
+    every: float | None = None,
+    period: float | None = None,
+) -> None:
+    """Refuse bad option values before anything starts, with one clear line naming the option."""
+    import math
+
+    from dhkit.errors import InvalidParameterError
+    from dhkit.net.clients import check_duration, check_port, check_rate
+
+    if rate is not None:
+        check_rate(rate, "--rate")
+    if port is not None:
+        check_port(port, "--port", allow_zero=port_zero)
+    if meshcat_port is not None:
+        check_port(meshcat_port, "--meshcat-port")
+    check_duration(duration, "--duration")
+    if lag is not None and not (math.isfinite(lag) and lag > 0):
+        raise InvalidParameterError(f"--lag must be a time constant > 0 s (or left out: no lag), got {lag}")
+    if every is not None and not (math.isfinite(every) and every > 0):
+        raise InvalidParameterError(f"--every must be a finite number of seconds > 0, got {every}")
+    if period is not None and not (math.isfinite(period) and period > 0):
+        raise InvalidParameterError(f"--period must be a finite number of seconds > 0, got {period}")
+
+
+def server_closed() -> None:
+    """The server went away under a client (it stopped, or dropped this one): say so, exit 1."""
+    err_console.print("[bold red]error:[/] server closed the connection", highlight=False)
+    raise typer.Exit(1)
 
 
 def register(app: typer.Typer) -> None:
@@ -38,9 +87,7 @@ def register(app: typer.Typer) -> None:
     @errors_to_exit
     def serve_cmd(
         robot: Annotated[str, typer.Option("--robot", help="Shipped robot name or robot XML file.")],
-        solver: Annotated[
-            str, typer.Option(help="Mapping solver: dls, memetic, ga, placo, or a plug-in.")
-        ] = "dls",
+        solver: Annotated[str, typer.Option(help="Mapping solver: dls, memetic, ga, placo, or a plug-in.")] = "dls",
         rate: Annotated[float, typer.Option(help="Control loop rate \\[Hz].")] = 50.0,
         host: HostOpt = "127.0.0.1",
         port: PortOpt = 8765,
@@ -48,23 +95,20 @@ def register(app: typer.Typer) -> None:
         mode: Annotated[
             str, typer.Option(help="Starting mode: position or velocity (a button toggles it).")
         ] = "position",
-        deadman: Annotated[
-            float, typer.Option(help="Hold the robot after this long without input \\[s].")
-        ] = 0.25,
+        deadman: Annotated[float, typer.Option(help="Hold the robot after this long without input \\[s].")] = 0.25,
         time_budget: Annotated[
             float | None, typer.Option(help="Solver time per tick \\[s] (default: half a tick).")
         ] = None,
         record: Annotated[
             str | None, typer.Option(help="Write every input, command and feedback to FILE (JSON lines).")
         ] = None,
-        verbose: Annotated[
-            bool, typer.Option("--verbose", "-v", help="Log connections and refusals.")
-        ] = False,
+        verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Log connections and refusals.")] = False,
     ) -> None:
         """Run the control server for one robot (newline-delimited JSON over TCP; see docs/protocol.md)."""
         from dhkit.net.server import ControlServer, ServerConfig, token_from_env
 
         _logging(verbose)
+        check_options(rate=rate, port=port, port_zero=True)
         r = load(robot)
         config = ServerConfig(
             host=host,
@@ -101,23 +145,20 @@ def register(app: typer.Typer) -> None:
     @app.command("input")
     @errors_to_exit
     def input_cmd(
-        recording: Annotated[
-            str | None, typer.Argument(help="The recording to play with --device replay.")
-        ] = None,
+        recording: Annotated[str | None, typer.Argument(help="The recording to play with --device replay.")] = None,
         device: Annotated[str, typer.Option(help="script, replay, joystick or keyboard.")] = "script",
-        path: Annotated[
-            str, typer.Option(help="Scripted path: circle, line, figure8, or a CSV file.")
-        ] = "circle",
+        path: Annotated[str, typer.Option(help="Scripted path: circle, line, figure8, or a CSV file.")] = "circle",
         mode: Annotated[str, typer.Option(help="position or velocity (sent with every input).")] = "position",
         radius: Annotated[float, typer.Option(help="Path size in input units (0..1].")] = 0.25,
         period: Annotated[
-            float | None, typer.Option(help="Path period \\[s] (default: slow enough for the robot).")
+            float | None,
+            typer.Option(
+                help="Path period \\[s] (default: slow enough for the robot to follow, at least 8 s; as `dhkit run`)."
+            ),
         ] = None,
         duration: Annotated[
             float | None,
-            typer.Option(
-                help="Stop after this long \\[s] (default: forever; a CSV or replay ends by itself)."
-            ),
+            typer.Option(help="Stop after this long \\[s] (default: forever; a CSV or replay ends by itself)."),
         ] = None,
         rate: Annotated[float, typer.Option(help="Inputs per second \\[Hz].")] = 50.0,
         host: HostOpt = "127.0.0.1",
@@ -126,16 +167,17 @@ def register(app: typer.Typer) -> None:
         takeover: Annotated[
             bool, typer.Option("--takeover", help="Take over from an input client already driving.")
         ] = False,
-        list_devices: Annotated[
-            bool, typer.Option("--list", help="List joysticks and their axes, then exit.")
-        ] = False,
+        list_devices: Annotated[bool, typer.Option("--list", help="List joysticks and their axes, then exit.")] = False,
         joystick: Annotated[int, typer.Option(help="Joystick index (--device joystick).")] = 0,
-        profile: Annotated[
-            str | None, typer.Option(help="Joystick profile name (--device joystick).")
-        ] = None,
+        profile: Annotated[str | None, typer.Option(help="Joystick profile name (--device joystick).")] = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only errors.")] = False,
     ) -> None:
-        """Stream input vectors to a server: a scripted path, a recording, a joystick or the keyboard."""
+        """Stream input vectors to a server: a scripted path, a recording, a joystick or the keyboard.
+
+        A scripted path's default period is the robot's comfortable one (the tool's peak speed half of
+        the server's k_v), at least 8 s: the same rule as `dhkit run`.
+        """
+        check_options(rate=rate, port=port, duration=duration, period=period)
         if list_devices:
             from dhkit_cli.commands.live import list_input_devices
 
@@ -171,10 +213,18 @@ def register(app: typer.Typer) -> None:
                 sent = await client.run(src, rate=rate, duration=duration, on_tick=on_tick)
             finally:
                 await client.close()
-            for err in client.errors:
-                err_console.print(f"[red]server error[/]: {err.get('field') or ''} {err.get('message')}")
+            if quiet:  # otherwise _print_status showed each as it came
+                for err in client.errors:
+                    err_console.print(
+                        f"[red]server error[/]: {err.get('field') or ''} {err.get('message')}", highlight=False
+                    )
             if not quiet:
                 console.print(f"sent {sent} inputs")
+            return client.closed_by_server
+
+        def finish(closed):
+            if closed:
+                server_closed()
 
         if device == "replay":
             from dhkit.devices.replay import ReplaySource
@@ -182,18 +232,18 @@ def register(app: typer.Typer) -> None:
             if recording is None:
                 raise typer.BadParameter("--device replay needs the recording FILE as argument")
             replay = ReplaySource.from_file(recording)
-            _run(main(lambda welcome: replay))
+            finish(_run(main(lambda welcome: replay)))
         elif device == "script":
-            from dhkit.devices.script import PATHS, make_path, suggested_period
+            from dhkit.devices.script import PATHS, default_period, make_path
 
             make_path(
-                path, mode=mode, radius=radius, period=period or 8.0
+                path, mode=mode, radius=radius, period=period if period is not None else 8.0
             )  # a bad path fails before connecting
 
             def scripted(welcome):
                 m = welcome["mapping"]
                 kind = path if path in PATHS else "circle"
-                p = period if period is not None else suggested_period(radius, m["k_p"], m["k_v"], mode, kind)
+                p = period if period is not None else default_period(radius, m["k_p"], m["k_v"], mode, kind)
                 src = make_path(path, mode=mode, radius=radius, period=p, duration=duration)
                 return _Described(
                     src,
@@ -202,12 +252,12 @@ def register(app: typer.Typer) -> None:
                     else f"the CSV path {path} ({mode} mode)",
                 )
 
-            _run(main(scripted))
+            finish(_run(main(scripted)))
         elif device in ("joystick", "keyboard"):
             from dhkit_cli.commands.live import open_device
 
-            with open_device(device, joystick_index=joystick, profile=profile) as src:
-                _run(main(lambda welcome: src.for_robot(welcome["robot"])))  # fits the sub-chain inputs
+            with open_device(device, joystick_index=joystick, profile=profile, option="--device") as src:
+                finish(_run(main(lambda welcome: src.for_robot(welcome["robot"]))))  # fits the sub-chain inputs
         else:
             raise typer.BadParameter(f"device '{device}' is not one of script, replay, joystick, keyboard")
 
@@ -224,29 +274,28 @@ def register(app: typer.Typer) -> None:
         host: HostOpt = "127.0.0.1",
         port: PortOpt = 8765,
         token: TokenOpt = None,
-        lag: Annotated[
-            float | None, typer.Option(help="First-order lag of the simulated joints \\[s].")
-        ] = None,
+        lag: Annotated[float | None, typer.Option(help="First-order lag of the simulated joints \\[s].")] = None,
         duration: Annotated[float | None, typer.Option(help="Stop after this long \\[s].")] = None,
-        every: Annotated[
-            float, typer.Option(help="Print the tool position this often \\[s] (headless).")
-        ] = 0.5,
-        watch: Annotated[
-            bool, typer.Option("--watch", help="Only watch: do not report joint states back.")
-        ] = False,
+        every: Annotated[float, typer.Option(help="Print the tool position this often \\[s] (headless).")] = 0.5,
+        watch: Annotated[bool, typer.Option("--watch", help="Only watch: do not report joint states back.")] = False,
         meshcat_host: Annotated[str, typer.Option(help="Address the Meshcat page binds to.")] = "127.0.0.1",
         meshcat_port: Annotated[
             int | None, typer.Option(help="Meshcat page port (default: 7000 or the next free one).")
         ] = None,
     ) -> None:
-        """A view client: simulated joints reporting theta_a to the server (Meshcat unless --headless)."""
+        """A view client: simulated joints reporting theta_a to the server (Meshcat unless --headless).
+
+        A --robot other than the server's (name, D-H table, joint names or limits) is refused.
+        """
         from dhkit.net.server import token_from_env
+
+        check_options(port=port, duration=duration, lag=lag, meshcat_port=meshcat_port, every=every)
 
         r = load(robot) if robot else None
         if not headless:
             from dhkit.viz.meshcat_view import run_view
 
-            run_view(
+            result = run_view(
                 robot=r,
                 host=host,
                 port=port,
@@ -259,6 +308,10 @@ def register(app: typer.Typer) -> None:
                 meshcat_port=meshcat_port,
                 on_ready=lambda url: console.print(f"[bold]dhkit view[/]: open {url}", highlight=False),
             )
+            if result is not None:
+                console.print(f"received {result.commands} commands")
+                if result.closed_by_server:
+                    server_closed()
             return
         from dhkit.net.clients import ViewClient
 
@@ -297,8 +350,10 @@ def register(app: typer.Typer) -> None:
             finally:
                 await view.close()
             console.print(f"received {count} commands")
+            return view.closed_by_server
 
-        _run(main())
+        if _run(main()):
+            server_closed()
 
 
 class _Described:
@@ -319,6 +374,4 @@ def _print_status(msg: dict) -> None:
         console.print(f"[cyan]server[/]: {msg.get('message')}", highlight=False)
     elif msg.get("type") == "error":
         field = msg.get("field")
-        err_console.print(
-            f"[red]server error[/]: {field + ': ' if field else ''}{msg.get('message')}", highlight=False
-        )
+        err_console.print(f"[red]server error[/]: {field + ': ' if field else ''}{msg.get('message')}", highlight=False)

@@ -135,9 +135,7 @@ class DeviceProfile:
             return 0.0
         dead = self.dead_zone if binding.dead_zone is None else binding.dead_zone
         sens = self.sensitivity if binding.sensitivity is None else binding.sensitivity
-        shaped = _shape(
-            binding.raw(state), 0.0 if binding.digital else dead, 0.0 if binding.digital else self.expo
-        )
+        shaped = _shape(binding.raw(state), 0.0 if binding.digital else dead, 0.0 if binding.digital else self.expo)
         return float(np.clip(shaped * sens * gain, -1.0, 1.0))
 
     def gain_factor(self, state: RawState) -> float:
@@ -239,9 +237,7 @@ def parse_profile(name: str, data, where: str = "profiles") -> DeviceProfile:
             raise DeviceError(f"{where}: {key} must be a table of bindings")
         bad = set(part) - set(valid)
         if bad:
-            raise DeviceError(
-                f"{where}: {key}: unknown target(s) {', '.join(sorted(bad))}; valid: {', '.join(valid)}"
-            )
+            raise DeviceError(f"{where}: {key}: unknown target(s) {', '.join(sorted(bad))}; valid: {', '.join(valid)}")
         return {k: _binding(v, f"{where}: {key}.{k}") for k, v in part.items()}
 
     sub = data.get("sub", [])
@@ -257,9 +253,7 @@ def parse_profile(name: str, data, where: str = "profiles") -> DeviceProfile:
             sensitivity=float(data.get("sensitivity", 1.0)),
             mode_button=None if data.get("mode_button") is None else int(data["mode_button"]),
             chain_button=None if data.get("chain_button") is None else int(data["chain_button"]),
-            orientation_button=None
-            if data.get("orientation_button") is None
-            else int(data["orientation_button"]),
+            orientation_button=None if data.get("orientation_button") is None else int(data["orientation_button"]),
             gain=None if data.get("gain") is None else _binding(data["gain"], f"{where}: gain"),
             axes=table("axes", AXIS_TARGETS),
             orientation=table("orientation", ORIENTATION_TARGETS),
@@ -308,9 +302,7 @@ def load_profiles(extra: str | Path | None = None) -> dict[str, DeviceProfile]:
     return {**own, **{k: v for k, v in shipped.items() if k not in own}}
 
 
-def profile_for(
-    device_name: str, profiles: dict[str, DeviceProfile], name: str | None = None
-) -> DeviceProfile:
+def profile_for(device_name: str, profiles: dict[str, DeviceProfile], name: str | None = None) -> DeviceProfile:
     """The profile named ``name``, else the first whose ``match`` fits ``device_name``, else ``generic``."""
     if name is not None:
         if name not in profiles:
@@ -335,9 +327,7 @@ def _pygame():
     try:
         import pygame
     except ImportError as exc:
-        raise MissingDependencyError(
-            f"joystick input needs pygame ({exc}); pip install 'dhkit[joystick]'"
-        ) from None
+        raise MissingDependencyError(f"joystick input needs pygame ({exc}); pip install 'dhkit[joystick]'") from None
     if not pygame.display.get_init():
         pygame.display.init()  # the event queue (and so joystick updates) needs the video subsystem
     pygame.joystick.init()
@@ -408,9 +398,7 @@ class Joystick:
         pygame.event.pump()
         count = pygame.joystick.get_count()
         if count == 0:
-            raise DeviceError(
-                "no joystick found (SDL sees none); plug one in, or use --device keyboard or script"
-            )
+            raise DeviceError("no joystick found (SDL sees none); plug one in")
         if not 0 <= index < count:
             raise DeviceError(f"joystick index {index} does not exist; SDL sees {count} (0..{count - 1})")
         self._js = pygame.joystick.Joystick(index)

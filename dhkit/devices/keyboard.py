@@ -140,11 +140,9 @@ class TerminalKeyboard:
         try:
             self.fd = self.stream.fileno()
         except (AttributeError, OSError, ValueError):
-            raise DeviceError("keyboard input needs a terminal; use --device script or joystick") from None
+            raise DeviceError("keyboard input needs a terminal") from None
         if not os.isatty(self.fd):
-            raise DeviceError(
-                "keyboard input needs a terminal (stdin is not one); use --device script or joystick"
-            )
+            raise DeviceError("keyboard input needs a terminal (stdin is not one)")
         import termios
         import tty
 

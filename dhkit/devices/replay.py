@@ -73,9 +73,7 @@ class ReplaySource:
         if not records:
             raise RecordingError(f"{path}: the recording has no input records")
         t0 = records[0]["t"]
-        return cls(
-            np.array([r["t"] - t0 for r in records]), tuple(_control_input(r) for r in records), str(path)
-        )
+        return cls(np.array([r["t"] - t0 for r in records]), tuple(_control_input(r) for r in records), str(path))
 
     def __call__(self, t: float) -> ControlInput:
         i = max(0, int(np.searchsorted(self.times, t, side="right")) - 1)
@@ -114,9 +112,7 @@ def replay_commands(records: list[dict], controller) -> list[tuple[dict, object]
         elif kind == "command" and rec.get("call"):
             call = rec["call"]
             if call["kind"] == "hold":
-                cmd = controller.hold(
-                    call["theta_a"], call["dt"], call["reason"], theta_sub_a=call.get("theta_sub_a")
-                )
+                cmd = controller.hold(call["theta_a"], call["dt"], call["reason"], theta_sub_a=call.get("theta_sub_a"))
             else:
                 cmd = controller.step(
                     _control_input(call["input"]),

@@ -204,6 +204,16 @@ def suggested_period(radius: float, k_p, k_v, mode: str = "position", kind: str 
     return max(1.0, 2 * math.pi * radius * k_p * factor / max(0.5 * k_v, 1e-9))
 
 
+MIN_DEFAULT_PERIOD = 8.0  # [s]: a default path never runs faster than this
+
+
+def default_period(radius: float, k_p, k_v, mode: str = "position", kind: str = "circle") -> float:
+    """The default period [s] of ``dhkit input`` and ``dhkit run`` alike: :func:`suggested_period`
+    (slow enough for the robot to follow: the tool's peak speed ``k_v / 2``), at least 8 s. No upper
+    cap: a crane's comfortable figure 8 takes minutes, and a faster one would be held by its limits."""
+    return max(MIN_DEFAULT_PERIOD, suggested_period(radius, k_p, k_v, mode, kind))
+
+
 def make_path(
     spec: str,
     *,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import time
 from collections.abc import Callable
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from dhkit.control.actuators import SimulatedActuators
 from dhkit.control.mapping import ControlInput
-from dhkit.errors import DHKitError
+from dhkit.errors import DHKitError, InvalidParameterError
 from dhkit.net import protocol as proto
 from dhkit.net.server import DEFAULT_HOST, DEFAULT_PORT
 
@@ -26,6 +27,37 @@ log = logging.getLogger(__name__)
 
 class ConnectionRefused(DHKitError):
     """The server refused this client (wrong token, another input driving, bad hello) or is not there."""
+
+
+class ServerClosed(DHKitError):
+    """The server closed the connection (it stopped, or closed this client after too many errors)."""
+
+
+class RobotMismatch(ConnectionRefused):
+    """The view's robot model is not the one the server drives (name or D-H fingerprint differ)."""
+
+
+def check_rate(rate: float, what: str = "rate") -> float:
+    """``rate`` [Hz] must be a finite number > 0."""
+    if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+        raise InvalidParameterError(f"{what} must be a finite number of Hz > 0, got {rate}")
+    return float(rate)
+
+
+def check_duration(duration: float | None, what: str = "duration") -> float | None:
+    """``duration`` [s] is ``None`` (no limit) or a finite number >= 0."""
+    if duration is not None and not (math.isfinite(duration) and duration >= 0):
+        raise InvalidParameterError(f"{what} must be a finite number of seconds >= 0, got {duration}")
+    return duration
+
+
+def check_port(port: int, what: str = "port", *, allow_zero: bool = False) -> int:
+    """A TCP port: 1..65535 (0 too where the system picks a free one)."""
+    lowest = 0 if allow_zero else 1
+    if not lowest <= port <= 65535:
+        valid = "0 (any free port) or 1..65535" if allow_zero else "1..65535"
+        raise InvalidParameterError(f"{what} must be {valid}, got {port}")
+    return port
 
 
 class _Connection:
@@ -42,6 +74,7 @@ class _Connection:
         feedback: bool = True,
         name: str = "",
     ):
+        check_port(port)
         self.host, self.port, self.role = host, port, role
         self.hello = {"type": "hello", "version": proto.PROTOCOL_VERSION, "role": role, "name": name}
         if token:
@@ -80,8 +113,14 @@ class _Connection:
                 )
 
     async def send(self, message: dict) -> None:
-        self.writer.write(proto.encode(message))
-        await self.writer.drain()
+        """Send one message; :class:`ServerClosed` when the server has gone."""
+        if self.writer is None or self.writer.is_closing():
+            raise ServerClosed(f"{self.host}:{self.port} closed the connection")
+        try:
+            self.writer.write(proto.encode(message))
+            await self.writer.drain()
+        except (ConnectionError, OSError) as exc:
+            raise ServerClosed(f"{self.host}:{self.port} closed the connection ({exc})") from None
 
     async def recv(self) -> dict | None:
         """The next message, or ``None`` when the server closed the connection."""
@@ -202,7 +241,8 @@ class InputClient:
 
         ``source`` may have ``finished(t)``; ``duration`` [s] caps the run. Returns the count sent.
         """
-        period = 1.0 / rate
+        period = 1.0 / check_rate(rate)
+        check_duration(duration)
         start = time.monotonic()
         count = 0
         while not self.closed_by_server:
@@ -210,7 +250,11 @@ class InputClient:
             if (duration is not None and t >= duration) or getattr(source, "finished", lambda _: False)(t):
                 break
             s = source(t)
-            await self.send(s)
+            try:
+                await self.send(s)
+            except ServerClosed:
+                self.closed_by_server = True
+                break
             if on_tick is not None:
                 on_tick(t, s)
             count += 1
@@ -219,9 +263,9 @@ class InputClient:
         return count
 
     async def close(self) -> None:
-        await self._conn.close()
-        if self._listener:
+        if self._listener:  # first: the server closing after our bye is not "closed by the server"
             self._listener.cancel()
+        await self._conn.close()
 
     async def __aenter__(self):
         await self.connect()
@@ -265,6 +309,8 @@ class ViewClient:
     ):
         self._conn = _Connection(host, port, "view", token=token, feedback=feedback, name=name)
         self.robot = robot
+        if lag is not None and not (math.isfinite(lag) and lag > 0):  # before connecting, not after
+            raise InvalidParameterError(f"lag must be a time constant > 0 s or None, got {lag}")
         self.lag, self.q0, self.q_sub0 = lag, q0, q_sub0
         self.feedback = feedback
         self.on_state, self.on_status, self.on_welcome = on_state, on_status, on_welcome
@@ -275,6 +321,7 @@ class ViewClient:
         self.actuators: SimulatedActuators | None = None
         self.last_command = None
         self.commands = 0
+        self.closed_by_server = False  # run() ended because the server closed the connection
 
     @property
     def welcome(self) -> dict:
@@ -287,12 +334,10 @@ class ViewClient:
             from dhkit import load_robot
 
             self.robot = load_robot(info["name"])
-        if self.robot.n != info["n"]:
+        mismatch = robot_mismatch(self.robot, info)
+        if mismatch:
             await self._conn.close()
-            raise ConnectionRefused(
-                f"the server drives '{info['name']}' with {info['n']} joints; this view "
-                f"has '{self.robot.name}' with {self.robot.n}"
-            )
+            raise RobotMismatch(mismatch)
         if self.actuators is None:
             self.actuators = SimulatedActuators(self.robot, self.lag, q0=self.q0, q_sub0=self.q_sub0)
         if self.on_welcome is not None:
@@ -312,7 +357,10 @@ class ViewClient:
         await self._conn.send(proto._plain(msg))
 
     async def run(self, *, duration: float | None = None, max_commands: int | None = None) -> int:
-        """Follow commands until the server closes, ``duration`` [s] passes or ``max_commands`` arrive."""
+        """Follow commands until the server closes, ``duration`` [s] passes or ``max_commands`` arrive.
+
+        ``closed_by_server`` tells afterwards whether the server ended it."""
+        check_duration(duration)
         start = time.monotonic()
         while True:
             timeout = None if duration is None else duration - (time.monotonic() - start)
@@ -323,8 +371,13 @@ class ViewClient:
             except asyncio.TimeoutError:
                 break
             if msg is None:
+                self.closed_by_server = True
                 break
-            await self._on_message(msg)
+            try:
+                await self._on_message(msg)
+            except ServerClosed:
+                self.closed_by_server = True
+                break
             if max_commands is not None and self.commands >= max_commands:
                 break
         return self.commands
@@ -361,3 +414,22 @@ class ViewClient:
 
     async def __aexit__(self, *exc):
         await self.close()
+
+
+def robot_mismatch(robot, info: dict) -> str | None:
+    """Why ``robot`` is not the robot the server describes in ``info`` (its welcome), or ``None``.
+
+    Name, joint count and, when the server sends one, the fingerprint of the D-H table, joint names
+    and limits (:func:`dhkit.net.protocol.robot_fingerprint`) must all agree.
+    """
+    theirs = f"'{info.get('name')}' ({info.get('n')} joints)"
+    ours = f"'{robot.name}' ({robot.n} joints)"
+    if robot.n != info.get("n") or robot.name != info.get("name"):
+        return f"the server drives {theirs}; this view has {ours}: give the same robot (or leave --robot out)"
+    fingerprint = info.get("fingerprint")
+    if fingerprint is not None and fingerprint != proto.robot_fingerprint(robot):
+        return (
+            f"the server's {theirs} is not this view's model of it: the D-H table, joint names or limits "
+            f"differ (fingerprint {fingerprint} vs {proto.robot_fingerprint(robot)}); use the server's robot file"
+        )
+    return None

@@ -8,6 +8,7 @@ message with examples; this module is its executable form.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -27,12 +28,46 @@ ROLES = ("input", "view")
 CLIENT_TYPES = ("hello", "input", "state", "mapping", "ping", "bye")
 
 
+STATE_TOLERANCE = 0.01  # a reported joint may be this fraction of its range outside its limits (sensor noise)
+
+
+def line_limit_message(limit: int = MAX_LINE) -> str:
+    """The one text for an over-long line (the server and docs/protocol.md say exactly this)."""
+    return f"line is over the limit of {limit} bytes; skipped"
+
+
 @dataclass(frozen=True)
 class Dimensions:
-    """What the server's robot makes valid: ``n`` arm joints, ``m`` sub-chain joints."""
+    """What the server's robot makes valid: ``n`` arm joints, ``m`` sub-chain joints, and (optional)
+    the joint limits a reported state must respect: ``lower``/``upper`` ``(n,)``, ``sub_lower``/
+    ``sub_upper`` ``(m,)`` [rad or m] as tuples, ``names``/``sub_names`` for the error messages."""
 
     n: int
     m: int = 0
+    lower: tuple | None = None
+    upper: tuple | None = None
+    names: tuple | None = None
+    sub_lower: tuple | None = None
+    sub_upper: tuple | None = None
+    sub_names: tuple | None = None
+
+    @classmethod
+    def for_robot(cls, robot) -> Dimensions:
+        sub = robot.end_effector
+
+        def tup(a):
+            return tuple(float(v) for v in a)
+
+        return cls(
+            n=robot.n,
+            m=sub.n if sub is not None else 0,
+            lower=tup(robot.lower),
+            upper=tup(robot.upper),
+            names=tuple(robot.joint_names),
+            sub_lower=tup(sub.lower) if sub is not None else None,
+            sub_upper=tup(sub.upper) if sub is not None else None,
+            sub_names=tuple(sub.joint_names) if sub is not None else None,
+        )
 
 
 # ---- typed client messages ----------------------------------------------------------------------
@@ -88,7 +123,7 @@ def _reject_constant(name: str):
 def decode_line(line: bytes) -> dict:
     """One line (without its newline) as a JSON object; NaN, Infinity and non-objects are refused."""
     if len(line) > MAX_LINE:
-        raise ProtocolError(f"line of {len(line)} bytes is over the limit of {MAX_LINE} bytes")
+        raise ProtocolError(line_limit_message(MAX_LINE))
     try:
         text = line.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -173,9 +208,26 @@ def _state(obj: dict, dims: Dimensions) -> StateMsg:
         sub_dot = _numbers(obj, "thetadot_sub_a", min_len=dims.m, max_len=dims.m)
     elif obj.get("theta_sub_a") is not None:
         raise ProtocolError("this robot has no end-effector sub-chain; leave it out", field="theta_sub_a")
-    return StateMsg(
-        theta_a=theta, thetadot_a=thetadot, theta_sub_a=sub, thetadot_sub_a=sub_dot, seq=_int(obj, "seq")
-    )
+    _within_limits("theta_a", theta, dims.lower, dims.upper, dims.names)
+    if sub is not None:
+        _within_limits("theta_sub_a", sub, dims.sub_lower, dims.sub_upper, dims.sub_names)
+    return StateMsg(theta_a=theta, thetadot_a=thetadot, theta_sub_a=sub, thetadot_sub_a=sub_dot, seq=_int(obj, "seq"))
+
+
+def _within_limits(field: str, values: np.ndarray, lower, upper, names) -> None:
+    """A state the robot cannot be in (a joint beyond its limits by more than ``STATE_TOLERANCE`` of
+    its range) is refused: the controller would otherwise resume from an impossible configuration."""
+    if lower is None or upper is None:
+        return
+    for i, (v, lo, hi) in enumerate(zip(values, lower, upper)):
+        span = hi - lo if math.isfinite(hi - lo) else 0.0
+        slack = max(1e-9, STATE_TOLERANCE * span)
+        if v < lo - slack or v > hi + slack:
+            name = f" of joint '{names[i]}'" if names else ""
+            raise ProtocolError(
+                f"{v:g} is outside the limits [{lo:g}, {hi:g}]{name} (rad or m); state ignored",
+                field=f"{field}[{i}]",
+            )
 
 
 def _mapping(obj: dict, dims: Dimensions) -> MappingMsg:
@@ -322,9 +374,7 @@ def error_message(exc: ProtocolError | str, *, fatal: bool = False) -> dict:
     return {"type": "error", "field": None, "message": str(exc), "fatal": fatal}
 
 
-def command_message(
-    cmd, *, seq: int, input_seq: int | None, state_seq: int | None, stale: bool = False
-) -> dict:
+def command_message(cmd, *, seq: int, input_seq: int | None, state_seq: int | None, stale: bool = False) -> dict:
     """A :class:`~dhkit.control.controller.Command` on the wire (SI units)."""
     msg = {
         "type": "command",
@@ -394,10 +444,49 @@ def input_message(s: ControlInput, seq: int | None = None) -> dict:
     return msg
 
 
+def robot_fingerprint(robot) -> str:
+    """A short hash of what makes two robot models the same robot: the D-H convention and table, the
+    joint names, types, limits, base and tool, and the sub-chain's. A view checks it against the
+    server's (``robot.fingerprint`` in the welcome) so it never reports another robot's joints."""
+
+    def joints(js):
+        return [
+            [j.name, str(getattr(j.type, "value", j.type)), *(round(float(getattr(j, k)), 9) for k in _NUMBERS)]
+            for j in js
+        ]
+
+    def matrix(m):
+        return [round(float(v), 9) for v in np.asarray(m, dtype=float).ravel()]
+
+    spec = robot.spec
+    sub = spec.end_effector
+    canon = {
+        "convention": spec.convention,
+        "joints": joints(spec.joints),
+        "base": matrix(spec.base),
+        "tool": matrix(spec.tool),
+        "sub": None
+        if sub is None
+        else {
+            "attach": sub.attach,
+            "orientation": sub.orientation,
+            "joints": joints(sub.joints),
+            "base": matrix(sub.base),
+            "tool": matrix(sub.tool),
+        },
+    }
+    text = json.dumps(canon, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+_NUMBERS = ("theta", "d", "a", "alpha", "lower", "upper", "velocity")
+
+
 def robot_info(robot) -> dict:
     sub = robot.end_effector
     return {
         "name": robot.name,
+        "fingerprint": robot_fingerprint(robot),
         "n": robot.n,
         "joint_names": list(robot.joint_names),
         "lower": robot.lower,

@@ -9,7 +9,9 @@ by the view, and sends the command to every view. Safety and robustness:
 - slow clients never slow the loop: each client has a bounded queue; a view's drops its oldest;
 - the solver runs in a worker thread with a bounded time per tick, so the event loop keeps reading
   sockets; if a solve still overruns, the last command is repeated (``stale``) to keep the rate;
-- every message is validated; a bad one gets an ``error`` naming the field, never a crash;
+- every message is validated; a bad one gets an ``error`` naming the field, never a crash; errors to
+  the client that caused them are never dropped, but ``MAX_ERRORS`` in a row (or
+  ``MAX_UNREAD_ERRORS`` it does not read) disconnect it with a final fatal error;
 - binds 127.0.0.1 by default; any other address needs a token that every client must present.
 
 Ticks run at ``rate`` Hz, input or not; an input arriving between two ticks may take the next
@@ -19,6 +21,7 @@ tick's slot early, so it does not wait for the timer (still at most ``rate`` tic
 from __future__ import annotations
 
 import asyncio
+import collections
 import concurrent.futures
 import hmac
 import ipaddress
@@ -46,7 +49,8 @@ TOKEN_ENV = "DHKIT_TOKEN"
 VIEW_QUEUE = 32  # messages a view may fall behind before its oldest are dropped
 INPUT_QUEUE = 64
 READ_CHUNK = 4096
-MAX_ERRORS = 100  # errors sent to one client before the server stops answering it (it keeps it connected)
+MAX_ERRORS = 256  # malformed messages in a row before a client is disconnected (docs/protocol.md, Errors)
+MAX_UNREAD_ERRORS = 1024  # errors queued, not yet sent, before a client that does not read is disconnected
 
 
 def is_loopback(host: str) -> bool:
@@ -122,46 +126,73 @@ class Recorder:
 
 
 class _Client:
-    """One connection: its role once it said hello, and a bounded outgoing queue."""
+    """One connection: its role once it said hello, and its outgoing queue.
+
+    Commands and status messages are droppable: at most ``queue_size`` of them wait, and a new one
+    drops the oldest, so the newest command always goes out. Errors (and the welcome) are never
+    dropped: the client that caused an error always hears about it; ``MAX_ERRORS`` bounds them.
+    """
 
     def __init__(self, reader, writer, queue_size: int):
         self.reader, self.writer = reader, writer
         peer = writer.get_extra_info("peername")
         self.peer = f"{peer[0]}:{peer[1]}" if isinstance(peer, tuple) else str(peer)
         self.hello: proto.Hello | None = None
-        self.queue: asyncio.Queue = asyncio.Queue(maxsize=queue_size)
+        self.queue_size = queue_size
+        self._items: collections.deque = collections.deque()  # (bytes | None, droppable)
+        self._droppable = 0
+        self._ready = asyncio.Event()
         self.dropped = 0
         self.errors = 0
+        self.errors_in_a_row = 0
         self.closing = False
 
     @property
     def role(self) -> str | None:
         return self.hello.role if self.hello else None
 
-    def send(self, message: dict, *, drop_oldest: bool = True) -> None:
-        """Queue a message; a full queue drops its oldest (views) so the newest command always goes out."""
+    @property
+    def pending_errors(self) -> int:
+        return len(self._items) - self._droppable
+
+    def send(self, message: dict, *, droppable: bool = True) -> None:
+        """Queue a message; a droppable one over ``queue_size`` waiting drops the oldest droppable one."""
         if self.closing:
             return
         data = proto.encode(message)
-        if self.queue.full():
-            if not drop_oldest:
-                return
-            try:
-                self.queue.get_nowait()
-                self.dropped += 1
-            except asyncio.QueueEmpty:
-                pass
-        self.queue.put_nowait(data)
+        if droppable:
+            if self._droppable >= self.queue_size:
+                for i, (_, can_drop) in enumerate(self._items):
+                    if can_drop:
+                        del self._items[i]
+                        self._droppable -= 1
+                        self.dropped += 1
+                        break
+            self._droppable += 1
+        self._items.append((data, droppable))
+        self._ready.set()
+
+    async def next_message(self) -> bytes | None:
+        """The next queued line, or ``None`` once the connection is to close."""
+        while not self._items:
+            self._ready.clear()
+            await self._ready.wait()
+        data, droppable = self._items.popleft()
+        if droppable:
+            self._droppable -= 1
+        return data
+
+    def pending(self) -> list[bytes | None]:
+        """What is queued, oldest first (for tests)."""
+        return [data for data, _ in self._items]
 
     def close_soon(self) -> None:
         """Stop accepting messages; the sender flushes what is queued, then closes the connection."""
         if self.closing:
             return
         self.closing = True
-        if self.queue.full():
-            self.queue.get_nowait()
-            self.dropped += 1
-        self.queue.put_nowait(None)  # the sender's sign to close
+        self._items.append((None, False))  # the sender's sign to close
+        self._ready.set()
 
 
 class ControlServer:
@@ -185,8 +216,7 @@ class ControlServer:
         # The solver's budget is half the nominal tick, whatever an early tick's measured dt.
         budget = self.config.time_budget if self.config.time_budget is not None else 0.5 * self.config.period
         self.controller = controller or Controller(robot, solver, mapping, mode=mode, time_budget=budget)
-        sub = robot.end_effector
-        self.dims = proto.Dimensions(n=robot.n, m=sub.n if sub is not None else 0)
+        self.dims = proto.Dimensions.for_robot(robot)
         self._server: asyncio.base_events.Server | None = None
         self._clients: set[_Client] = set()
         self._driver: _Client | None = None
@@ -205,6 +235,7 @@ class ControlServer:
         self._pool: concurrent.futures.ThreadPoolExecutor | None = None
         self._recorder: Recorder | None = None
         self._stopped: asyncio.Event | None = None
+        self._handlers: set[asyncio.Task] = set()
         self.stats = {"ticks": 0, "overruns": 0, "stale": 0, "errors": 0, "refused": 0}
 
     # ---- lifecycle ----------------------------------------------------------------------------------
@@ -266,8 +297,13 @@ class ControlServer:
                 pass
         if self._server:
             self._server.close()
+        self._broadcast_status("stopping", "the server is stopping")
         for client in list(self._clients):
             client.close_soon()
+        # Every connection handler ends by itself (flush, close): a handler cancelled from outside
+        # would make asyncio's stream callback print a CancelledError traceback (Python 3.11/3.12).
+        if self._handlers:
+            await asyncio.wait(set(self._handlers), timeout=2.0)
         if self._server:
             try:
                 await asyncio.wait_for(self._server.wait_closed(), 1.0)
@@ -289,32 +325,53 @@ class ControlServer:
 
     # ---- connections ------------------------------------------------------------------------------
     async def _handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        task = asyncio.current_task()
+        self._handlers.add(task)
+        try:
+            await self._serve_client(reader, writer)
+        except asyncio.CancelledError:
+            # Cancelled from outside (the event loop shutting down): the connection is closed below;
+            # ending normally keeps asyncio's stream callback from printing a traceback.
+            writer.close()
+        finally:
+            self._handlers.discard(task)
+
+    async def _serve_client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         client = _Client(reader, writer, self.config.view_queue)
         self._clients.add(client)
         sender = asyncio.create_task(self._sender(client))
+        reading = asyncio.create_task(self._reader(client))
         try:
-            await self._reader(client)
-        except (ConnectionError, asyncio.IncompleteReadError):
-            pass
-        except Exception:  # a bug must not kill the server: log it, drop this client, keep serving
-            log.exception("client %s: unexpected error; closing that connection", client.peer)
+            # The reader ends at EOF; the sender ends when the server closes this client (close_soon),
+            # which must also end the reader (a client that never closes its side).
+            await asyncio.wait({reading, sender}, return_when=asyncio.FIRST_COMPLETED)
+            if not reading.done():
+                reading.cancel()
+            try:
+                await reading
+            except (ConnectionError, asyncio.IncompleteReadError, asyncio.CancelledError):
+                pass
+            except Exception:  # a bug must not kill the server: log it, drop this client, keep serving
+                log.exception("client %s: unexpected error; closing that connection", client.peer)
         finally:
+            if not reading.done():
+                reading.cancel()
             self._disconnect(client)
             client.close_soon()
             try:
-                await asyncio.wait_for(sender, 0.5)  # let a final error or refusal reach the client
+                await asyncio.wait_for(asyncio.shield(sender), 0.5)  # a final error or refusal reaches it
             except (asyncio.TimeoutError, asyncio.CancelledError, ConnectionError):
                 sender.cancel()
             writer.close()
             try:
-                await writer.wait_closed()
-            except (ConnectionError, OSError):
+                await asyncio.wait_for(writer.wait_closed(), 0.5)
+            except (ConnectionError, OSError, asyncio.TimeoutError, asyncio.CancelledError):
                 pass
 
     async def _sender(self, client: _Client) -> None:
         try:
             while True:
-                data = await client.queue.get()
+                data = await client.next_message()
                 if data is None:
                     break
                 client.writer.write(data)
@@ -338,9 +395,7 @@ class ControlServer:
                 nl = buffer.find(b"\n")
                 if nl < 0:
                     if len(buffer) > limit and not skipping:
-                        self._error(
-                            client, ProtocolError(f"line is over the limit of {limit} bytes; skipped")
-                        )
+                        self._error(client, ProtocolError(proto.line_limit_message(limit)))
                         skipping = True
                     if skipping:
                         buffer = b""
@@ -350,9 +405,7 @@ class ControlServer:
                     skipping = False
                     continue
                 if len(line) > limit:
-                    self._error(
-                        client, ProtocolError(f"line of {len(line)} bytes is over the limit of {limit} bytes")
-                    )
+                    self._error(client, ProtocolError(proto.line_limit_message(limit)))
                     continue
                 line = line.strip()
                 if line:
@@ -361,10 +414,21 @@ class ControlServer:
                     return
 
     def _error(self, client: _Client, exc: ProtocolError | str, *, fatal: bool = False) -> None:
+        """Answer the client that sent a bad message; never dropped. ``MAX_ERRORS`` in a row, or not yet
+        delivered (a client that does not read), end with a fatal error and the connection closed."""
+        if client.closing:
+            return
         self.stats["errors"] += 1
         client.errors += 1
-        if client.errors <= MAX_ERRORS or fatal:
-            client.send(proto.error_message(exc, fatal=fatal))
+        client.errors_in_a_row += 1
+        client.send(proto.error_message(exc, fatal=fatal), droppable=False)
+        if not fatal and (client.errors_in_a_row >= MAX_ERRORS or client.pending_errors >= MAX_UNREAD_ERRORS):
+            log.warning("closing %s: %d malformed messages in a row", client.peer, client.errors_in_a_row)
+            client.send(
+                proto.error_message(f"{MAX_ERRORS} errors in a row (or unread); closing this connection", fatal=True),
+                droppable=False,
+            )
+            fatal = True
         if fatal:
             client.close_soon()
 
@@ -374,6 +438,7 @@ class ControlServer:
         except ProtocolError as exc:
             self._error(client, exc)
             return
+        client.errors_in_a_row = 0
         if client.hello is None:
             if not isinstance(msg, proto.Hello):
                 self._error(
@@ -401,9 +466,7 @@ class ControlServer:
 
     def _on_hello(self, client: _Client, hello: proto.Hello) -> None:
         token = self.config.token
-        if token and not (
-            hello.token is not None and hmac.compare_digest(hello.token.encode(), token.encode())
-        ):
+        if token and not (hello.token is not None and hmac.compare_digest(hello.token.encode(), token.encode())):
             log.warning("refused %s: %s token", client.peer, "missing" if hello.token is None else "wrong")
             self.stats["refused"] += 1
             self._record("event", event="refused", peer=client.peer, reason="token")
@@ -435,7 +498,7 @@ class ControlServer:
             self._driver = None
             log.info("input %s taken over by %s", old.peer, client.peer)
         client.hello = hello
-        client.send(self._welcome(client))  # first in its queue, before any command
+        client.send(self._welcome(client), droppable=False)  # first in its queue, before any command
         if hello.role == "input":
             self._driver = client
             self._input, self._input_seq = None, None
@@ -503,9 +566,7 @@ class ControlServer:
 
     def _on_mapping(self, client: _Client, msg: proto.MappingMsg) -> None:
         if client is not self._driver:
-            self._error(
-                client, ProtocolError("only the driving input client may change the mapping", field="type")
-            )
+            self._error(client, ProtocolError("only the driving input client may change the mapping", field="type"))
             return
         try:
             mapping = self.controller.mapping.replace(**msg.changes)
@@ -596,7 +657,8 @@ class ControlServer:
         if reason != self._held_for:  # tell the views when the robot starts or stops holding
             if reason is not None and reason.startswith("dead man"):
                 self._broadcast_status("deadman", f"{reason}; holding", hold=True)
-            elif reason is None and self._held_for is not None:
+            elif reason is None and self._held_for is not None and self._held_for.startswith("dead man"):
+                # only after a real hold: the first input after "no input client" is not a resumption
                 self._broadcast_status("resumed", "input is driving again")
             self._held_for = reason
         call.update(theta_a=theta, theta_sub_a=theta_sub, dt=dt, state_seq=state.seq if state else None)
@@ -630,12 +692,8 @@ class ControlServer:
 
     def _control(self, call: dict) -> Command:
         if call["kind"] == "hold":
-            return self.controller.hold(
-                call["theta_a"], call["dt"], call["reason"], theta_sub_a=call["theta_sub_a"]
-            )
-        return self.controller.step(
-            call["input"], call["theta_a"], call["dt"], theta_sub_a=call["theta_sub_a"]
-        )
+            return self.controller.hold(call["theta_a"], call["dt"], call["reason"], theta_sub_a=call["theta_sub_a"])
+        return self.controller.step(call["input"], call["theta_a"], call["dt"], theta_sub_a=call["theta_sub_a"])
 
     def _emit(self, cmd: Command, call: dict, *, stale: bool = False) -> None:
         self._seq += 1

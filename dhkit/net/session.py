@@ -107,3 +107,50 @@ async def run_local_async(
 def run_local(robot, source, **kwargs) -> SessionResult:
     """:func:`run_local_async` from synchronous code (starts its own event loop)."""
     return asyncio.run(run_local_async(robot, source, **kwargs))
+
+
+def run_until_signalled(coro) -> tuple[object, int | None]:
+    """Run ``coro`` in a new event loop until it returns or SIGINT/SIGTERM arrives.
+
+    Returns ``(result, None)``, or ``(None, signal number)`` once a signal cancelled it. The first
+    signal cancels the coroutine, whose ``finally`` clauses then shut everything down; a second one
+    while that runs is ignored (``timeout -s INT`` sends two: to the process and to its group), so
+    shutdown never breaks off with a ``KeyboardInterrupt`` half-way; a third exits at once.
+    Outside the main thread, signals cannot be caught: it is a plain :func:`asyncio.run`.
+    """
+    import os
+    import signal
+
+    received: list[int] = []
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        task = asyncio.current_task()
+
+        def on_signal(signum: int) -> None:
+            received.append(signum)
+            if len(received) == 1:
+                task.cancel()
+            elif len(received) >= 3:  # the user insists: do not wait for the shutdown
+                os._exit(128 + received[0])
+
+        installed = []
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(signum, on_signal, signum)
+                installed.append(signum)
+            except (NotImplementedError, RuntimeError, ValueError):  # not the main thread
+                pass
+        try:
+            return await coro
+        except asyncio.CancelledError:
+            if received:
+                return None
+            raise
+        finally:
+            # Keep ignoring signals while the loop shuts down (the handlers stay until the loop closes).
+            for signum in installed:
+                loop.add_signal_handler(signum, received.append, signum)
+
+    result = asyncio.run(main())
+    return result, (received[0] if received else None)

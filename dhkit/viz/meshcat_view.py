@@ -381,9 +381,7 @@ class RobotScene:
     hook on a short rope) until the first state arrives.
     """
 
-    def __init__(
-        self, vis, robot, *, trail_length: int = 400, show_frames: bool = True, show_workspace: bool = True
-    ):
+    def __init__(self, vis, robot, *, trail_length: int = 400, show_frames: bool = True, show_workspace: bool = True):
         _require_meshcat()
         self.vis = vis
         self.robot = robot
@@ -445,13 +443,9 @@ class RobotScene:
             if joint.revolute:
                 node.set_object(g.Cylinder(s.joint_length, s.joint_radius), phong(JOINT_COLOR))
             else:  # a sleeve the slide runs in
-                node.set_object(
-                    g.Box([1.7 * s.link_radius, 1.7 * s.link_radius, s.joint_length]), phong(JOINT_COLOR)
-                )
+                node.set_object(g.Box([1.7 * s.link_radius, 1.7 * s.link_radius, s.joint_length]), phong(JOINT_COLOR))
         base = self.robot.base
-        vis[self.path("robot", "base")].set_object(
-            g.Cylinder(s.base_height, s.base_radius), phong(BASE_COLOR)
-        )
+        vis[self.path("robot", "base")].set_object(g.Cylinder(s.base_height, s.base_radius), phong(BASE_COLOR))
         vis[self.path("robot", "base")].set_transform(_z_to_y(base @ trans(z=-0.5 * s.base_height)))
         vis[self.path("robot", "tool")].set_object(g.Sphere(s.tool_radius), phong(TOOL_COLOR))
         if self.show_frames:
@@ -460,14 +454,10 @@ class RobotScene:
         if self.sub is not None:
             for j, kind in enumerate(self._sub_skel.kinds):
                 radius = s.rope_radius if kind == "slide" else 0.5 * s.link_radius
-                vis[self.path(self.sub.name, f"link_{j:02d}")].set_object(
-                    g.Cylinder(1.0, radius), phong(ROPE_COLOR)
-                )
+                vis[self.path(self.sub.name, f"link_{j:02d}")].set_object(g.Cylinder(1.0, radius), phong(ROPE_COLOR))
             hook = vis[self.path(self.sub.name, "hook")]
             hook.set_object(
-                g.Cylinder(
-                    2.0 * s.tool_radius, radiusTop=1.2 * s.tool_radius, radiusBottom=0.25 * s.tool_radius
-                ),
+                g.Cylinder(2.0 * s.tool_radius, radiusTop=1.2 * s.tool_radius, radiusBottom=0.25 * s.tool_radius),
                 phong(HOOK_COLOR),
             )
         vis[self.path("target")].set_object(
@@ -477,9 +467,7 @@ class RobotScene:
         if self.show_workspace:
             ws = self.robot.workspace
             vis[self.path("workspace")].set_object(
-                g.LineSegments(
-                    g.PointsGeometry(_box_edges(ws.lower, ws.upper)), g.LineBasicMaterial(color=BOX_COLOR)
-                )
+                g.LineSegments(g.PointsGeometry(_box_edges(ws.lower, ws.upper)), g.LineBasicMaterial(color=BOX_COLOR))
             )
         self._setup_stage()
         self.update(self.q, self.q_sub)
@@ -490,9 +478,7 @@ class RobotScene:
         ws = self.robot.workspace
         self.frame_camera()
         grid_scale = 2.5 * reach / 20.0  # Meshcat's grid is 20 m wide
-        vis["/Grid"].set_transform(
-            trans(*(-self.view_center)) @ np.diag([grid_scale, grid_scale, grid_scale, 1.0])
-        )
+        vis["/Grid"].set_transform(trans(*(-self.view_center)) @ np.diag([grid_scale, grid_scale, grid_scale, 1.0]))
         vis["/Axes"].set_property("visible", False)
         top = float(max(ws.upper[2], reach * 0.3))
         for name, xy in (("PointLightNegativeX", (1.0, 1.2)), ("PointLightPositiveX", (-1.0, -1.2))):
@@ -543,17 +529,13 @@ class RobotScene:
         self.q = q
         self._arm = skel = skeleton(robot, q)
         for j in range(skel.n_segments):
-            self._place(
-                self.link_paths[j], segment_transform(skel.points[j], skel.points[j + 1], 1e-6 * s.reach)
-            )
+            self._place(self.link_paths[j], segment_transform(skel.points[j], skel.points[j + 1], 1e-6 * s.reach))
         frames, _ = robot.joint_frames_batch(q[None])
         for i, joint in enumerate(robot.joints):
             place = frames[0, i]
             if not joint.revolute:  # the sleeve ends where the slide comes out
                 place = place @ trans(z=-q[i] + slide_offset(robot, i) - 0.5 * s.joint_length)
-            self._place(
-                self.path("robot", f"joint_{joint.name}"), _z_to_y(place) if joint.revolute else place
-            )
+            self._place(self.path("robot", f"joint_{joint.name}"), _z_to_y(place) if joint.revolute else place)
         dh = robot.dh_frames(q)
         if self.show_frames:
             for k in range(dh.shape[0]):
@@ -593,9 +575,7 @@ class RobotScene:
             return
         self._trail_sent = now
         pts = np.array(self.trail, dtype=np.float32).T
-        self.vis[self.path("trail")].set_object(
-            g.Line(g.PointsGeometry(pts), g.LineBasicMaterial(color=TRAIL_COLOR))
-        )
+        self.vis[self.path("trail")].set_object(g.Line(g.PointsGeometry(pts), g.LineBasicMaterial(color=TRAIL_COLOR)))
 
 
 @dataclass(frozen=True)
@@ -686,6 +666,7 @@ class ViewResult:
     web_url: str
     commands: int
     frames: int
+    closed_by_server: bool = False  # the control server closed the connection (it stopped)
 
 
 async def run_view_async(
@@ -751,7 +732,9 @@ async def run_view_async(
             commands = await client.run(duration=duration)
         finally:
             await client.close()
-        return ViewResult(web_url=web_url, commands=commands, frames=drawer.frames)
+        return ViewResult(
+            web_url=web_url, commands=commands, frames=drawer.frames, closed_by_server=client.closed_by_server
+        )
     finally:
         if drawer is not None:
             drawer.close()
@@ -762,23 +745,15 @@ async def run_view_async(
 def run_view(robot=None, host: str = "127.0.0.1", port: int = 8765, **kwargs) -> ViewResult | None:
     """:func:`run_view_async` until it ends or Ctrl-C (then ``None``).
 
-    SIGTERM stops it as cleanly as Ctrl-C (the Meshcat server stops too), then exits with 143.
+    SIGTERM stops it as cleanly as Ctrl-C (the Meshcat server stops too), then exits with 143. A
+    repeated signal during that shutdown is ignored (no ``KeyboardInterrupt`` half-way through it).
     """
-    import asyncio
+    from dhkit.net.session import run_until_signalled
 
-    async def main():
-        with sigterm_cancels() as terminated:
-            try:
-                return await run_view_async(robot, host, port, **kwargs)
-            except asyncio.CancelledError:
-                if terminated:
-                    raise SystemExit(128 + signal.SIGTERM) from None
-                raise
-
-    try:
-        return asyncio.run(main())
-    except KeyboardInterrupt:
-        return None
+    result, signum = run_until_signalled(run_view_async(robot, host, port, **kwargs))
+    if signum == signal.SIGTERM:
+        raise SystemExit(128 + signal.SIGTERM)
+    return result
 
 
 __all__ = [
