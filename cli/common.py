@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 import os
 import sys
 from typing import Any
@@ -15,6 +14,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from dhkit.errors import DHKitError
+from dhkit.jsonable import jsonable
 
 # soft_wrap: a line printed to a pipe or log stays one line instead of breaking mid-unit; tables get
 # 120 columns there (rich's 80 squeezes the D-H tables), the terminal's own width otherwise.
@@ -56,23 +56,9 @@ def load(robot: str):
         fail(str(exc))
 
 
-def _plain(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return _plain(value.item())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
-
-
 def print_json(obj: Any) -> None:
     """JSON to stdout for scripts: SI units, no colour, no wrapping."""
-    typer.echo(json.dumps(_plain(obj), indent=2))
+    typer.echo(json.dumps(jsonable(obj), indent=2))
 
 
 def fmt(values, digits: int = 4) -> str:

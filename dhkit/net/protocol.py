@@ -18,6 +18,7 @@ import numpy as np
 
 from dhkit.control.mapping import CHAINS, MODES, ControlInput
 from dhkit.errors import ProtocolError
+from dhkit.jsonable import jsonable
 
 PROTOCOL_VERSION = 1
 MAX_LINE = 65536  # [bytes] a longer line is answered with an error and skipped
@@ -351,21 +352,8 @@ def _bool(obj: dict, name: str, *, default: bool) -> bool:
 # ---- server messages ----------------------------------------------------------------------------------
 def encode(message: dict) -> bytes:
     """One message as a line: compact JSON, finite numbers only (NaN would break strict readers)."""
-    return json.dumps(_plain(message), separators=(",", ":"), allow_nan=False).encode("utf-8") + b"\n"
+    return json.dumps(jsonable(message), separators=(",", ":"), allow_nan=False).encode("utf-8") + b"\n"
 
-
-def _plain(value):
-    if isinstance(value, np.ndarray):
-        return [_plain(v) for v in value.tolist()]
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
 
 
 def error_message(exc: ProtocolError | str, *, fatal: bool = False) -> dict:
