@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+from pathlib import PurePath
 from typing import Any
 
 import numpy as np
 
 
 def jsonable(value: Any) -> Any:
-    """``value`` with arrays as lists, numpy scalars as Python ones and NaN/inf as ``None``."""
+    """``value`` with arrays as lists, numpy scalars as Python ones, NaN/inf as ``None``, paths and
+    dict keys as strings."""
     if isinstance(value, np.ndarray):
         return [jsonable(v) for v in value.tolist()]
     if isinstance(value, (np.floating, np.integer, np.bool_)):
@@ -17,7 +19,9 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [jsonable(v) for v in value]
+    if isinstance(value, PurePath):
+        return str(value)
     return value

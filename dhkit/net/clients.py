@@ -19,6 +19,7 @@ import numpy as np
 from dhkit.control.actuators import SimulatedActuators
 from dhkit.control.mapping import ControlInput
 from dhkit.errors import DHKitError, InvalidParameterError
+from dhkit.jsonable import jsonable
 from dhkit.net import protocol as proto
 from dhkit.net.server import DEFAULT_HOST, DEFAULT_PORT
 
@@ -227,7 +228,7 @@ class InputClient:
 
     async def set_mapping(self, **changes) -> None:
         """Change ``k_p``, ``x_w`` or ``k_v`` on the server (numbers or 3-lists)."""
-        await self._conn.send({"type": "mapping", **{k: proto._plain(v) for k, v in changes.items()}})
+        await self._conn.send({"type": "mapping", **{k: jsonable(v) for k, v in changes.items()}})
 
     async def run(
         self,
@@ -354,7 +355,7 @@ class ViewClient:
             msg["seq"] = seq
         if act.theta_sub is not None:
             msg["theta_sub_a"], msg["thetadot_sub_a"] = act.theta_sub, act.thetadot_sub
-        await self._conn.send(proto._plain(msg))
+        await self._conn.send(jsonable(msg))
 
     async def run(self, *, duration: float | None = None, max_commands: int | None = None) -> int:
         """Follow commands until the server closes, ``duration`` [s] passes or ``max_commands`` arrive.

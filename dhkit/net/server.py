@@ -37,6 +37,7 @@ import numpy as np
 from dhkit.control.controller import Command, Controller
 from dhkit.control.mapping import ControlInput, Mapping
 from dhkit.errors import DHKitError, InvalidParameterError, ProtocolError
+from dhkit.jsonable import jsonable
 from dhkit.net import protocol as proto
 
 log = logging.getLogger(__name__)
@@ -117,7 +118,7 @@ class Recorder:
         if self._file.closed:
             return
         line = {"t": round(time.monotonic() - self._start, 6), "kind": kind, **fields}
-        self._file.write(json.dumps(proto._plain(line), separators=(",", ":")) + "\n")
+        self._file.write(json.dumps(jsonable(line), separators=(",", ":")) + "\n")
         self._file.flush()
 
     def close(self) -> None:

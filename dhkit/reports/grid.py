@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from dhkit.errors import InvalidParameterError
+from dhkit.jsonable import jsonable
 
 WITHIN = 1e-3  # [m] "within 1 mm of the best achievable", the benchmark's count
 GRID_MIN, GRID_MAX = 2, 40  # targets per axis: corners need 2; 40**3 = 64 000 targets is minutes already
@@ -382,22 +383,7 @@ def comparison_row(result: GridResult) -> dict[str, Any]:
 
 def _write_json(path: Path, obj) -> Path:
     tmp = path.with_suffix(path.suffix + f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(_plain(obj), indent=2) + "\n", encoding="utf-8")
+    tmp.write_text(json.dumps(jsonable(obj), indent=2) + "\n", encoding="utf-8")
     os.replace(tmp, path)
     return path
 
-
-def _plain(value):
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return _plain(value.item())
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    return value

@@ -8,6 +8,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from dhkit.jsonable import jsonable
+
 _CSS = """
 body { font-family: system-ui, -apple-system, Segoe UI, Roboto, sans-serif; margin: 2em auto; max-width: 1250px;
        color: #222; padding: 0 1em; }
@@ -107,7 +109,7 @@ def grid_report(result, summary: dict[str, Any], images: list[Path], path: str |
             "Files next to this page: targets.csv (one row per target), summary.json.</p>",
             "<h2>Plots</h2>"]
     body += [image_tag(p, p.stem) for p in images]
-    body.append(f"<h2>summary.json</h2><pre>{html.escape(json.dumps(_jsonable(s), indent=2))}</pre>")
+    body.append(f"<h2>summary.json</h2><pre>{html.escape(json.dumps(jsonable(s), indent=2))}</pre>")
     title = f"Grid report: {result.robot} · {result.solver}"
     return _write(path, page(title, result.settings_text(), body))
 
@@ -181,12 +183,7 @@ def tracking_report(result, summary: dict[str, Any], images: list[Path], path: s
             "position and velocity limits, simulated actuators), fed by a scripted path. Files next to this page: "
             "tracking.csv, summary.json.</p>", "<h2>Plots</h2>"]
     body += [image_tag(p, p.stem) for p in images]
-    body.append(f"<h2>summary.json</h2><pre>{html.escape(json.dumps(_jsonable(s), indent=2))}</pre>")
+    body.append(f"<h2>summary.json</h2><pre>{html.escape(json.dumps(jsonable(s), indent=2))}</pre>")
     title = f"Tracking report: {result.robot} · {result.path} · {result.mode} mode"
     return _write(path, page(title, result.settings_text(), body))
 
-
-def _jsonable(value):
-    from dhkit.reports.grid import _plain
-
-    return _plain(value)
