@@ -15,18 +15,21 @@ import argparse
 import json
 from pathlib import Path
 
-from dhkit_cli.commands.ik import bench_table, default_bench_solvers
-from dhkit_cli.common import console
-
 import dhkit
 from dhkit.reports.bench import PEERS, run_benchmark
+from dhkit_cli.commands.ik import bench_table, default_bench_solvers
+from dhkit_cli.common import console
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", nargs="+", default=dhkit.shipped_robots())
-    parser.add_argument("--solvers", nargs="+", default=None,
-                        help="solver specs NAME[:KEY=VALUE,...] (default: all registered + ga:refresh=False)")
+    parser.add_argument(
+        "--solvers",
+        nargs="+",
+        default=None,
+        help="solver specs NAME[:KEY=VALUE,...] (default: all registered + ga:refresh=False)",
+    )
     parser.add_argument("--peers", nargs="*", default=list(PEERS), help="peers to include (rtb, ikpy)")
     parser.add_argument("--no-peers", action="store_true")
     parser.add_argument("--modes", nargs="+", default=["cold", "warm"], choices=["cold", "warm"])
@@ -40,10 +43,16 @@ def main() -> None:
         status = row.note or f"{row.within}/{row.targets} within 1 mm, median {row.median_time_s * 1e3:.3g} ms"
         console.print(f"[dim]{row.robot} {row.solver} {row.mode}: {status}[/]", highlight=False)
 
-    rows = run_benchmark(args.robots, args.solvers or default_bench_solvers(),
-                         peers=() if args.no_peers else tuple(args.peers), modes=tuple(args.modes),
-                         grid=grid, seed=args.seed, progress=progress)
-    console.print(bench_table(rows, f"IK grid benchmark: {grid}^3 = {grid ** 3} targets per robot"))
+    rows = run_benchmark(
+        args.robots,
+        args.solvers or default_bench_solvers(),
+        peers=() if args.no_peers else tuple(args.peers),
+        modes=tuple(args.modes),
+        grid=grid,
+        seed=args.seed,
+        progress=progress,
+    )
+    console.print(bench_table(rows, f"IK grid benchmark: {grid}^3 = {grid**3} targets per robot"))
     if args.json is not None:
         args.json.write_text(json.dumps([row.to_json() for row in rows], indent=2) + "\n")
         console.print(f"wrote {args.json}")

@@ -13,11 +13,23 @@ from rich.table import Table
 
 from dhkit_cli.common import console, errors_to_exit, fail, fmt, load, print_json
 
-RobotArg = Annotated[str, typer.Argument(help="A shipped robot name (knuckle, scara, youbot) or a path to a robot XML file.")]
-SolverOpt = Annotated[str, typer.Option("--solver", "-s", help=(
-    "Solver, optionally with parameters: NAME or NAME:KEY=VALUE,KEY=VALUE (e.g. ga:population_size=60,"
-    "refresh=false). Names: dls, memetic, ga, placo, or a plugin's."))]
-SeedOpt = Annotated[int, typer.Option("--seed", help="Seed of the solver's random numbers, >= 0 (same seed, same answer).")]
+RobotArg = Annotated[
+    str, typer.Argument(help="A shipped robot name (knuckle, scara, youbot) or a path to a robot XML file.")
+]
+SolverOpt = Annotated[
+    str,
+    typer.Option(
+        "--solver",
+        "-s",
+        help=(
+            "Solver, optionally with parameters: NAME or NAME:KEY=VALUE,KEY=VALUE (e.g. ga:population_size=60,"
+            "refresh=false). Names: dls, memetic, ga, placo, or a plugin's."
+        ),
+    ),
+]
+SeedOpt = Annotated[
+    int, typer.Option("--seed", help="Seed of the solver's random numbers, >= 0 (same seed, same answer).")
+]
 EXIT_MISSED = 3  # ik: the answer is further than the tolerance from the best achievable (docs/cli-json.md)
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON (SI units: m, rad, s); keys in docs/cli-json.md.")]
 
@@ -33,7 +45,7 @@ def read_targets_csv(path: Path) -> np.ndarray:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        line = data[:exc.start].count(b"\n") + 1
+        line = data[: exc.start].count(b"\n") + 1
         raise DHKitError(f"{path}:{line}: not UTF-8 text (a CSV file with the header x,y,z, in metres)") from None
     rows = list(csv.reader(text.splitlines()))
     header = [c.strip().lower() for c in rows[0]] if rows else []
@@ -121,8 +133,20 @@ def bench_table(rows, title: str = "IK grid benchmark") -> Table:
     from dhkit.reports.units import duration_text, length_text
 
     table = Table(title=title, title_justify="left")
-    for col in ("robot", "solver", "mode", "median time", "p95 time", "median err", "p95 err",
-                "max err", "within 1 mm of best", "limit viol.", "wrong claims", "at time limit"):
+    for col in (
+        "robot",
+        "solver",
+        "mode",
+        "median time",
+        "p95 time",
+        "median err",
+        "p95 err",
+        "max err",
+        "within 1 mm of best",
+        "limit viol.",
+        "wrong claims",
+        "at time limit",
+    ):
         table.add_column(col, justify="left" if col in ("robot", "solver", "mode") else "right", no_wrap=True)
     notes = []
     for r in rows:
@@ -130,10 +154,20 @@ def bench_table(rows, title: str = "IK grid benchmark") -> Table:
             notes.append(f"{r.robot} {r.solver} {r.mode}: {r.note}")
             table.add_row(r.robot, r.solver, r.mode, f"[yellow]see note {len(notes)}[/]", *[""] * 8)
             continue
-        table.add_row(r.robot, r.solver, r.mode, duration_text(r.median_time_s), duration_text(r.p95_time_s),
-                      length_text(r.median_error), length_text(r.p95_error), length_text(r.max_error),
-                      f"{r.within}/{r.targets}", str(r.violations),
-                      str(r.wrong_claims), "-" if r.at_time_limit is None else str(r.at_time_limit))
+        table.add_row(
+            r.robot,
+            r.solver,
+            r.mode,
+            duration_text(r.median_time_s),
+            duration_text(r.p95_time_s),
+            length_text(r.median_error),
+            length_text(r.p95_error),
+            length_text(r.max_error),
+            f"{r.within}/{r.targets}",
+            str(r.violations),
+            str(r.wrong_claims),
+            "-" if r.at_time_limit is None else str(r.at_time_limit),
+        )
     if notes:
         from rich.markup import escape
 
@@ -155,19 +189,43 @@ def register(app: typer.Typer) -> None:
     @errors_to_exit
     def ik_cmd(
         robot: RobotArg,
-        xyz: Annotated[list[float] | None, typer.Argument(
-            help="Target tool position X Y Z \\[m] in the robot's base frame; negative values work.",
-            show_default=False)] = None,
-        rpy: Annotated[tuple[float, float, float] | None, typer.Option(
-            "--rpy", help="Also ask for this tool orientation: roll pitch yaw \\[deg] (served as well as the arm's DOF allow).",
-            show_default=False)] = None,
+        xyz: Annotated[
+            list[float] | None,
+            typer.Argument(
+                help="Target tool position X Y Z \\[m] in the robot's base frame; negative values work.",
+                show_default=False,
+            ),
+        ] = None,
+        rpy: Annotated[
+            tuple[float, float, float] | None,
+            typer.Option(
+                "--rpy",
+                help="Also ask for this tool orientation: roll pitch yaw \\[deg] (served as well as the arm's DOF "
+                "allow).",
+                show_default=False,
+            ),
+        ] = None,
         solver: SolverOpt = "dls",
         seed: SeedOpt = 0,
-        targets: Annotated[Path | None, typer.Option(
-            "--targets", help="A CSV file (UTF-8) with the header x,y,z (metres): solve every row in order, warm-starting each from the previous.")] = None,
-        time_limit: Annotated[float | None, typer.Option("--time-limit", help="Time limit per target \\[s] (default: the solver's own).")] = None,
+        targets: Annotated[
+            Path | None,
+            typer.Option(
+                "--targets",
+                help="A CSV file (UTF-8) with the header x,y,z (metres): solve every row in order, warm-starting each "
+                "from the previous.",
+            ),
+        ] = None,
+        time_limit: Annotated[
+            float | None, typer.Option("--time-limit", help="Time limit per target \\[s] (default: the solver's own).")
+        ] = None,
         tolerance: Annotated[float, typer.Option("--tolerance", help="Success tolerance \\[m].")] = 1e-3,
-        reference: Annotated[bool, typer.Option("--reference/--no-reference", help="Compare with the best achievable error (dhkit.reports.reference, cached).")] = True,
+        reference: Annotated[
+            bool,
+            typer.Option(
+                "--reference/--no-reference",
+                help="Compare with the best achievable error (dhkit.reports.reference, cached).",
+            ),
+        ] = True,
         json_out: JsonOpt = False,
     ) -> None:
         """Inverse kinematics: joint values (in the robot file's units) that put the tool at X Y Z.
@@ -209,8 +267,7 @@ def register(app: typer.Typer) -> None:
         else:
             unit = {True: r.spec.angle_unit, False: r.spec.length_unit}
             if targets is None:
-                _print_one(r, s, results[0], None if best is None else best[0],
-                           None if ref is None else ref[0], unit)
+                _print_one(r, s, results[0], None if best is None else best[0], None if ref is None else ref[0], unit)
             else:
                 _print_many(r, results, best, unit)
         if not all(rec["achieved"] for rec in records):
@@ -219,13 +276,31 @@ def register(app: typer.Typer) -> None:
     @app.command("bench")
     @errors_to_exit
     def bench_cmd(
-        robot: Annotated[list[str] | None, typer.Option("--robot", "-r", help="Robot to benchmark; repeatable (default: every shipped robot).")] = None,
-        solver: Annotated[list[str] | None, typer.Option("--solver", "-s", help="Solver, optionally with parameters as NAME:KEY=VALUE,...; repeatable (default: all registered, plus ga:refresh=False).")] = None,
-        peers: Annotated[bool, typer.Option("--peers/--no-peers", help="Include roboticstoolbox-python (ikine_LM) and ikpy where installed.")] = True,
+        robot: Annotated[
+            list[str] | None,
+            typer.Option("--robot", "-r", help="Robot to benchmark; repeatable (default: every shipped robot)."),
+        ] = None,
+        solver: Annotated[
+            list[str] | None,
+            typer.Option(
+                "--solver",
+                "-s",
+                help="Solver, optionally with parameters as NAME:KEY=VALUE,...; repeatable (default: all registered, "
+                "plus ga:refresh=False).",
+            ),
+        ] = None,
+        peers: Annotated[
+            bool,
+            typer.Option(
+                "--peers/--no-peers", help="Include roboticstoolbox-python (ikine_LM) and ikpy where installed."
+            ),
+        ] = True,
         quick: Annotated[bool, typer.Option("--quick", help="4x4x4 = 64 targets instead of 8x8x8 = 512.")] = False,
         mode: Annotated[list[str] | None, typer.Option("--mode", help="cold and/or warm (default both).")] = None,
         seed: SeedOpt = 0,
-        json_file: Annotated[Path | None, typer.Option("--json", help="Also write the rows as JSON (SI units) to this file.")] = None,
+        json_file: Annotated[
+            Path | None, typer.Option("--json", help="Also write the rows as JSON (SI units) to this file.")
+        ] = None,
     ) -> None:
         """The IK grid benchmark: every solver (and peer) on every robot, cold and warm, vs the best achievable."""
         import dhkit
@@ -251,15 +326,17 @@ def register(app: typer.Typer) -> None:
         grid = 4 if quick else 8
 
         def progress(row) -> None:
-            status = row.note or (f"{row.within}/{row.targets} within 1 mm of the best, median "
-                                  f"{duration_text(row.median_time_s)}")
+            status = row.note or (
+                f"{row.within}/{row.targets} within 1 mm of the best, median {duration_text(row.median_time_s)}"
+            )
             console.print(f"[dim]{row.robot} {row.solver} {row.mode}: {escape(status)}[/]", highlight=False)
 
         from rich.markup import escape
 
-        rows = run_benchmark(loaded, specs, peers=PEERS if peers else (),
-                             modes=modes, grid=grid, seed=seed, progress=progress)
-        print_table(bench_table(rows, f"IK grid benchmark: {grid}^3 = {grid ** 3} targets per robot"))
+        rows = run_benchmark(
+            loaded, specs, peers=PEERS if peers else (), modes=modes, grid=grid, seed=seed, progress=progress
+        )
+        print_table(bench_table(rows, f"IK grid benchmark: {grid}^3 = {grid**3} targets per robot"))
         if json_file is not None:
             json_file.write_text(json.dumps([row.to_json() for row in rows], indent=2) + "\n")
             console.print(f"wrote {json_file}", highlight=False)
@@ -273,8 +350,10 @@ def stop_text(solver, res) -> str:
 
         cost = float(solver.target_cost)
         size = length_text(cost * float(solver.robot.workspace.scale))
-        return (f"stopped: cost < {cost:g} (the paper's stop: {cost * 100:g} % of the workspace size, {size}; "
-                f"reason '{reason}')")
+        return (
+            f"stopped: cost < {cost:g} (the paper's stop: {cost * 100:g} % of the workspace size, {size}; "
+            f"reason '{reason}')"
+        )
     if reason.startswith(("time_limit", "time limit")):
         return f"stopped: time limit {solver.time_limit * 1e3:g} ms (reason '{reason}')"
     return f"stopped: {reason}"
@@ -293,30 +372,41 @@ def _print_one(r, solver, res, best, ref, unit) -> None:
     console.print(f"reached \\[m]: {fmt(res.position)}")
     tol = length_text(res.tolerance, 4)
     verdict = "[green]within[/]" if res.success else "[yellow]outside[/]"
-    console.print(f"position error: {length_text(res.error, 4)} — {verdict} the {tol} tolerance; "
-                  f"{res.iterations} iterations, {res.time_s * 1e3:.2f} ms; {escape(stop_text(solver, res))}",
-                  highlight=False)
+    console.print(
+        f"position error: {length_text(res.error, 4)} — {verdict} the {tol} tolerance; "
+        f"{res.iterations} iterations, {res.time_s * 1e3:.2f} ms; {escape(stop_text(solver, res))}",
+        highlight=False,
+    )
     if res.orientation_error is not None:
         console.print(f"orientation error: {np.degrees(res.orientation_error):.2f} deg")
     if best is None:
-        console.print("reachable: " + ("yes (reached within tolerance)" if res.success else
-                                       "unknown (not reached; no best-achievable reference)"))
+        console.print(
+            "reachable: "
+            + (
+                "yes (reached within tolerance)"
+                if res.success
+                else "unknown (not reached; no best-achievable reference)"
+            )
+        )
         return
     from dhkit.reports.reference import REACHABLE_TOLERANCE
 
     if best < REACHABLE_TOLERANCE:
-        console.print("reachable: [green]yes[/]" + ("" if res.success else
-                                                     " [yellow](but this solver did not reach it)[/]"))
+        console.print(
+            "reachable: [green]yes[/]" + ("" if res.success else " [yellow](but this solver did not reach it)[/]")
+        )
         return
     gap = res.error - best
     if ref is not None and ref > best:  # this answer beat the reference's estimate
-        where = (f"this answer (the reference's own estimate was {length_text(ref - best, 4)} further)")
+        where = f"this answer (the reference's own estimate was {length_text(ref - best, 4)} further)"
     elif gap > 1e-6:
         where = f"this answer is {length_text(gap, 4)} further"
     else:
         where = "this answer"
-    console.print(f"reachable: [red]no[/] — the closest reachable point is {length_text(best, 4)} from the "
-                  f"target; {where}", highlight=False)
+    console.print(
+        f"reachable: [red]no[/] — the closest reachable point is {length_text(best, 4)} from the target; {where}",
+        highlight=False,
+    )
 
 
 def escape(text: str) -> str:
@@ -329,14 +419,23 @@ def _print_many(r, results, best, unit) -> None:
     from dhkit.reports.units import length_text
 
     units = "/".join(sorted({unit[bool(j.revolute)] for j in r.joints}))
-    table = Table(title=f"{r.name}, solver {results[0].solver}: {len(results)} targets, warm-started in order",
-                  title_justify="left")
+    table = Table(
+        title=f"{r.name}, solver {results[0].solver}: {len(results)} targets, warm-started in order",
+        title_justify="left",
+    )
     for col in ("#", "target \\[m]", f"q \\[{units}]", "position error", "best achievable", "ok", "ms", "reason"):
-        table.add_column(col, justify="right" if col in ("#", "position error", "best achievable", "ms") else "left",
-                         no_wrap=True)
+        table.add_column(
+            col, justify="right" if col in ("#", "position error", "best achievable", "ms") else "left", no_wrap=True
+        )
     for i, res in enumerate(results):
-        table.add_row(str(i + 1), fmt(res.target, 3), fmt(r.to_file_units(res.q), 2), length_text(res.error, 4),
-                      "-" if best is None else length_text(best[i], 4),
-                      "yes" if achieved(res, None if best is None else best[i]) else "[yellow]no[/]",
-                      f"{res.time_s * 1e3:.2f}", escape(res.reason))
+        table.add_row(
+            str(i + 1),
+            fmt(res.target, 3),
+            fmt(r.to_file_units(res.q), 2),
+            length_text(res.error, 4),
+            "-" if best is None else length_text(best[i], 4),
+            "yes" if achieved(res, None if best is None else best[i]) else "[yellow]no[/]",
+            f"{res.time_s * 1e3:.2f}",
+            escape(res.reason),
+        )
     print_table(table)

@@ -16,16 +16,33 @@ from dhkit.reports.tracking import MAX_STEPS
 from dhkit_cli.commands.ik import print_table
 from dhkit_cli.common import console, err_console, errors_to_exit, fail, load, print_json
 
-SolverOpt = Annotated[list[str] | None, typer.Option(
-    "--solver", "-s", help="Solver, optionally with parameters: NAME or NAME:KEY=VALUE,KEY=VALUE (e.g. "
-    "ga:max_generations=50); names: ga, memetic, dls, placo, or a plugin's; repeat to compare several.")]
-ParamOpt = Annotated[list[str] | None, typer.Option(
-    "--param", "-p", help="Alias: a solver parameter KEY=VALUE for every --solver (same as NAME:KEY=VALUE); repeatable.")]
-TimeLimitOpt = Annotated[float | None, typer.Option(
-    "--time-limit", help="The solver's time limit per solve \\[s] (default: the solver's own).")]
-ToleranceOpt = Annotated[float | None, typer.Option(
-    "--tolerance", help="The solver's success tolerance \\[m] (default 1e-3).")]
-OutOpt = Annotated[Path, typer.Option("--out", "-o", help="Output folder (CSV, JSON, PNGs, report.html); created if missing.")]
+SolverOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--solver",
+        "-s",
+        help="Solver, optionally with parameters: NAME or NAME:KEY=VALUE,KEY=VALUE (e.g. "
+        "ga:max_generations=50); names: ga, memetic, dls, placo, or a plugin's; repeat to compare several.",
+    ),
+]
+ParamOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--param",
+        "-p",
+        help="Alias: a solver parameter KEY=VALUE for every --solver (same as NAME:KEY=VALUE); repeatable.",
+    ),
+]
+TimeLimitOpt = Annotated[
+    float | None,
+    typer.Option("--time-limit", help="The solver's time limit per solve \\[s] (default: the solver's own)."),
+]
+ToleranceOpt = Annotated[
+    float | None, typer.Option("--tolerance", help="The solver's success tolerance \\[m] (default 1e-3).")
+]
+OutOpt = Annotated[
+    Path, typer.Option("--out", "-o", help="Output folder (CSV, JSON, PNGs, report.html); created if missing.")
+]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the summary as JSON (SI units) instead of a table.")]
 
 
@@ -54,8 +71,15 @@ def _check_out(out: Path, subfolders: list[str] = ()) -> None:
 
 def _progress(unit: str) -> Progress:
     # on stderr: stdout carries the results (a table, or JSON for scripts)
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TextColumn(unit), TimeElapsedColumn(), console=err_console, transient=False)
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn(unit),
+        TimeElapsedColumn(),
+        console=err_console,
+        transient=False,
+    )
 
 
 def _len(value) -> str:
@@ -71,24 +95,38 @@ def _dur(value) -> str:
 
 
 def _grid_table(rows: list[dict[str, Any]]) -> Table:
-    table = Table(title="Grid report: solver error against the best achievable",
-                  title_justify="left", box=box.SIMPLE_HEAD, padding=(0, 1),
-                  collapse_padding=True, pad_edge=False)
-    table.caption = ("N: targets; reach: reachable; ≤1mm: within 1 mm of the best achievable; ok: success "
-                     "claimed; viol: joint-limit violations; t-lim: stopped by the time limit; exc95/excmax: "
-                     "p95/max excess error over the best achievable; t50/t95: median/p95 solve time")
+    table = Table(
+        title="Grid report: solver error against the best achievable",
+        title_justify="left",
+        box=box.SIMPLE_HEAD,
+        padding=(0, 1),
+        collapse_padding=True,
+        pad_edge=False,
+    )
+    table.caption = (
+        "N: targets; reach: reachable; ≤1mm: within 1 mm of the best achievable; ok: success "
+        "claimed; viol: joint-limit violations; t-lim: stopped by the time limit; exc95/excmax: "
+        "p95/max excess error over the best achievable; t50/t95: median/p95 solve time"
+    )
     table.caption_justify = "left"
-    for col in ("robot", "solver", "N", "reach", "≤1mm", "ok", "viol", "t-lim", "exc95", "excmax",
-                "t50", "t95"):
+    for col in ("robot", "solver", "N", "reach", "≤1mm", "ok", "viol", "t-lim", "exc95", "excmax", "t50", "t95"):
         table.add_column(col, justify="left" if col in ("robot", "solver") else "right", no_wrap=True)
     for r in rows:
         ok = r["within_1mm_of_best"] == r["targets"]
-        table.add_row(r["robot"], escape(r.get("spec", r["solver"])) + (" (warm)" if r["warm"] else ""), str(r["targets"]),
-                      str(r["reachable"]),
-                      f"[{'green' if ok else 'yellow'}]{r['within_1mm_of_best']}[/]", str(r["success"]),
-                      f"[{'green' if r['limit_violations'] == 0 else 'red'}]{r['limit_violations']}[/]",
-                      str(r["time_limit_hits"]), _len(r["excess_p95_m"]), _len(r["excess_max_m"]),
-                      _dur(r["time_median_s"]), _dur(r["time_p95_s"]))
+        table.add_row(
+            r["robot"],
+            escape(r.get("spec", r["solver"])) + (" (warm)" if r["warm"] else ""),
+            str(r["targets"]),
+            str(r["reachable"]),
+            f"[{'green' if ok else 'yellow'}]{r['within_1mm_of_best']}[/]",
+            str(r["success"]),
+            f"[{'green' if r['limit_violations'] == 0 else 'red'}]{r['limit_violations']}[/]",
+            str(r["time_limit_hits"]),
+            _len(r["excess_p95_m"]),
+            _len(r["excess_max_m"]),
+            _dur(r["time_median_s"]),
+            _dur(r["time_p95_s"]),
+        )
     return table
 
 
@@ -119,9 +157,13 @@ def _show_in_meshcat(robot, result) -> None:
             colours = error_colours(result.error).T.astype("float32")
             size = 0.012 * float(robot.workspace.scale)
             view.scene.vis[view.scene.path("error_cloud")].set_object(
-                g.PointCloud(result.targets.T.astype("float32"), colours, size=size))
-            console.print(f"error cloud of {result.label} in Meshcat: [bold]{view.web_url}[/] "
-                          "(colour = error, as in error_scatter.png); Ctrl-C to go on", highlight=False)
+                g.PointCloud(result.targets.T.astype("float32"), colours, size=size)
+            )
+            console.print(
+                f"error cloud of {result.label} in Meshcat: [bold]{view.web_url}[/] "
+                "(colour = error, as in error_scatter.png); Ctrl-C to go on",
+                highlight=False,
+            )
             try:
                 while True:
                     time.sleep(0.5)
@@ -135,17 +177,36 @@ def register(app: typer.Typer) -> None:
     @app.command("grid-report")
     @errors_to_exit
     def grid_report_cmd(
-        robot: Annotated[list[str], typer.Option("--robot", "-r", help="A shipped robot, a robot XML file, or 'all'; repeatable.")],
+        robot: Annotated[
+            list[str], typer.Option("--robot", "-r", help="A shipped robot, a robot XML file, or 'all'; repeatable.")
+        ],
         solver: SolverOpt = None,
-        n: Annotated[int, typer.Option("--n", help=f"Targets per axis, {GRID_MIN} to {GRID_MAX}: n^3 equally spaced targets, corners included.")] = 8,
-        seed: Annotated[int, typer.Option("--seed", help="Seed, >= 0: each target's solver RNG is drawn from (seed, target index).")] = 0,
-        jobs: Annotated[int, typer.Option("--jobs", "-j", help="Processes (cold start only); results equal a 1-process run.")] = 1,
+        n: Annotated[
+            int,
+            typer.Option(
+                "--n", help=f"Targets per axis, {GRID_MIN} to {GRID_MAX}: n^3 equally spaced targets, corners included."
+            ),
+        ] = 8,
+        seed: Annotated[
+            int, typer.Option("--seed", help="Seed, >= 0: each target's solver RNG is drawn from (seed, target index).")
+        ] = 0,
+        jobs: Annotated[
+            int, typer.Option("--jobs", "-j", help="Processes (cold start only); results equal a 1-process run.")
+        ] = 1,
         out: OutOpt = Path("reports/grid"),
-        warm: Annotated[bool, typer.Option("--warm", help="Warm start: visit the targets in snake order, each solve starting from the last (one process).")] = False,
+        warm: Annotated[
+            bool,
+            typer.Option(
+                "--warm",
+                help="Warm start: visit the targets in snake order, each solve starting from the last (one process).",
+            ),
+        ] = False,
         params: ParamOpt = None,
         time_limit: TimeLimitOpt = None,
         tolerance: ToleranceOpt = None,
-        view: Annotated[bool, typer.Option("--view", help="Also show the error cloud in the Meshcat view (if available).")] = False,
+        view: Annotated[
+            bool, typer.Option("--view", help="Also show the error cloud in the Meshcat view (if available).")
+        ] = False,
         json_out: JsonOpt = False,
     ) -> None:
         """Solve n^3 targets filling the workspace box; compare with the best achievable (the paper's Fig. 5).
@@ -186,17 +247,32 @@ def register(app: typer.Typer) -> None:
                 progress.update(ref_task, total=targets.shape[0], completed=targets.shape[0])
                 for name, kwargs in specs:
                     task = progress.add_task(f"{r.name} · {name}", total=targets.shape[0])
-                    result = solve_grid(r, name, n=n, seed=seed, jobs=jobs, warm=warm, params=kwargs,
-                                        reference=ref, progress=lambda k, t=task: progress.advance(t, k))
+                    result = solve_grid(
+                        r,
+                        name,
+                        n=n,
+                        seed=seed,
+                        jobs=jobs,
+                        warm=warm,
+                        params=kwargs,
+                        reference=ref,
+                        progress=lambda k, t=task: progress.advance(t, k),
+                    )
                     folder = out / run_folder(result) if several else out
                     files.append(write_report(result, folder, extra={"jobs": jobs}))
                     results.append(result)
         rows = [comparison_row(res) for res in results]
         comparison = write_comparison(results, out) if several else None
         if json_out:
-            print_json({"runs": [dict(res.summary(), files={k: str(v) for k, v in f.items()})
-                                 for res, f in zip(results, files, strict=True)],
-                        "comparison": {k: str(v) for k, v in comparison.items()} if comparison else None})
+            print_json(
+                {
+                    "runs": [
+                        dict(res.summary(), files={k: str(v) for k, v in f.items()})
+                        for res, f in zip(results, files, strict=True)
+                    ],
+                    "comparison": {k: str(v) for k, v in comparison.items()} if comparison else None,
+                }
+            )
             return
         print_table(_grid_table(rows))
         report = comparison["html"] if comparison else files[0]["html"]
@@ -210,14 +286,49 @@ def register(app: typer.Typer) -> None:
     @errors_to_exit
     def track_report_cmd(
         robot: Annotated[str, typer.Option("--robot", "-r", help="A shipped robot or a robot XML file.")],
-        path: Annotated[str, typer.Option("--path", help="circle, line, figure8, or a CSV file (UTF-8; t, x, y, z columns in \\[-1, 1]).")] = "circle",
-        mode: Annotated[str, typer.Option("--mode", help="position (stick = tool position) or velocity (stick = tool velocity).")] = "position",
-        solver: Annotated[str, typer.Option("--solver", "-s", help="Solver, optionally with parameters: NAME or NAME:KEY=VALUE,KEY=VALUE.")] = "memetic",
+        path: Annotated[
+            str,
+            typer.Option(
+                "--path", help="circle, line, figure8, or a CSV file (UTF-8; t, x, y, z columns in \\[-1, 1])."
+            ),
+        ] = "circle",
+        mode: Annotated[
+            str, typer.Option("--mode", help="position (stick = tool position) or velocity (stick = tool velocity).")
+        ] = "position",
+        solver: Annotated[
+            str,
+            typer.Option(
+                "--solver", "-s", help="Solver, optionally with parameters: NAME or NAME:KEY=VALUE,KEY=VALUE."
+            ),
+        ] = "memetic",
         rate: Annotated[float, typer.Option("--rate", help="Control rate \\[Hz].")] = 50.0,
-        duration: Annotated[float | None, typer.Option("--duration", help=f"Length of the run \\[s] (default: one period, or the CSV's length); duration x rate at most {MAX_STEPS} ticks.")] = None,
-        period: Annotated[float | None, typer.Option("--period", help="Period of the scripted path \\[s] (default: slow enough for the joints, at least 8 s).")] = None,
-        radius: Annotated[float | None, typer.Option("--radius", help="Size of the scripted path in input units (0, 1] (default: the largest of 0.5, 0.4, ... 0.05 whose whole path is reachable).", show_default=False)] = None,
-        lag: Annotated[float | None, typer.Option("--lag", help="First-order lag of the simulated joints \\[s] (default: none).")] = None,
+        duration: Annotated[
+            float | None,
+            typer.Option(
+                "--duration",
+                help=f"Length of the run \\[s] (default: one period, or the CSV's length); duration x rate at most "
+                f"{MAX_STEPS} ticks.",
+            ),
+        ] = None,
+        period: Annotated[
+            float | None,
+            typer.Option(
+                "--period",
+                help="Period of the scripted path \\[s] (default: slow enough for the joints, at least 8 s).",
+            ),
+        ] = None,
+        radius: Annotated[
+            float | None,
+            typer.Option(
+                "--radius",
+                help="Size of the scripted path in input units (0, 1] (default: the largest of 0.5, 0.4, ... 0.05 "
+                "whose whole path is reachable).",
+                show_default=False,
+            ),
+        ] = None,
+        lag: Annotated[
+            float | None, typer.Option("--lag", help="First-order lag of the simulated joints \\[s] (default: none).")
+        ] = None,
         seed: Annotated[int, typer.Option("--seed", help="Solver seed, >= 0.")] = 0,
         params: ParamOpt = None,
         time_limit: TimeLimitOpt = None,
@@ -233,12 +344,30 @@ def register(app: typer.Typer) -> None:
         r = load(robot)
         name, solver_params = _solver_params(solver, params, time_limit, tolerance)
         _check_out(out)
-        plan = plan_tracking(r, path, mode=mode, solver=name, rate=rate, duration=duration, period=period,
-                             radius=radius, lag=lag, seed=seed, params=solver_params)
+        plan = plan_tracking(
+            r,
+            path,
+            mode=mode,
+            solver=name,
+            rate=rate,
+            duration=duration,
+            period=period,
+            radius=radius,
+            lag=lag,
+            seed=seed,
+            params=solver_params,
+        )
         with _progress("ticks") as progress:
             task = progress.add_task(f"{r.name} · {name} · {path} ({mode})", total=plan.steps)
-            result = run_tracking(r, path, mode=mode, solver=name, seed=seed, plan=plan,
-                                  progress=lambda k, total: progress.update(task, total=total, advance=k))
+            result = run_tracking(
+                r,
+                path,
+                mode=mode,
+                solver=name,
+                seed=seed,
+                plan=plan,
+                progress=lambda k, total: progress.update(task, total=total, advance=k),
+            )
         files = write_report(result, out)
         summary = result.summary()
         if json_out:
@@ -248,21 +377,34 @@ def register(app: typer.Typer) -> None:
         table = Table(title_justify="left")
         table.add_column("quantity", no_wrap=True)
         table.add_column("value", justify="right", no_wrap=True)
-        size = (f"radius {plan.radius:g}" + (" (largest wholly reachable)" if plan.radius_auto else "")
-                + f", period {plan.period:.3g} s") if plan.radius is not None else "from the CSV file"
+        size = (
+            (
+                f"radius {plan.radius:g}"
+                + (" (largest wholly reachable)" if plan.radius_auto else "")
+                + f", period {plan.period:.3g} s"
+            )
+            if plan.radius is not None
+            else "from the CSV file"
+        )
         table.add_row("path / mode / rate", f"{result.path} / {result.mode} / {result.rate:g} Hz")
         table.add_row("path size", size)
         table.add_row("duration / steps", f"{summary['duration_s']:.3g} s / {summary['steps']}")
         table.add_row("RMSE", _len(summary["rmse_m"]))
         table.add_row("max error", _len(summary["max_error_m"]))
         table.add_row("reachable share of the path", f"{summary['reachable_fraction'] * 100:.1f} %")
-        table.add_row("RMSE / max vs closest reachable",
-                      f"{_len(summary['rmse_vs_reachable_m'])} / {_len(summary['max_vs_reachable_m'])}")
+        table.add_row(
+            "RMSE / max vs closest reachable",
+            f"{_len(summary['rmse_vs_reachable_m'])} / {_len(summary['max_vs_reachable_m'])}",
+        )
         table.add_row("RMSE without the lag", _len(summary["rmse_lag_compensated_m"]))
         table.add_row("lag", _dur(summary["lag_s"]))
-        table.add_row("solve time median / p95",
-                      f"{_dur(summary['solve_time_s']['median'])} / {_dur(summary['solve_time_s']['p95'])}")
-        table.add_row("limit violations (position / velocity)",
-                      f"{summary['limit_violations']} / {summary['velocity_violations']}")
+        table.add_row(
+            "solve time median / p95",
+            f"{_dur(summary['solve_time_s']['median'])} / {_dur(summary['solve_time_s']['p95'])}",
+        )
+        table.add_row(
+            "limit violations (position / velocity)",
+            f"{summary['limit_violations']} / {summary['velocity_violations']}",
+        )
         print_table(table)
         console.print(f"report: [bold]{escape(str(files['html']))}[/] (CSV, JSON and PNGs beside it)", highlight=False)

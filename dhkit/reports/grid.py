@@ -106,21 +106,33 @@ class GridResult:
         def stats(values: np.ndarray) -> dict[str, float | None]:
             if values.size == 0:
                 return {"median": None, "p95": None, "max": None, "mean": None}
-            return {"median": float(np.median(values)), "p95": float(np.percentile(values, 95)),
-                    "max": float(values.max()), "mean": float(values.mean())}
+            return {
+                "median": float(np.median(values)),
+                "p95": float(np.percentile(values, 95)),
+                "max": float(values.max()),
+                "mean": float(values.mean()),
+            }
 
         return {
-            "robot": self.robot, "robot_fingerprint": self.robot_fingerprint, "solver": self.solver,
-            "settings": self.settings, "n": self.n, "seed": self.seed, "warm": self.warm,
-            "targets": int(self.error.size), "reachable": int(reach.sum()),
+            "robot": self.robot,
+            "robot_fingerprint": self.robot_fingerprint,
+            "solver": self.solver,
+            "settings": self.settings,
+            "n": self.n,
+            "seed": self.seed,
+            "warm": self.warm,
+            "targets": int(self.error.size),
+            "reachable": int(reach.sum()),
             "success": int(self.success.sum()),
             "success_reachable": int((self.success & reach).sum()),
             "within_1mm_of_best": int((excess <= WITHIN).sum()),
             "limit_violations": int(self.limit_violations),
             "time_limit_hits": int(sum(is_time_limit(r) for r in self.reason)),
             "reasons": dict(sorted(reasons.items())),
-            "error_m": stats(self.error), "error_reachable_m": stats(self.error[reach]),
-            "excess_m": stats(excess), "time_s": stats(self.time_s),
+            "error_m": stats(self.error),
+            "error_reachable_m": stats(self.error[reach]),
+            "excess_m": stats(excess),
+            "time_s": stats(self.time_s),
             "box": {"lower": self.lower.tolist(), "upper": self.upper.tolist()},
         }
 
@@ -129,12 +141,23 @@ class GridResult:
         out = []
         reach = self.reachable
         for i in range(self.error.size):
-            row: dict[str, Any] = {"index": i, "x": self.targets[i, 0], "y": self.targets[i, 1],
-                                   "z": self.targets[i, 2]}
+            row: dict[str, Any] = {
+                "index": i,
+                "x": self.targets[i, 0],
+                "y": self.targets[i, 1],
+                "z": self.targets[i, 2],
+            }
             row.update({f"q_{name}": self.q[i, j] for j, name in enumerate(self.joint_names)})
-            row.update(error=self.error[i], best=self.best[i], time_s=self.time_s[i],
-                       reachable=bool(reach[i]), excess=self.excess[i], success=bool(self.success[i]),
-                       iterations=int(self.iterations[i]), reason=self.reason[i])
+            row.update(
+                error=self.error[i],
+                best=self.best[i],
+                time_s=self.time_s[i],
+                reachable=bool(reach[i]),
+                excess=self.excess[i],
+                success=bool(self.success[i]),
+                iterations=int(self.iterations[i]),
+                reason=self.reason[i],
+            )
             out.append(row)
         return out
 
@@ -156,8 +179,9 @@ def is_time_limit(reason: str) -> bool:
 def check_grid_size(n) -> None:
     """``n`` targets per axis must be an integer in ``[GRID_MIN, GRID_MAX]``."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not GRID_MIN <= n <= GRID_MAX:
-        raise InvalidParameterError(f"grid size n must be an integer from {GRID_MIN} to {GRID_MAX} "
-                                    f"(n^3 targets, corners included); got {n}")
+        raise InvalidParameterError(
+            f"grid size n must be an integer from {GRID_MIN} to {GRID_MAX} (n^3 targets, corners included); got {n}"
+        )
 
 
 def snake_order(n: int) -> np.ndarray:
@@ -165,8 +189,8 @@ def snake_order(n: int) -> np.ndarray:
     order = []
     flip_j = flip_k = False
     for i in range(n):
-        for j in (reversed(range(n)) if flip_j else range(n)):
-            for k in (reversed(range(n)) if flip_k else range(n)):
+        for j in reversed(range(n)) if flip_j else range(n):
+            for k in reversed(range(n)) if flip_k else range(n):
                 order.append((i * n + j) * n + k)
             flip_k = not flip_k
         flip_j = not flip_j
@@ -179,8 +203,12 @@ def target_seed(seed: int, index: int) -> np.random.SeedSequence:
 
 
 def _solver_settings(solver, params: dict[str, Any]) -> dict[str, Any]:
-    return {"name": solver.name, "tolerance": solver.tolerance, "time_limit": solver.time_limit,
-            "params": {k: v for k, v in params.items() if k not in ("tolerance", "time_limit")}}
+    return {
+        "name": solver.name,
+        "tolerance": solver.tolerance,
+        "time_limit": solver.time_limit,
+        "params": {k: v for k, v in params.items() if k not in ("tolerance", "time_limit")},
+    }
 
 
 def _warm_up(robot, solver) -> None:
@@ -204,8 +232,10 @@ def _solve_cold(robot, solver, targets: np.ndarray, indices: np.ndarray, seed: i
 
 def _pack(results: list[tuple]) -> list[tuple]:
     """IKResults to plain tuples (cheap to pickle between processes)."""
-    return [(i, np.asarray(r.q), np.asarray(r.position), r.error, r.time_s, r.iterations, r.success, r.reason)
-            for i, r in results]
+    return [
+        (i, np.asarray(r.q), np.asarray(r.position), r.error, r.time_s, r.iterations, r.success, r.reason)
+        for i, r in results
+    ]
 
 
 # Each pool process builds its robot and solver once (in the initializer) and keeps them here: the
@@ -228,9 +258,19 @@ def _worker_chunk(targets: np.ndarray, indices: np.ndarray) -> list[tuple]:
     return _pack(_solve_cold(_WORKER["robot"], _WORKER["solver"], targets, indices, _WORKER["seed"]))
 
 
-def solve_grid(robot, solver_name="memetic", *, n: int = 8, seed: int = 0, jobs: int = 1,
-               warm: bool = False, params: dict[str, Any] | None = None, reference=None,
-               progress: Callable[[int], None] | None = None, chunk: int = 8) -> GridResult:
+def solve_grid(
+    robot,
+    solver_name="memetic",
+    *,
+    n: int = 8,
+    seed: int = 0,
+    jobs: int = 1,
+    warm: bool = False,
+    params: dict[str, Any] | None = None,
+    reference=None,
+    progress: Callable[[int], None] | None = None,
+    chunk: int = 8,
+) -> GridResult:
     """Run ``solver_name`` on the ``n**3`` grid of ``robot``'s workspace box; see the module docstring.
 
     ``solver_name``: a registered name, or a :class:`~dhkit.solvers.base.Solver` subclass (one process).
@@ -283,18 +323,33 @@ def solve_grid(robot, solver_name="memetic", *, n: int = 8, seed: int = 0, jobs:
         raise RuntimeError("grid run lost targets")  # a bug, not a user error
     q = np.array([row[1] for row in packed]).reshape(count, robot.n)
     violations = int(np.sum(np.any((q < robot.lower - 1e-9) | (q > robot.upper + 1e-9), axis=1)))
-    arrays = dict(q=q, position=np.array([row[2] for row in packed]),
-                  error=np.array([row[3] for row in packed], dtype=float),
-                  time_s=np.array([row[4] for row in packed], dtype=float),
-                  iterations=np.array([row[5] for row in packed], dtype=np.int64),
-                  success=np.array([row[6] for row in packed], dtype=bool))
+    arrays = dict(
+        q=q,
+        position=np.array([row[2] for row in packed]),
+        error=np.array([row[3] for row in packed], dtype=float),
+        time_s=np.array([row[4] for row in packed], dtype=float),
+        iterations=np.array([row[5] for row in packed], dtype=np.int64),
+        success=np.array([row[6] for row in packed], dtype=bool),
+    )
     for arr in arrays.values():
         arr.setflags(write=False)
-    return GridResult(robot=robot.name, robot_fingerprint=robot_fingerprint(robot),
-                      joint_names=tuple(robot.joint_names), solver=solver.name, settings=settings, n=n,
-                      seed=seed, warm=warm, targets=targets, best=np.asarray(ref.error),
-                      reason=tuple(row[7] for row in packed), limit_violations=violations,
-                      lower=np.array(robot.workspace.lower), upper=np.array(robot.workspace.upper), **arrays)
+    return GridResult(
+        robot=robot.name,
+        robot_fingerprint=robot_fingerprint(robot),
+        joint_names=tuple(robot.joint_names),
+        solver=solver.name,
+        settings=settings,
+        n=n,
+        seed=seed,
+        warm=warm,
+        targets=targets,
+        best=np.asarray(ref.error),
+        reason=tuple(row[7] for row in packed),
+        limit_violations=violations,
+        lower=np.array(robot.workspace.lower),
+        upper=np.array(robot.workspace.upper),
+        **arrays,
+    )
 
 
 def _solve_parallel(robot, solver_name, params, seed, targets, jobs, chunk, progress) -> list[tuple]:
@@ -305,8 +360,12 @@ def _solve_parallel(robot, solver_name, params, seed, targets, jobs, chunk, prog
     count = targets.shape[0]
     chunks = [np.arange(s, min(s + chunk, count)) for s in range(0, count, chunk)]
     out: list[tuple] = []
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
-                             initargs=(robot.spec, robot.workspace, solver_name, params, seed)) as pool:
+    with ProcessPoolExecutor(
+        max_workers=jobs,
+        mp_context=ctx,
+        initializer=_init_worker,
+        initargs=(robot.spec, robot.workspace, solver_name, params, seed),
+    ) as pool:
         futures = [pool.submit(_worker_chunk, targets, idx) for idx in chunks]
         for fut in futures:
             rows = fut.result()
@@ -321,14 +380,26 @@ def write_csv(result: GridResult, path: str | Path) -> Path:
     """``targets.csv``: ``x,y,z``, ``q_<joint>`` (SI), ``error,best,time_s,reachable``, then extras."""
     path = Path(path)
     rows = result.rows()
-    columns = ["x", "y", "z", *[f"q_{name}" for name in result.joint_names], "error", "best", "time_s",
-               "reachable", "excess", "success", "iterations", "reason", "index"]
+    columns = [
+        "x",
+        "y",
+        "z",
+        *[f"q_{name}" for name in result.joint_names],
+        "error",
+        "best",
+        "time_s",
+        "reachable",
+        "excess",
+        "success",
+        "iterations",
+        "reason",
+        "index",
+    ]
     with path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, fieldnames=columns)
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: (repr(float(v)) if isinstance(v, (float, np.floating)) else v)
-                             for k, v in row.items()})
+            writer.writerow({k: (repr(float(v)) if isinstance(v, (float, np.floating)) else v) for k, v in row.items()})
     return path
 
 
@@ -351,8 +422,9 @@ def write_report(result: GridResult, out: str | Path, *, extra: dict[str, Any] |
     files["scatter"] = plots.grid_error_scatter(result, out / "error_scatter.png")
     files["excess"] = plots.grid_excess_histogram(result, out / "excess_hist.png")
     files["times"] = plots.grid_time_distribution(result, out / "solve_times.png")
-    files["html"] = html.grid_report(result, summary, [files["scatter"], files["excess"], files["times"]],
-                                     out / "report.html")
+    files["html"] = html.grid_report(
+        result, summary, [files["scatter"], files["excess"], files["times"]], out / "report.html"
+    )
     return files
 
 
@@ -372,13 +444,24 @@ def write_comparison(results: list[GridResult], out: str | Path) -> dict[str, Pa
 def comparison_row(result: GridResult) -> dict[str, Any]:
     """The comparison table's row for one run (SI units)."""
     s = result.summary()
-    return {"robot": result.robot, "solver": result.solver, "spec": result.spec, "warm": result.warm, "targets": s["targets"],
-            "reachable": s["reachable"], "within_1mm_of_best": s["within_1mm_of_best"],
-            "success": s["success"], "limit_violations": s["limit_violations"],
-            "time_limit_hits": s["time_limit_hits"], "excess_p95_m": s["excess_m"]["p95"],
-            "excess_max_m": s["excess_m"]["max"], "error_median_m": s["error_m"]["median"],
-            "time_median_s": s["time_s"]["median"], "time_p95_s": s["time_s"]["p95"],
-            "settings": result.settings_text()}
+    return {
+        "robot": result.robot,
+        "solver": result.solver,
+        "spec": result.spec,
+        "warm": result.warm,
+        "targets": s["targets"],
+        "reachable": s["reachable"],
+        "within_1mm_of_best": s["within_1mm_of_best"],
+        "success": s["success"],
+        "limit_violations": s["limit_violations"],
+        "time_limit_hits": s["time_limit_hits"],
+        "excess_p95_m": s["excess_m"]["p95"],
+        "excess_max_m": s["excess_m"]["max"],
+        "error_median_m": s["error_m"]["median"],
+        "time_median_s": s["time_s"]["median"],
+        "time_p95_s": s["time_s"]["p95"],
+        "settings": result.settings_text(),
+    }
 
 
 def _write_json(path: Path, obj) -> Path:
@@ -386,4 +469,3 @@ def _write_json(path: Path, obj) -> Path:
     tmp.write_text(json.dumps(jsonable(obj), indent=2) + "\n", encoding="utf-8")
     os.replace(tmp, path)
     return path
-

@@ -35,8 +35,9 @@ def table(rows: list[dict[str, Any]], columns: list[tuple[str, str]] | None = No
     if not rows:
         return "<p class='note'>(no rows)</p>"
     columns = columns or [(k, k) for k in rows[0]]
-    head = "".join(f"<th class='{'l' if isinstance(rows[0].get(k), str) else ''}'>{html.escape(h)}</th>"
-                   for k, h in columns)
+    head = "".join(
+        f"<th class='{'l' if isinstance(rows[0].get(k), str) else ''}'>{html.escape(h)}</th>" for k, h in columns
+    )
     body = []
     for row in rows:
         cells = []
@@ -59,11 +60,14 @@ def _fmt(value) -> str:
 
 
 def page(title: str, subtitle: str, body: list[str]) -> str:
-    return (f"<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
-            f"<meta name='viewport' content='width=device-width, initial-scale=1'>"
-            f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"
-            f"<h1>{html.escape(title)}</h1><p class='sub'>{html.escape(subtitle)}</p>"
-            + "\n".join(body) + "</body></html>\n")
+    return (
+        f"<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+        f"<meta name='viewport' content='width=device-width, initial-scale=1'>"
+        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"
+        f"<h1>{html.escape(title)}</h1><p class='sub'>{html.escape(subtitle)}</p>"
+        + "\n".join(body)
+        + "</body></html>\n"
+    )
 
 
 def _write(path: str | Path, text: str) -> Path:
@@ -92,22 +96,37 @@ def grid_report(result, summary: dict[str, Any], images: list[Path], path: str |
         {"quantity": "targets (n³, corners included)", "value": f"{s['targets']} ({s['n']}³)"},
         {"quantity": "reachable (best achievable < 0.1 mm)", "value": str(s["reachable"])},
         {"quantity": "within 1 mm of the best achievable", "value": f"{s['within_1mm_of_best']} / {s['targets']}"},
-        {"quantity": "success (error ≤ tolerance), all / reachable",
-         "value": f"{s['success']} / {s['success_reachable']}"},
+        {
+            "quantity": "success (error ≤ tolerance), all / reachable",
+            "value": f"{s['success']} / {s['success_reachable']}",
+        },
         {"quantity": "joint-limit violations", "value": str(s["limit_violations"])},
         {"quantity": "time-limit hits", "value": str(s["time_limit_hits"])},
-        {"quantity": "error median / p95 / max", "value": " / ".join(_mm(s["error_m"][k]) for k in ("median", "p95", "max"))},
-        {"quantity": "error on reachable targets median / p95 / max",
-         "value": " / ".join(_mm(s["error_reachable_m"][k]) for k in ("median", "p95", "max"))},
-        {"quantity": "excess error median / p95 / max", "value": " / ".join(_mm(s["excess_m"][k]) for k in ("median", "p95", "max"))},
-        {"quantity": "solve time median / p95 / max", "value": " / ".join(_ms(s["time_s"][k]) for k in ("median", "p95", "max"))},
+        {
+            "quantity": "error median / p95 / max",
+            "value": " / ".join(_mm(s["error_m"][k]) for k in ("median", "p95", "max")),
+        },
+        {
+            "quantity": "error on reachable targets median / p95 / max",
+            "value": " / ".join(_mm(s["error_reachable_m"][k]) for k in ("median", "p95", "max")),
+        },
+        {
+            "quantity": "excess error median / p95 / max",
+            "value": " / ".join(_mm(s["excess_m"][k]) for k in ("median", "p95", "max")),
+        },
+        {
+            "quantity": "solve time median / p95 / max",
+            "value": " / ".join(_ms(s["time_s"][k]) for k in ("median", "p95", "max")),
+        },
         {"quantity": "stop reasons", "value": ", ".join(f"{k}: {v}" for k, v in s["reasons"].items())},
     ]
-    body = [f"<h2>Summary</h2>{table(key, [('quantity', 'quantity'), ('value', 'value')])}",
-            "<p class='note'>Excess error = solver error − best achievable error (dense FK sampling plus "
-            "multi-start bounded Levenberg-Marquardt, cached): the fair measure at the unreachable box corners. "
-            "Files next to this page: targets.csv (one row per target), summary.json.</p>",
-            "<h2>Plots</h2>"]
+    body = [
+        f"<h2>Summary</h2>{table(key, [('quantity', 'quantity'), ('value', 'value')])}",
+        "<p class='note'>Excess error = solver error − best achievable error (dense FK sampling plus "
+        "multi-start bounded Levenberg-Marquardt, cached): the fair measure at the unreachable box corners. "
+        "Files next to this page: targets.csv (one row per target), summary.json.</p>",
+        "<h2>Plots</h2>",
+    ]
     body += [image_tag(p, p.stem) for p in images]
     body.append(f"<h2>summary.json</h2><pre>{html.escape(json.dumps(jsonable(s), indent=2))}</pre>")
     title = f"Grid report: {result.robot} · {result.solver}"
@@ -115,11 +134,19 @@ def grid_report(result, summary: dict[str, Any], images: list[Path], path: str |
 
 
 COMPARISON_COLUMNS = [
-    ("robot", "robot"), ("spec", "solver"), ("targets", "targets"), ("reachable", "reachable"),
-    ("within_1mm_of_best", "≤ 1 mm of best"), ("success", "success"), ("limit_violations", "limit viol."),
-    ("time_limit_hits", "time-limit hits"), ("excess_p95_mm", "excess p95 [mm]"),
-    ("excess_max_mm", "excess max [mm]"), ("time_median_ms", "time median [ms]"),
-    ("time_p95_ms", "time p95 [ms]"), ("settings", "settings"),
+    ("robot", "robot"),
+    ("spec", "solver"),
+    ("targets", "targets"),
+    ("reachable", "reachable"),
+    ("within_1mm_of_best", "≤ 1 mm of best"),
+    ("success", "success"),
+    ("limit_violations", "limit viol."),
+    ("time_limit_hits", "time-limit hits"),
+    ("excess_p95_mm", "excess p95 [mm]"),
+    ("excess_max_mm", "excess max [mm]"),
+    ("time_median_ms", "time median [ms]"),
+    ("time_p95_ms", "time p95 [ms]"),
+    ("settings", "settings"),
 ]
 
 
@@ -138,9 +165,13 @@ def comparison_rows_display(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def comparison_report(results, rows: list[dict[str, Any]], plot: Path, path: str | Path) -> Path:
     """One page comparing grid runs across robots and solvers, with each run's error cloud."""
-    body = ["<h2>Comparison</h2>", table(comparison_rows_display(rows), COMPARISON_COLUMNS), image_tag(plot, "comparison"),
-            "<p class='note'>Each run has its own folder here with targets.csv, summary.json, the plots and "
-            "its own report.html.</p>"]
+    body = [
+        "<h2>Comparison</h2>",
+        table(comparison_rows_display(rows), COMPARISON_COLUMNS),
+        image_tag(plot, "comparison"),
+        "<p class='note'>Each run has its own folder here with targets.csv, summary.json, the plots and "
+        "its own report.html.</p>",
+    ]
     for r in results:
         folder = Path(path).parent / run_folder(r)
         scatter = folder / "error_scatter.png"
@@ -169,21 +200,29 @@ def tracking_report(result, summary: dict[str, Any], images: list[Path], path: s
         {"quantity": "RMSE (desired vs actual tool position)", "value": _mm(s["rmse_m"])},
         {"quantity": "max error", "value": _mm(s["max_error_m"])},
         {"quantity": "share of the path that is reachable", "value": f"{s['reachable_fraction'] * 100:.1f} %"},
-        {"quantity": "RMSE / max against the closest reachable path",
-         "value": f"{_mm(s['rmse_vs_reachable_m'])} / {_mm(s['max_vs_reachable_m'])}"},
+        {
+            "quantity": "RMSE / max against the closest reachable path",
+            "value": f"{_mm(s['rmse_vs_reachable_m'])} / {_mm(s['max_vs_reachable_m'])}",
+        },
         {"quantity": "lag behind the reachable path (best alignment)", "value": _ms(s["lag_s"])},
         {"quantity": "RMSE after removing the lag", "value": _mm(s["rmse_lag_compensated_m"])},
-        {"quantity": "solve time median / p95 / max",
-         "value": " / ".join(_ms(s["solve_time_s"][k]) for k in ("median", "p95", "max"))},
-        {"quantity": "joint position / velocity limit violations",
-         "value": f"{s['limit_violations']} / {s['velocity_violations']}"},
+        {
+            "quantity": "solve time median / p95 / max",
+            "value": " / ".join(_ms(s["solve_time_s"][k]) for k in ("median", "p95", "max")),
+        },
+        {
+            "quantity": "joint position / velocity limit violations",
+            "value": f"{s['limit_violations']} / {s['velocity_violations']}",
+        },
     ]
-    body = [f"<h2>Summary</h2>{table(key, [('quantity', 'quantity'), ('value', 'value')])}",
-            "<p class='note'>The same control loop as live teleoperation (input mapping, solver, joint "
-            "position and velocity limits, simulated actuators), fed by a scripted path. Files next to this page: "
-            "tracking.csv, summary.json.</p>", "<h2>Plots</h2>"]
+    body = [
+        f"<h2>Summary</h2>{table(key, [('quantity', 'quantity'), ('value', 'value')])}",
+        "<p class='note'>The same control loop as live teleoperation (input mapping, solver, joint "
+        "position and velocity limits, simulated actuators), fed by a scripted path. Files next to this page: "
+        "tracking.csv, summary.json.</p>",
+        "<h2>Plots</h2>",
+    ]
     body += [image_tag(p, p.stem) for p in images]
     body.append(f"<h2>summary.json</h2><pre>{html.escape(json.dumps(jsonable(s), indent=2))}</pre>")
     title = f"Tracking report: {result.robot} · {result.path} · {result.mode} mode"
     return _write(path, page(title, result.settings_text(), body))
-

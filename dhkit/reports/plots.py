@@ -113,9 +113,18 @@ def grid_error_scatter(result, path: str | Path) -> Path:
         last = None
         for mask, marker, name in ((reach, "o", "reachable"), (~reach, "^", "unreachable")):
             if np.any(mask):
-                last = ax.scatter(*result.targets[mask].T, c=shown[mask], norm=norm, cmap="viridis",
-                                  marker=marker, s=26, depthshade=False, edgecolors="0.3", linewidths=0.3,
-                                  label=f"{name} ({int(mask.sum())})")
+                last = ax.scatter(
+                    *result.targets[mask].T,
+                    c=shown[mask],
+                    norm=norm,
+                    cmap="viridis",
+                    marker=marker,
+                    s=26,
+                    depthshade=False,
+                    edgecolors="0.3",
+                    linewidths=0.3,
+                    label=f"{name} ({int(mask.sum())})",
+                )
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
@@ -132,9 +141,12 @@ def grid_error_scatter(result, path: str | Path) -> Path:
         bar.set_label(f"{label}, units on the ticks (log scale, below 1 µm drawn at 1 µm)")
         bar.ax.yaxis.set_major_formatter(FuncFormatter(_metres))
     s = result.summary()
-    fig.suptitle(f"{result.robot}: error over {result.n}³ = {s['targets']} targets in the workspace box\n"
-                 f"{result.settings_text()} — {s['reachable']} reachable, "
-                 f"{s['within_1mm_of_best']} within 1 mm of the best achievable", fontsize=11)
+    fig.suptitle(
+        f"{result.robot}: error over {result.n}³ = {s['targets']} targets in the workspace box\n"
+        f"{result.settings_text()} — {s['reachable']} reachable, "
+        f"{s['within_1mm_of_best']} within 1 mm of the best achievable",
+        fontsize=11,
+    )
     fig.subplots_adjust(left=0.0, right=0.96, bottom=0.02, top=0.9, wspace=0.08)
     return _save(fig, path)
 
@@ -151,18 +163,32 @@ def grid_excess_histogram(result, path: str | Path) -> Path:
     excess = np.clip(result.excess, ERROR_FLOOR, None)
     reach = result.reachable
     bins = _log_bins(excess, ERROR_FLOOR, at_least=3 * TOLERANCE_LINE)
-    ax.hist([excess[reach], excess[~reach]], bins=bins, stacked=True,
-            color=[REACHABLE_COLOUR, UNREACHABLE_COLOUR],
-            label=[f"reachable ({int(reach.sum())})", f"unreachable ({int((~reach).sum())})"])
+    ax.hist(
+        [excess[reach], excess[~reach]],
+        bins=bins,
+        stacked=True,
+        color=[REACHABLE_COLOUR, UNREACHABLE_COLOUR],
+        label=[f"reachable ({int(reach.sum())})", f"unreachable ({int((~reach).sum())})"],
+    )
     ax.set_xscale("log")
     ax.xaxis.set_major_locator(LogLocator(base=10))
     ax.xaxis.set_major_formatter(FuncFormatter(_metres))
     ax.axvline(TOLERANCE_LINE, color="crimson", ls="--", lw=1.2)
     within = int((result.excess <= TOLERANCE_LINE).sum())
-    ax.text(TOLERANCE_LINE, 0.97, f"{within}/{excess.size} within 1 mm  ",
-            transform=ax.get_xaxis_transform(), color="crimson", va="top", ha="right", fontsize=9)
+    ax.text(
+        TOLERANCE_LINE,
+        0.97,
+        f"{within}/{excess.size} within 1 mm  ",
+        transform=ax.get_xaxis_transform(),
+        color="crimson",
+        va="top",
+        ha="right",
+        fontsize=9,
+    )
     ax.set_xlim(right=max(ax.get_xlim()[1], 3 * TOLERANCE_LINE))  # the 1 mm line always in view
-    ax.set_xlabel("excess error = solver error − best achievable, units on the ticks (log scale, ≤ 1 µm in the first bin)")
+    ax.set_xlabel(
+        "excess error = solver error − best achievable, units on the ticks (log scale, ≤ 1 µm in the first bin)"
+    )
     ax.set_ylabel("targets")
     ax.legend(frameon=False)
     ax.grid(alpha=0.3)
@@ -178,8 +204,13 @@ def grid_time_distribution(result, path: str | Path) -> Path:
     reach = result.reachable
     ax = fig.add_subplot(1, 2, 1)
     bins = np.logspace(np.log10(ms.min()) - 0.01, np.log10(ms.max()) + 0.01, 40)
-    ax.hist([ms[reach], ms[~reach]], bins=bins, stacked=True, color=[REACHABLE_COLOUR, UNREACHABLE_COLOUR],
-            label=["reachable", "unreachable"])
+    ax.hist(
+        [ms[reach], ms[~reach]],
+        bins=bins,
+        stacked=True,
+        color=[REACHABLE_COLOUR, UNREACHABLE_COLOUR],
+        label=["reachable", "unreachable"],
+    )
     ax.set_xscale("log")
     med, p95 = np.median(ms), np.percentile(ms, 95)
     for value, name, style in ((med, "median", "-"), (p95, "p95", "--")):
@@ -242,8 +273,9 @@ def grid_comparison(results, path: str | Path) -> Path:
     ax2.set_yticks(y, [""] * len(y))
     ax2.invert_yaxis()
     ax2.set_xlabel("solve time per target [ms] (log scale)")
-    ax2.legend(frameon=False, fontsize=8, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2,
-               borderaxespad=0.2)  # above the axes: inside, it would cover the longest bars' labels
+    ax2.legend(
+        frameon=False, fontsize=8, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, borderaxespad=0.2
+    )  # above the axes: inside, it would cover the longest bars' labels
     ax2.grid(axis="x", alpha=0.3)
     fig.suptitle("grid report: solvers compared (n³ targets in each robot's workspace box)", fontsize=10)
     fig.tight_layout()
@@ -271,8 +303,9 @@ def tracking_xyz(result, path: str | Path) -> Path:
         mid, half = 0.5 * (lo + hi), 0.5 * max(hi - lo, min_span)
         ax.set_ylim(mid - 1.08 * half, mid + 1.08 * half)
         if k == 0:  # above the panel, not over the curves
-            ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), frameon=False, ncol=3, fontsize=9,
-                      borderaxespad=0.2)
+            ax.legend(
+                loc="lower right", bbox_to_anchor=(1.0, 1.0), frameon=False, ncol=3, fontsize=9, borderaxespad=0.2
+            )
     ax = axes[3]
     unit, per = _length_unit(float(result.error.max()))
     ax.plot(t, result.error / per, color="crimson", lw=1.2, label="|desired − actual|")
@@ -286,10 +319,13 @@ def tracking_xyz(result, path: str | Path) -> Path:
     ax.legend(loc="upper right", frameon=False, ncol=3, fontsize=9)
     s = result.summary()
     reach = f", {s['reachable_fraction'] * 100:.0f} % of the path reachable" if partly else ""
-    fig.suptitle(f"{result.robot}: tracking a {result.path} in {result.mode} mode at {result.rate:g} Hz{reach}\n"
-                 f"{result.settings_text()}\nRMSE {_metres(result.rmse)}, max {_metres(result.max_error)}; "
-                 f"against the closest reachable path RMSE {_metres(s['rmse_vs_reachable_m'])}, "
-                 f"lag {s['lag_s'] * 1e3:.0f} ms", fontsize=10)
+    fig.suptitle(
+        f"{result.robot}: tracking a {result.path} in {result.mode} mode at {result.rate:g} Hz{reach}\n"
+        f"{result.settings_text()}\nRMSE {_metres(result.rmse)}, max {_metres(result.max_error)}; "
+        f"against the closest reachable path RMSE {_metres(s['rmse_vs_reachable_m'])}, "
+        f"lag {s['lag_s'] * 1e3:.0f} ms",
+        fontsize=10,
+    )
     fig.tight_layout()
     return _save(fig, path)
 
@@ -331,7 +367,8 @@ def tracking_path_3d(result, path: str | Path) -> Path:
     ax3.set_zlim(mid[2] - half[2], mid[2] + half[2])
     ax3.set_box_aspect(_box_aspect(2 * half))
     ax3.set_title("3D", fontsize=10)
-    fig.suptitle(f"{result.robot}: tool path, {result.path} in {result.mode} mode\n{result.settings_text()}",
-                 fontsize=10)
+    fig.suptitle(
+        f"{result.robot}: tool path, {result.path} in {result.mode} mode\n{result.settings_text()}", fontsize=10
+    )
     fig.tight_layout()
     return _save(fig, path)

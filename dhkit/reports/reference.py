@@ -96,9 +96,17 @@ def best_achievable(robot, targets, **kwargs) -> np.ndarray:
     return reference(robot, targets, **kwargs).error
 
 
-def reference(robot, targets, *, samples: int = DEFAULT_SAMPLES, starts: int = DEFAULT_STARTS,
-              iterations: int = DEFAULT_ITERATIONS, seed: int = DEFAULT_SEED, cache: bool = True,
-              directory: str | Path | None = None) -> Reference:
+def reference(
+    robot,
+    targets,
+    *,
+    samples: int = DEFAULT_SAMPLES,
+    starts: int = DEFAULT_STARTS,
+    iterations: int = DEFAULT_ITERATIONS,
+    seed: int = DEFAULT_SEED,
+    cache: bool = True,
+    directory: str | Path | None = None,
+) -> Reference:
     """The best achievable solution for each target ``(N, 3)`` [m], from the disk cache if there."""
     targets = np.ascontiguousarray(np.atleast_2d(np.asarray(targets, dtype=np.float64)))
     if targets.ndim != 2 or targets.shape[1] != 3:
@@ -106,8 +114,9 @@ def reference(robot, targets, *, samples: int = DEFAULT_SAMPLES, starts: int = D
     if not np.all(np.isfinite(targets)):
         raise InvalidParameterError("targets contain a non-finite value")
     if samples < 1 or starts < 1 or iterations < 0:
-        raise InvalidParameterError(f"need samples >= 1, starts >= 1, iterations >= 0; got "
-                                    f"{samples}, {starts}, {iterations}")
+        raise InvalidParameterError(
+            f"need samples >= 1, starts >= 1, iterations >= 0; got {samples}, {starts}, {iterations}"
+        )
     path = None
     if cache:
         folder = Path(directory) if directory is not None else cache_dir()
@@ -115,8 +124,7 @@ def reference(robot, targets, *, samples: int = DEFAULT_SAMPLES, starts: int = D
         loaded = _load(path, targets, robot.n)
         if loaded is not None:
             return loaded
-    result = compute_reference(robot, targets, samples=samples, starts=starts, iterations=iterations,
-                               seed=seed)
+    result = compute_reference(robot, targets, samples=samples, starts=starts, iterations=iterations, seed=seed)
     if path is not None:
         _save(path, result)
     return result
@@ -125,8 +133,13 @@ def reference(robot, targets, *, samples: int = DEFAULT_SAMPLES, starts: int = D
 def _load(path: Path, targets: np.ndarray, n: int) -> Reference | None:
     try:
         with np.load(path) as data:
-            ref = Reference(targets=data["targets"], error=data["error"], q=data["q"],
-                            position=data["position"], sample_error=data["sample_error"])
+            ref = Reference(
+                targets=data["targets"],
+                error=data["error"],
+                q=data["q"],
+                position=data["position"],
+                sample_error=data["sample_error"],
+            )
     except FileNotFoundError:
         return None
     except Exception as exc:  # a corrupt or foreign file: recompute and overwrite it
@@ -144,8 +157,14 @@ def _save(path: Path, ref: Reference) -> None:
         fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
         try:
             with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, targets=ref.targets, error=ref.error, q=ref.q, position=ref.position,
-                         sample_error=ref.sample_error)
+                np.savez(
+                    fh,
+                    targets=ref.targets,
+                    error=ref.error,
+                    q=ref.q,
+                    position=ref.position,
+                    sample_error=ref.sample_error,
+                )
             os.replace(tmp, path)  # atomic: readers see the old file or the whole new one
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -159,8 +178,12 @@ def dense_samples(robot, samples: int = DEFAULT_SAMPLES, seed: int = DEFAULT_SEE
     """Joint vectors ``(M, n)`` within limits: a grid (corners of the limit box included) plus uniform."""
     n = robot.n
     per_axis = max(2, int(round(min(20_000, samples // 3) ** (1.0 / n))))
-    grid = np.stack(np.meshgrid(*[np.linspace(lo, hi, per_axis) for lo, hi in zip(robot.lower, robot.upper, strict=True)],
-                                indexing="ij"), axis=-1).reshape(-1, n)
+    grid = np.stack(
+        np.meshgrid(
+            *[np.linspace(lo, hi, per_axis) for lo, hi in zip(robot.lower, robot.upper, strict=True)], indexing="ij"
+        ),
+        axis=-1,
+    ).reshape(-1, n)
     rng = np.random.default_rng(seed)
     return np.concatenate([grid, rng.uniform(robot.lower, robot.upper, size=(samples, n))])
 
@@ -172,18 +195,19 @@ def _nearest(points: np.ndarray, targets: np.ndarray, k: int, chunk: int = 64) -
     best = np.empty(targets.shape[0])
     p2 = np.einsum("ij,ij->i", points, points)
     for s in range(0, targets.shape[0], chunk):
-        t = targets[s:s + chunk]
+        t = targets[s : s + chunk]
         d2 = p2[None, :] - 2.0 * t @ points.T + np.einsum("ij,ij->i", t, t)[:, None]
         part = np.argpartition(d2, k - 1, axis=1)[:, :k]
-        idx[s:s + chunk] = part
+        idx[s : s + chunk] = part
         # exact distances for the nearest (the expansion above loses digits far from the origin)
         exact = np.linalg.norm(points[part] - t[:, None, :], axis=2)
-        best[s:s + chunk] = exact.min(axis=1)
+        best[s : s + chunk] = exact.min(axis=1)
     return idx, best
 
 
-def bounded_lm(robot, q0: np.ndarray, targets: np.ndarray, iterations: int = DEFAULT_ITERATIONS,
-               tol: float = 1e-13) -> tuple[np.ndarray, np.ndarray]:
+def bounded_lm(
+    robot, q0: np.ndarray, targets: np.ndarray, iterations: int = DEFAULT_ITERATIONS, tol: float = 1e-13
+) -> tuple[np.ndarray, np.ndarray]:
     """Projected LM from starts ``q0`` ``(B, n)`` towards ``targets`` ``(B, 3)``: ``(q (B, n), error (B,))``.
 
     Monotone: each start's error never increases. Starts drop out once converged or stalled.
@@ -232,8 +256,15 @@ def bounded_lm(robot, q0: np.ndarray, targets: np.ndarray, iterations: int = DEF
     return q, np.sqrt(f)
 
 
-def compute_reference(robot, targets, *, samples: int = DEFAULT_SAMPLES, starts: int = DEFAULT_STARTS,
-                      iterations: int = DEFAULT_ITERATIONS, seed: int = DEFAULT_SEED) -> Reference:
+def compute_reference(
+    robot,
+    targets,
+    *,
+    samples: int = DEFAULT_SAMPLES,
+    starts: int = DEFAULT_STARTS,
+    iterations: int = DEFAULT_ITERATIONS,
+    seed: int = DEFAULT_SEED,
+) -> Reference:
     """The reference without the cache (see the module docstring for the algorithm)."""
     targets = np.array(np.atleast_2d(targets), dtype=float)  # a copy: it is frozen below
     n_t = targets.shape[0]
@@ -243,8 +274,7 @@ def compute_reference(robot, targets, *, samples: int = DEFAULT_SAMPLES, starts:
     # wide pool of the nearest samples with a few cheap LM steps and refine only the best of them.
     pool, sample_error = _nearest(pts, targets, POOL_FACTOR * starts)
     k_pool = pool.shape[1]
-    q_pool, err_pool = bounded_lm(robot, qs[pool.reshape(-1)], np.repeat(targets, k_pool, axis=0),
-                                  SCREEN_ITERATIONS)
+    q_pool, err_pool = bounded_lm(robot, qs[pool.reshape(-1)], np.repeat(targets, k_pool, axis=0), SCREEN_ITERATIONS)
     k = min(starts, k_pool)
     keep = np.argsort(err_pool.reshape(n_t, k_pool), axis=1, kind="stable")[:, :k]
     q0 = q_pool.reshape(n_t, k_pool, robot.n)[np.arange(n_t)[:, None], keep].reshape(-1, robot.n)
@@ -263,5 +293,4 @@ def compute_reference(robot, targets, *, samples: int = DEFAULT_SAMPLES, starts:
         error = np.linalg.norm(targets - position, axis=1)
     for arr in (targets, error, q_best, position, sample_error):
         arr.setflags(write=False)
-    return Reference(targets=targets, error=error, q=q_best, position=position,
-                     sample_error=sample_error)
+    return Reference(targets=targets, error=error, q=q_best, position=position, sample_error=sample_error)

@@ -107,8 +107,11 @@ class TrackingResult:
 
     def settings_text(self) -> str:
         s = self.settings
-        parts = [f"tol {s['tolerance'] * 1e3:g} mm", f"time limit {s['time_limit'] * 1e3:g} ms",
-                 f"budget {s['budget'] * 1e3:.3g} ms/tick"]
+        parts = [
+            f"tol {s['tolerance'] * 1e3:g} mm",
+            f"time limit {s['time_limit'] * 1e3:g} ms",
+            f"budget {s['budget'] * 1e3:.3g} ms/tick",
+        ]
         parts += [f"{k}={v}" for k, v in sorted(s.get("params", {}).items())]
         if s.get("lag") is not None:
             parts.append(f"actuator lag {s['lag'] * 1e3:g} ms")
@@ -120,23 +123,38 @@ class TrackingResult:
         excess = self.excess
         st = self.solve_time_s[~self.hold] if np.any(~self.hold) else self.solve_time_s
         return {
-            "robot": self.robot, "path": self.path, "mode": self.mode, "rate_hz": self.rate,
-            "solver": self.solver, "settings": self.settings, "seed": self.seed, "mapping": self.mapping,
-            "steps": int(self.t.size), "duration_s": float(self.t[-1] + 1.0 / self.rate),
-            "rmse_m": self.rmse, "max_error_m": self.max_error,
+            "robot": self.robot,
+            "path": self.path,
+            "mode": self.mode,
+            "rate_hz": self.rate,
+            "solver": self.solver,
+            "settings": self.settings,
+            "seed": self.seed,
+            "mapping": self.mapping,
+            "steps": int(self.t.size),
+            "duration_s": float(self.t[-1] + 1.0 / self.rate),
+            "rmse_m": self.rmse,
+            "max_error_m": self.max_error,
             "reachable_fraction": float(self.reachable.mean()),
-            "rmse_vs_reachable_m": float(np.sqrt(np.mean(excess**2))), "max_vs_reachable_m": float(excess.max()),
-            "lag_s": lag, "rmse_lag_compensated_m": rmse_aligned,
+            "rmse_vs_reachable_m": float(np.sqrt(np.mean(excess**2))),
+            "max_vs_reachable_m": float(excess.max()),
+            "lag_s": lag,
+            "rmse_lag_compensated_m": rmse_aligned,
             "rmse_axes_m": np.sqrt(np.mean((self.desired - self.actual) ** 2, axis=0)).tolist(),
-            "solve_time_s": {"median": float(np.median(st)), "p95": float(np.percentile(st, 95)),
-                             "max": float(st.max())},
+            "solve_time_s": {
+                "median": float(np.median(st)),
+                "p95": float(np.percentile(st, 95)),
+                "max": float(st.max()),
+            },
             "hold_steps": int(self.hold.sum()),
-            "limit_violations": self.limit_violations, "velocity_violations": self.velocity_violations,
+            "limit_violations": self.limit_violations,
+            "velocity_violations": self.velocity_violations,
         }
 
 
-def estimate_lag(t: np.ndarray, desired: np.ndarray, actual: np.ndarray,
-                 window: float = LAG_WINDOW) -> tuple[float, float]:
+def estimate_lag(
+    t: np.ndarray, desired: np.ndarray, actual: np.ndarray, window: float = LAG_WINDOW
+) -> tuple[float, float]:
     """``(lag [s], rmse [m] after shifting)``: the ``tau`` minimising ``|desired(t - tau) - actual(t)|``."""
     t = np.asarray(t, dtype=float)
     if t.size < 4:
@@ -246,10 +264,21 @@ def default_radius(robot, path: str, mapping, mode: str, period: float | None = 
     return RADII[-1]
 
 
-def plan_tracking(robot, path: str = "circle", *, mode: str = "position", solver: str = "memetic",
-                  rate: float = 50.0, duration: float | None = None, period: float | None = None,
-                  radius: float | None = None, lag: float | None = None, seed: int = 0,
-                  params: dict[str, Any] | None = None, mapping=None) -> TrackingPlan:
+def plan_tracking(
+    robot,
+    path: str = "circle",
+    *,
+    mode: str = "position",
+    solver: str = "memetic",
+    rate: float = 50.0,
+    duration: float | None = None,
+    period: float | None = None,
+    radius: float | None = None,
+    lag: float | None = None,
+    seed: int = 0,
+    params: dict[str, Any] | None = None,
+    mapping=None,
+) -> TrackingPlan:
     """Check every option of :func:`run_tracking` and fill in the defaults; raises before any work.
 
     Bounds: ``rate`` and ``duration`` > 0 and ``duration * rate`` at most :data:`MAX_STEPS` ticks;
@@ -272,8 +301,10 @@ def plan_tracking(robot, path: str = "circle", *, mode: str = "position", solver
     if seed < 0:
         raise InvalidParameterError(f"seed must be >= 0, got {seed}")
     if duration is not None and duration * rate > MAX_STEPS:
-        raise InvalidParameterError(f"duration x rate = {duration:g} s x {rate:g} Hz = {duration * rate:.3g} ticks; "
-                                    f"at most {MAX_STEPS} (e.g. {MAX_STEPS / rate:g} s at {rate:g} Hz)")
+        raise InvalidParameterError(
+            f"duration x rate = {duration:g} s x {rate:g} Hz = {duration * rate:.3g} ticks; "
+            f"at most {MAX_STEPS} (e.g. {MAX_STEPS / rate:g} s at {rate:g} Hz)"
+        )
     params = dict(params or {})
     params.pop("seed", None)
     make_solver(solver, robot, seed=seed, **params)  # unknown solver or bad parameter: fail now
@@ -286,31 +317,56 @@ def plan_tracking(robot, path: str = "circle", *, mode: str = "position", solver
         if period is None:
             period = default_period(mapping, radius, mode)
     try:
-        script = make_path(path, mode=mode, radius=radius if radius is not None else 0.5,
-                           period=period if period is not None else 8.0)
+        script = make_path(
+            path, mode=mode, radius=radius if radius is not None else 0.5, period=period if period is not None else 8.0
+        )
     except UnicodeDecodeError as exc:
         data = Path(path).read_bytes()
-        line = data[:exc.start].count(b"\n") + 1
+        line = data[: exc.start].count(b"\n") + 1
         raise InvalidParameterError(f"{path}:{line}: not UTF-8 text (a CSV file with a header row t,x,y,z)") from None
     if duration is None:
         duration = float(getattr(script, "period", None) or script.duration)
         _check_positive("duration (the CSV's length)", duration, "s")
         if duration * rate > MAX_STEPS:
-            raise InvalidParameterError(f"the path lasts {duration:g} s: {duration * rate:.3g} ticks at {rate:g} Hz; "
-                                        f"at most {MAX_STEPS}: give --duration or a lower --rate")
+            raise InvalidParameterError(
+                f"the path lasts {duration:g} s: {duration * rate:.3g} ticks at {rate:g} Hz; "
+                f"at most {MAX_STEPS}: give --duration or a lower --rate"
+            )
     steps = max(2, int(round(duration * rate)))
-    return TrackingPlan(script=script, mapping=mapping, solver=solver, params=params, mode=mode,
-                        rate=float(rate), duration=float(duration), steps=steps,
-                        radius=radius if scripted else None, radius_auto=auto,
-                        period=period if scripted else None, lag=lag)
+    return TrackingPlan(
+        script=script,
+        mapping=mapping,
+        solver=solver,
+        params=params,
+        mode=mode,
+        rate=float(rate),
+        duration=float(duration),
+        steps=steps,
+        radius=radius if scripted else None,
+        radius_auto=auto,
+        period=period if scripted else None,
+        lag=lag,
+    )
 
 
-def run_tracking(robot, path: str = "circle", *, mode: str = "position", solver: str = "memetic",
-                 rate: float = 50.0, duration: float | None = None, period: float | None = None,
-                 radius: float | None = None, lag: float | None = None, seed: int = 0,
-                 params: dict[str, Any] | None = None, mapping=None, time_budget: float | None = None,
-                 progress: Callable[[int, int], None] | None = None,
-                 plan: TrackingPlan | None = None) -> TrackingResult:
+def run_tracking(
+    robot,
+    path: str = "circle",
+    *,
+    mode: str = "position",
+    solver: str = "memetic",
+    rate: float = 50.0,
+    duration: float | None = None,
+    period: float | None = None,
+    radius: float | None = None,
+    lag: float | None = None,
+    seed: int = 0,
+    params: dict[str, Any] | None = None,
+    mapping=None,
+    time_budget: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    plan: TrackingPlan | None = None,
+) -> TrackingResult:
     """Drive the control loop along ``path`` (``circle``, ``line``, ``figure8`` or a CSV file).
 
     ``period`` [s] of a scripted path defaults to :func:`default_period`; ``duration`` [s] to one
@@ -323,8 +379,20 @@ def run_tracking(robot, path: str = "circle", *, mode: str = "position", solver:
     from dhkit.solvers.base import make_solver
 
     if plan is None:
-        plan = plan_tracking(robot, path, mode=mode, solver=solver, rate=rate, duration=duration,
-                             period=period, radius=radius, lag=lag, seed=seed, params=params, mapping=mapping)
+        plan = plan_tracking(
+            robot,
+            path,
+            mode=mode,
+            solver=solver,
+            rate=rate,
+            duration=duration,
+            period=period,
+            radius=radius,
+            lag=lag,
+            seed=seed,
+            params=params,
+            mapping=mapping,
+        )
     script, mapping, params, steps, rate = plan.script, plan.mapping, plan.params, plan.steps, plan.rate
     mode, solver, lag = plan.mode, plan.solver, plan.lag
     dt = 1.0 / rate
@@ -359,19 +427,46 @@ def run_tracking(robot, path: str = "circle", *, mode: str = "position", solver:
     too_fast = np.any(np.abs(qdot_cmd) > robot.velocity_limit * (1 + 1e-9) + tol, axis=1)
     # the controller's rule: the given budget or a share of the tick, never above the solver's limit
     budget = min(time_budget if time_budget is not None else DEFAULT_BUDGET_FRACTION * dt, solver_obj.time_limit)
-    settings = {"name": solver_obj.name, "tolerance": solver_obj.tolerance, "time_limit": solver_obj.time_limit,
-                "budget": budget, "lag": lag, "radius": plan.radius, "radius_auto": plan.radius_auto,
-                "period": plan.period,
-                "params": {k: v for k, v in params.items() if k not in ("tolerance", "time_limit")}}
-    arrays = dict(t=t, desired=desired, actual=actual, reachable_path=closest, q=q, qdot=qdot, q_cmd=q_cmd, qdot_cmd=qdot_cmd,
-                  solve_time_s=solve_time, hold=hold)
+    settings = {
+        "name": solver_obj.name,
+        "tolerance": solver_obj.tolerance,
+        "time_limit": solver_obj.time_limit,
+        "budget": budget,
+        "lag": lag,
+        "radius": plan.radius,
+        "radius_auto": plan.radius_auto,
+        "period": plan.period,
+        "params": {k: v for k, v in params.items() if k not in ("tolerance", "time_limit")},
+    }
+    arrays = dict(
+        t=t,
+        desired=desired,
+        actual=actual,
+        reachable_path=closest,
+        q=q,
+        qdot=qdot,
+        q_cmd=q_cmd,
+        qdot_cmd=qdot_cmd,
+        solve_time_s=solve_time,
+        hold=hold,
+    )
     for arr in arrays.values():
         arr.setflags(write=False)
     label = Path(path).name if path not in ("circle", "line", "figure8") else path
-    return TrackingResult(robot=robot.name, joint_names=tuple(robot.joint_names), path=label, mode=mode,
-                          rate=float(rate), solver=solver, settings=settings, seed=seed,
-                          mapping=mapping.to_json(), limit_violations=int(outside.sum()),
-                          velocity_violations=int(too_fast.sum()), **arrays)
+    return TrackingResult(
+        robot=robot.name,
+        joint_names=tuple(robot.joint_names),
+        path=label,
+        mode=mode,
+        rate=float(rate),
+        solver=solver,
+        settings=settings,
+        seed=seed,
+        mapping=mapping.to_json(),
+        limit_violations=int(outside.sum()),
+        velocity_violations=int(too_fast.sum()),
+        **arrays,
+    )
 
 
 def write_csv(result: TrackingResult, path: str | Path) -> Path:
@@ -379,21 +474,47 @@ def write_csv(result: TrackingResult, path: str | Path) -> Path:
     ``x_r,y_r,z_r`` and ``excess``, solve time, hold flag, then actual and commanded joints (SI)."""
     path = Path(path)
     names = result.joint_names
-    columns = ["t", "x_d", "y_d", "z_d", "x", "y", "z", "error", "x_r", "y_r", "z_r", "excess", "solve_time_s",
-               "hold",
-               *[f"q_{j}" for j in names], *[f"qdot_{j}" for j in names],
-               *[f"qcmd_{j}" for j in names], *[f"qdotcmd_{j}" for j in names]]
+    columns = [
+        "t",
+        "x_d",
+        "y_d",
+        "z_d",
+        "x",
+        "y",
+        "z",
+        "error",
+        "x_r",
+        "y_r",
+        "z_r",
+        "excess",
+        "solve_time_s",
+        "hold",
+        *[f"q_{j}" for j in names],
+        *[f"qdot_{j}" for j in names],
+        *[f"qcmd_{j}" for j in names],
+        *[f"qdotcmd_{j}" for j in names],
+    ]
     err, excess = result.error, result.excess
     with path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         writer.writerow(columns)
         for k in range(result.t.size):
-            writer.writerow([repr(float(v)) for v in (result.t[k], *result.desired[k], *result.actual[k], err[k],
-                                                      *result.reachable_path[k], excess[k],
-                                                      result.solve_time_s[k])]
-                            + [int(result.hold[k])]
-                            + [repr(float(v)) for v in (*result.q[k], *result.qdot[k], *result.q_cmd[k],
-                                                        *result.qdot_cmd[k])])
+            writer.writerow(
+                [
+                    repr(float(v))
+                    for v in (
+                        result.t[k],
+                        *result.desired[k],
+                        *result.actual[k],
+                        err[k],
+                        *result.reachable_path[k],
+                        excess[k],
+                        result.solve_time_s[k],
+                    )
+                ]
+                + [int(result.hold[k])]
+                + [repr(float(v)) for v in (*result.q[k], *result.qdot[k], *result.q_cmd[k], *result.qdot_cmd[k])]
+            )
     return path
 
 
@@ -413,5 +534,13 @@ def write_report(result: TrackingResult, out: str | Path) -> dict[str, Path]:
     return files
 
 
-__all__ = ["TrackingPlan", "TrackingResult", "default_radius", "estimate_lag", "plan_tracking", "run_tracking",
-           "write_csv", "write_report"]
+__all__ = [
+    "TrackingPlan",
+    "TrackingResult",
+    "default_radius",
+    "estimate_lag",
+    "plan_tracking",
+    "run_tracking",
+    "write_csv",
+    "write_report",
+]
