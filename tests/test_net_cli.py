@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
-import sys
-import time
 from pathlib import Path
 
+from netutil import dhkit_cmd, free_port, wait_listening
 from typer.testing import CliRunner
 
 from dhkit_cli.main import app
@@ -16,43 +14,21 @@ from dhkit_cli.main import app
 WAIT = 60.0  # [s] only reached when something is broken
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _dhkit(*args) -> list[str]:
-    return [sys.executable, "-m", "dhkit_cli.main", *args]
-
-
-def _wait_listening(port: int, proc: subprocess.Popen) -> None:
-    deadline = time.monotonic() + WAIT
-    while True:
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-            return
-        except OSError:
-            assert proc.poll() is None, proc.communicate()[1]
-            assert time.monotonic() < deadline, "dhkit serve did not start"
-            time.sleep(0.1)
-
-
 def test_serve_input_view_and_replay(tmp_path: Path):
-    port = str(_free_port())
+    port = str(free_port())
     record = tmp_path / "session.jsonl"
     env = {**os.environ, "COLUMNS": "200"}
     server = subprocess.Popen(
-        _dhkit("serve", "--robot", "youbot", "--port", port, "--record", str(record)),
+        dhkit_cmd("serve", "--robot", "youbot", "--port", port, "--record", str(record)),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         env=env,
     )
     try:
-        _wait_listening(int(port), server)
+        wait_listening(int(port), server)
         view = subprocess.Popen(
-            _dhkit("view", "--headless", "--port", port, "--duration", "4", "--every", "0.2"),
+            dhkit_cmd("view", "--headless", "--port", port, "--duration", "4", "--every", "0.2"),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -61,7 +37,7 @@ def test_serve_input_view_and_replay(tmp_path: Path):
         csv = tmp_path / "path.csv"
         csv.write_text("t,x,y,z\n0,0,0,0\n0.5,0.1,0,0\n1.0,0.1,0.1,0\n")
         inp = subprocess.run(
-            _dhkit("input", "--port", port, "--path", str(csv)),
+            dhkit_cmd("input", "--port", port, "--path", str(csv)),
             capture_output=True,
             text=True,
             timeout=WAIT,
@@ -70,7 +46,7 @@ def test_serve_input_view_and_replay(tmp_path: Path):
         assert inp.returncode == 0, inp.stderr
         assert "driving youbot" in inp.stdout and "sent" in inp.stdout
         second = subprocess.run(
-            _dhkit("input", "--port", port, "--path", "line", "--duration", "0.5", "-q"),
+            dhkit_cmd("input", "--port", port, "--path", "line", "--duration", "0.5", "-q"),
             capture_output=True,
             text=True,
             timeout=WAIT,
@@ -78,7 +54,7 @@ def test_serve_input_view_and_replay(tmp_path: Path):
         )
         assert second.returncode == 0, second.stderr
         replay = subprocess.run(
-            _dhkit("input", str(record), "--device", "replay", "--port", port),
+            dhkit_cmd("input", str(record), "--device", "replay", "--port", port),
             capture_output=True,
             text=True,
             timeout=WAIT,
@@ -104,7 +80,7 @@ def test_refusals_are_one_red_line():
     result = runner.invoke(app, ["serve", "--robot", "youbot", "--host", "0.0.0.0"], env={"DHKIT_TOKEN": ""})
     assert result.exit_code == 1
     assert "--token" in result.output and "Traceback" not in result.output
-    port = str(_free_port())  # nothing listens there
+    port = str(free_port())  # nothing listens there
     result = runner.invoke(app, ["input", "--port", port, "--duration", "0.1"])
     assert result.exit_code == 1 and "cannot connect" in result.output
     result = runner.invoke(app, ["input", "--path", "spiral", "--port", port])

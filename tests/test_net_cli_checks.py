@@ -6,12 +6,12 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 
 import pytest
+from netutil import free_port, wait_listening
 from typer.testing import CliRunner
 
 import dhkit
@@ -21,24 +21,6 @@ from dhkit_cli.main import app
 
 WAIT = 60.0  # [s] only reached when something is broken
 DHKIT = [sys.executable, "-m", "dhkit_cli.main"]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _wait_listening(port: int, proc: subprocess.Popen) -> None:
-    deadline = time.monotonic() + WAIT
-    while True:
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-            return
-        except OSError:
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "dhkit serve did not start"
-            time.sleep(0.1)
 
 
 BAD = [
@@ -70,7 +52,7 @@ BAD = [
 @pytest.mark.parametrize(("args", "names"), BAD, ids=[" ".join(a) for a, _ in BAD])
 def test_bad_options_are_refused_before_anything_starts(args, names):
     # Nothing listens on the port: a check after connecting would say "cannot connect" instead.
-    port = [] if "--port" in args else ["--port", str(_free_port())]
+    port = [] if "--port" in args else ["--port", str(free_port())]
     result = CliRunner().invoke(app, [*args, *port])
     assert result.exit_code == 1, result.output
     assert names in result.output and "Traceback" not in result.output
@@ -88,7 +70,7 @@ def test_device_hints_name_the_option_of_the_command(device, monkeypatch):
         pytest.skip("a joystick is attached")
     assert run.exit_code == 1 and "--input script" in run.output and "--device" not in run.output
     assert "dhkit run:" not in run.output  # the device is opened before the server starts
-    inp = runner.invoke(app, ["input", "--device", device, "--port", str(_free_port())])
+    inp = runner.invoke(app, ["input", "--device", device, "--port", str(free_port())])
     assert inp.exit_code == 1 and "--device script" in inp.output and "--input" not in inp.output
 
 
@@ -129,7 +111,7 @@ def test_a_second_ctrl_c_during_shutdown_prints_no_traceback():
 
 
 def test_clients_say_when_the_server_goes_away_and_lines_do_not_wrap():
-    port = str(_free_port())
+    port = str(free_port())
     env = {**os.environ, "COLUMNS": "40"}  # narrow: a hard-wrapping console would split the lines
     server = subprocess.Popen(
         [*DHKIT, "serve", "--robot", "knuckle", "--port", port],
@@ -140,7 +122,7 @@ def test_clients_say_when_the_server_goes_away_and_lines_do_not_wrap():
     )
     clients = []
     try:
-        _wait_listening(int(port), server)
+        wait_listening(int(port), server)
         view = subprocess.Popen(
             [*DHKIT, "view", "--headless", "--port", port, "--every", "0.5"],
             stdout=subprocess.PIPE,

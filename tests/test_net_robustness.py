@@ -10,37 +10,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from netutil import run, server_for
 
 import dhkit
 from dhkit.control import ControlInput
 from dhkit.errors import InvalidParameterError
 from dhkit.net import protocol as proto
 from dhkit.net.clients import InputClient, RobotMismatch, ViewClient
-from dhkit.net.server import MAX_ERRORS, ControlServer, ServerConfig
+from dhkit.net.server import MAX_ERRORS
 
 WAIT = 10.0
 DOC = Path(__file__).resolve().parents[1] / "docs" / "protocol.md"
 INPUT_HELLO = {"type": "hello", "version": 1, "role": "input"}
 VIEW_HELLO = {"type": "hello", "version": 1, "role": "view"}
-
-
-@pytest.fixture(scope="module")
-def youbot():
-    return dhkit.load_robot("youbot")
-
-
-@pytest.fixture(scope="module")
-def knuckle():
-    return dhkit.load_robot("knuckle")
-
-
-def run(coro):
-    return asyncio.run(asyncio.wait_for(coro, 60.0))
-
-
-def server_for(robot, **config):
-    config.setdefault("port", 0)
-    return ControlServer(robot, solver="dls", config=ServerConfig(**config))
 
 
 async def until(predicate, timeout: float = WAIT):

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 import pytest
+from netutil import run, server_for
 
-import dhkit
 from dhkit.control import ControlInput, Controller, Mapping
 from dhkit.devices.replay import ReplaySource, read_recording, replay_commands
 from dhkit.errors import InvalidParameterError
@@ -24,25 +24,6 @@ from dhkit.net.server import ControlServer, ServerConfig, token_from_env
 from dhkit.solvers.base import Solver
 
 WAIT = 5.0  # [s] upper bound of any wait: only reached when something is broken
-
-
-@pytest.fixture(scope="module")
-def youbot():
-    return dhkit.load_robot("youbot")
-
-
-@pytest.fixture(scope="module")
-def knuckle():
-    return dhkit.load_robot("knuckle")
-
-
-def run(coro):
-    return asyncio.run(asyncio.wait_for(coro, 30.0))
-
-
-def server_for(robot, **config):
-    config.setdefault("port", 0)
-    return ControlServer(robot, solver="dls", config=ServerConfig(**config))
 
 
 class Raw:
