@@ -162,6 +162,13 @@ class Solver(ABC):
                         tolerance=self.tolerance, orientation_error=orientation_error)
 
 
+def check_parameters(solver: str, checks) -> None:
+    """Raise :class:`InvalidParameterError` ``"solver: message"`` for the first ``(ok, message)`` not ok."""
+    for ok, message in checks:
+        if not ok:
+            raise InvalidParameterError(f"{solver}: {message}")
+
+
 def _vector(value, n: int, what: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (n,):

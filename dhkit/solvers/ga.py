@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 from dhkit.errors import InvalidParameterError
-from dhkit.solvers.base import IKResult, Solver, SolveRequest, _replace, _vector
+from dhkit.solvers.base import IKResult, Solver, SolveRequest, _replace, _vector, check_parameters
 
 FITNESS_EPS = 1e-6  # keeps 1 / cost finite at cost 0; far below the 0.01 stop
 
@@ -157,9 +157,7 @@ class GASolver(Solver):
              f"max_generations must be None or >= 0, got {max_generations}"),
             (0 <= immigrant_fraction <= 1, f"immigrant_fraction must be in [0, 1], got {immigrant_fraction}"),
         ]
-        for ok, message in checks:
-            if not ok:
-                raise InvalidParameterError(f"ga: {message}")
+        check_parameters("ga", checks)
         self.population_size = int(population_size)
         self.target_cost = float(target_cost)
         self.penalty = float(penalty)

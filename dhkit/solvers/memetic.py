@@ -57,8 +57,7 @@ from functools import cached_property
 
 import numpy as np
 
-from dhkit.errors import InvalidParameterError
-from dhkit.solvers.base import IKResult, Solver, SolveRequest
+from dhkit.solvers.base import IKResult, Solver, SolveRequest, check_parameters
 from dhkit.solvers.ga import FITNESS_EPS, hybrid_crossover, mutate, sus_select
 
 _LEVI_CIVITA = np.zeros((3, 3, 3))  # eps[i, j, k]: (a x b)_i = eps[i, j, k] a_j b_k; read-only
@@ -154,9 +153,7 @@ class MemeticSolver(Solver):
             (damping > 0, f"damping must be > 0, got {damping}"),
             (candidate_damping > 0, f"candidate_damping must be > 0, got {candidate_damping}"),
         ]
-        for ok, message in checks:
-            if not ok:
-                raise InvalidParameterError(f"memetic: {message}")
+        check_parameters("memetic", checks)
         self.population_size = int(population_size)
         self.elite_count = int(elite_count)
         self.lm_steps = int(lm_steps)
