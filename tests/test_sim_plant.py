@@ -113,3 +113,55 @@ def test_attached_sub_chain_turns_with_the_arm():
     plant.advance(0.1)
     want = robot.end_effector.pose(robot, q, [0.02]).tool_position
     assert np.linalg.norm(plant.hook_position() - want) < 1e-6
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_velocity_mode_plant_moves_at_the_commanded_speed(axis):
+    """The plant follows the command, it adds no catch-up of its own (it used to deliver 1.26-1.38x the
+    commanded tip speed): tip speed and joint speeds equal the command's within 1 % once under way."""
+    from dhkit.control.controller import Controller
+    from dhkit.control.mapping import ControlInput
+
+    robot = load_robot("knuckle")
+    ctrl = Controller(robot, "dls", mode="velocity")
+    plant = MujocoPlant(robot, q0=ctrl.solver.position(ctrl.mapping.x_w, q_seed=robot.home).q)
+    ctrl.sync(plant.theta, plant.theta_sub)
+    stick = np.zeros(3)
+    stick[axis] = 0.5
+    dt, tips, xdot, qdot, thetadot = 0.05, [], [], [], []
+    for _ in range(80):
+        cmd = ctrl.step(ControlInput(axes=stick), plant.theta, dt, theta_sub_a=plant.theta_sub)
+        plant.step(cmd, dt)
+        tips.append(plant.tool_position())
+        xdot.append(cmd.xdot), qdot.append(cmd.qdot), thetadot.append(plant.thetadot)
+    tips, xdot = np.array(tips[30:]), np.array(xdot[30:])
+    speed = np.linalg.norm(tips[-1] - tips[0]) / (dt * (len(tips) - 1))
+    assert speed == pytest.approx(float(np.linalg.norm(xdot.mean(axis=0))), rel=0.01)
+    assert np.allclose(np.mean(thetadot[30:], axis=0), np.mean(qdot[30:], axis=0), atol=1e-3 * robot.velocity_limit)
+
+
+def test_servo_reference_is_on_a_feasible_command_trajectory():
+    """A command (q, qdot, dt) the joint can follow is followed: the reference lands on q at the end of each
+    tick within a dt^2 (a change of speed at a tick's start takes part of the tick), exactly once the speed
+    has been steady for a few ticks, and it holds the last q once the ticks stop. The ramps use 90 % of the
+    acceleration limit, as the controller's shaping does."""
+    from dhkit.sim.plant import ServoReference
+
+    amax, dt = 2.0, 0.05
+    ref = ServoReference([0.0], [-100.0], [100.0], [1.0], [amax])
+    q, v, errors = 0.0, 0.0, []
+    for k in range(80):  # up to speed, on at that speed, then braking to a stop; 5 steps of 10 ms a tick
+        a = 0.9 * amax * (1 if k < 11 else (0 if k < 40 else -1))
+        v = min(max(v + a * dt, 0.0), 1.0)
+        q += v * dt
+        ref.command([q], [v], dt)
+        for _ in range(5):
+            ref.advance(0.01)
+        errors.append(ref.q[0] - q)
+        assert abs(ref.v[0]) <= 1.0 + 1e-12 and abs(ref.a[0]) <= amax + 1e-9
+    errors = np.abs(errors)
+    assert errors.max() <= amax * dt**2
+    assert errors[25:40].max() < 1e-6 and errors[70:].max() < 1e-6
+    for _ in range(200):  # no new command: the reference holds the last q
+        ref.advance(0.01)
+    assert ref.q[0] == pytest.approx(q, abs=1e-6) and abs(ref.v[0]) < 1e-6

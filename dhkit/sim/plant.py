@@ -37,7 +37,16 @@ def _mujoco():
 
 
 class ServoReference:
-    """Position/velocity/acceleration set points ``(k,)`` that honour velocity and acceleration limits."""
+    """Position/velocity/acceleration set points ``(k,)`` that honour velocity and acceleration limits.
+
+    A command ``(q, qdot, duration)`` is a trajectory, the way a servo drive reads a position command
+    with velocity feed-forward: be at ``q`` in ``duration`` [s], moving at ``qdot`` on the way, i.e.
+    follow ``q - qdot * (remaining time)``. On that trajectory the reference moves at exactly ``qdot``;
+    off it (a command the joint cannot follow, a stop) it catches up with time constant
+    ``TRACKING_TIME`` and braking in time (``|v| <= sqrt(2 a |e|)``). Once ``duration`` has run out it
+    holds ``q``. (The catch-up used to act on the distance to ``q`` itself, a whole tick of motion
+    ahead, so in velocity mode the joints ran about 1.25-1.4x faster than commanded.)
+    """
 
     def __init__(self, q0, lower, upper, velocity, acceleration):
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
@@ -47,24 +56,28 @@ class ServoReference:
         self.a = np.zeros_like(self.q)
         self.target = self.q.copy()
         self.feed = np.zeros_like(self.q)  # the command's own velocity [rad/s or m/s]
+        self.remaining = 0.0  # [s] until the command's trajectory reaches ``target``
 
-    def command(self, q, qdot=None) -> None:
+    def command(self, q, qdot=None, duration: float = 0.0) -> None:
+        """Reach ``q`` in ``duration`` [s] at ``qdot`` (None or a duration of 0: go to ``q`` and hold it)."""
         self.target = np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
         self.feed = np.zeros_like(self.q) if qdot is None else np.clip(np.asarray(qdot, float), -self.vmax, self.vmax)
+        self.remaining = max(0.0, float(duration)) if qdot is not None else 0.0
 
     def advance(self, h: float) -> None:
         """One step of ``h`` [s]. Plain floats: for the five joints of a crane numpy's per-call cost would
         dominate the physics step (see benchmarks/sea.py)."""
         q_out, v_out, a_out = [], [], []
+        rem = self.remaining
         for q, v, target, feed, vmax, amax, lo, hi in zip(self.q.tolist(), self.v.tolist(), self.target.tolist(),
                                                            self.feed.tolist(), self.vmax.tolist(),
                                                            self.amax.tolist(), self.lower.tolist(),
                                                            self.upper.tolist()):
-            e = target - q
+            if rem <= 0.0 or feed * (target - q) < 0:  # the trajectory has ended, or never feed past its end
+                feed = 0.0
+            e = target - feed * rem - q  # from the trajectory's point now
             correction = min(abs(e) / TRACKING_TIME, math.sqrt(2.0 * amax * abs(e)) if amax != math.inf else math.inf)
             correction = math.copysign(correction, e)
-            if feed * e < 0:  # never feed past the target
-                feed = 0.0
             v_des = min(max(feed + correction, -vmax), vmax)
             a = min(max((v_des - v) / h, -amax), amax)
             v_new = v + a * h
@@ -75,6 +88,7 @@ class ServoReference:
             a_out.append((v_new - v) / h)
             v_out.append(v_new)
         self.q, self.v, self.a = np.array(q_out), np.array(v_out), np.array(a_out)
+        self.remaining = max(0.0, rem - h)
 
 
 @dataclass(frozen=True)
@@ -257,9 +271,11 @@ class MujocoPlant:
         if not (np.isfinite(dt) and dt > 0):
             raise InvalidParameterError(f"dt must be a finite value > 0 s, got {dt}")
         if command is not None:
-            self._arm.command(command.q, command.qdot)
+            # the command's q is where to be one tick (its own dt) from now, moving at its qdot
+            span = float(getattr(command, "dt", dt))
+            self._arm.command(command.q, command.qdot, span)
             if self._sub is not None and command.q_sub is not None:
-                self._sub.command(command.q_sub, command.qdot_sub)
+                self._sub.command(command.q_sub, command.qdot_sub, span)
         self.advance(dt)
         return self.theta, self.thetadot
 
