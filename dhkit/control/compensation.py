@@ -30,6 +30,82 @@ MODES = ("off", "tip", "tip+winch")
 FRAMES = ("earth", "vessel")
 STALE_AFTER = 0.25  # [s] an MRU silent this long is no longer trusted
 SATURATION = 0.999  # a joint at this share of its speed limit counts as saturated
+ACCEL_SHARE = 0.9  # commands use at most this share of a joint's acceleration limit: the rest is the servo's
+#                    margin to stay on them (see tests/test_sim_plant.py: at the full limit it falls behind)
+CATCH_UP = 0.5  # share of that acceleration a joint plans to spend closing a position error, the rest is left
+#                 for following the target's own acceleration (braking curve v = sqrt(2 CATCH_UP a |e|))
+
+
+class LimitShaper:
+    """Joint commands ``(k,)`` within the position, velocity AND acceleration limits, so that what is
+    commanded is what the joints can do.
+
+    :meth:`track` follows a wanted position (position mode, the winch): feed-forward of the wanted
+    position's own velocity plus a correction of the error that brakes in time (``sqrt(2 c a |e|)``,
+    never more than closing it in one tick); :meth:`follow` takes a wanted velocity (velocity mode).
+    Both then keep the speed within the limit, brake in time for the position limits, change the speed
+    by at most ``ACCEL_SHARE * acceleration * dt`` per tick and clamp to the position limits. Joints
+    without an acceleration limit (``inf``) are limited by speed only. ``limited`` after a call: a
+    bound (speed, acceleration, braking) changed what was wanted.
+    """
+
+    def __init__(self, lower, upper, velocity, acceleration, *, share: float = ACCEL_SHARE,
+                 catch_up: float = CATCH_UP):
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+        self.vmax = np.asarray(velocity, float)
+        self.amax = share * np.asarray(acceleration, float)
+        self.catch_up = float(catch_up)
+        self.reset()
+
+    def reset(self) -> None:
+        self.v = np.zeros_like(self.vmax)  # the last command's velocity
+        self.q: np.ndarray | None = None  # the last command's position
+        self._wanted: np.ndarray | None = None  # the last wanted position (track)
+        self.limited = False
+
+    @property
+    def wanted(self) -> np.ndarray | None:
+        """The last wanted position (:meth:`track`), None after :meth:`follow` or a reset."""
+        return None if self._wanted is None else self._wanted.copy()
+
+    def track(self, q_now, wanted, dt: float, *, vmax=None) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, qdot)`` one tick on from ``q_now`` (where the last command put the joints) towards ``wanted``
+        (where they should be at the end of this tick); ``vmax`` ``(k,)`` lowers the speed limit."""
+        q_now, wanted = np.asarray(q_now, float), np.clip(np.asarray(wanted, float), self.lower, self.upper)
+        previous = self._wanted if self._wanted is not None and self._wanted.shape == wanted.shape else wanted
+        vlim = self.vmax if vmax is None else np.minimum(self.vmax, np.abs(vmax))
+        feed = np.clip((wanted - previous) / dt, -vlim, vlim)  # the wanted position's own velocity
+        e = previous - q_now  # the error now (the wanted position for now, less where the joints are)
+        with np.errstate(invalid="ignore"):
+            braking = np.sqrt(2.0 * self.catch_up * self.amax * np.abs(e))
+        correction = np.sign(e) * np.minimum(np.abs(e) / dt, braking)
+        self._wanted = wanted
+        deadbeat = (wanted - q_now) / dt
+        return self._limit(q_now, feed + correction, deadbeat, dt, vlim)
+
+    def follow(self, q_now, qdot, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, qdot)`` one tick on from ``q_now`` at the wanted velocity ``qdot``, as near as the limits allow."""
+        self._wanted = None
+        qdot = np.asarray(qdot, float)
+        return self._limit(np.asarray(q_now, float), qdot, qdot, dt, self.vmax)
+
+    def _limit(self, q_now, v, wanted_v, dt, vlim):
+        v = np.clip(v, -vlim, vlim)
+        a = self.amax
+        finite = np.isfinite(a)
+        # brake in time for the position limits: after this tick the joint must still stop before the limit
+        with np.errstate(invalid="ignore", over="ignore"):
+            room_up, room_down = np.maximum(self.upper - q_now, 0.0), np.maximum(q_now - self.lower, 0.0)
+            stop_up = -a * dt + np.sqrt((a * dt) ** 2 + 2.0 * a * room_up)
+            stop_down = -a * dt + np.sqrt((a * dt) ** 2 + 2.0 * a * room_down)
+        v = np.where(finite, np.clip(v, -np.where(finite, stop_down, np.inf), np.where(finite, stop_up, np.inf)), v)
+        step = np.where(finite, a * dt, np.inf)
+        v = np.clip(v, self.v - step, self.v + step)
+        q = np.clip(q_now + v * dt, self.lower, self.upper)
+        qdot = (q - q_now) / dt
+        self.limited = bool(np.any(np.abs(qdot - wanted_v) > 1e-9 + 1e-6 * vlim))
+        self.v, self.q = qdot, q
+        return q, qdot
 
 
 @dataclass(frozen=True)
@@ -61,6 +137,10 @@ class Compensator:
         self.mode, self.frame, self.stale_after = mode, frame, float(stale_after)
         self.mount = robot.mount.placement if robot.mount is not None else np.eye(4)
         self._mount_inv = np.linalg.inv(self.mount)
+        self.arm_shaper = LimitShaper(robot.lower, robot.upper, robot.velocity_limit, robot.acceleration_limit)
+        sub = robot.end_effector
+        self.winch_shaper = None if sub is None else LimitShaper(
+            sub.lower[:1], sub.upper[:1], sub.velocity_limit[:1], sub.acceleration_limit[:1])
         self.reset()
 
     def reset(self) -> None:
@@ -72,6 +152,10 @@ class Compensator:
         self.ticks = 0
         self.saturated_ticks = 0
         self.stale_ticks = 0
+        self._limited = False  # a shaper's bound changed this tick's command
+        self.arm_shaper.reset()
+        if self.winch_shaper is not None:
+            self.winch_shaper.reset()
 
     @property
     def enabled(self) -> bool:
@@ -154,12 +238,42 @@ class Compensator:
         at_sea = (self._base_in_earth(now, lead) @ tip)[2]
         return float(rope_operator) + float(at_sea - self._goal[2])
 
+    # ---- shaping: what is commanded is what the joints can do ---------------------------------------
+    def shape_arm(self, arm: dict, q_last, theta_a, mode: str, dt: float, *, fresh: bool = True) -> dict:
+        """The arm's command of one tick (the controller's ``q``, ``qdot``; in position mode also ``wanted``,
+        the joints to reach, and ``speed_limit`` ``(n,)``) within the joints' speed and acceleration limits.
+
+        Position mode tracks ``wanted`` from ``q_last`` (the last command); velocity mode takes ``qdot`` from
+        the measured ``theta_a``. ``fresh`` false (a hold or another stage changed the last command): start
+        again from rest, which is what was last commanded."""
+        shaper = self.arm_shaper
+        if not fresh or (mode == "position" and (shaper.q is None or not np.allclose(shaper.q, q_last, atol=1e-12))):
+            shaper.reset()
+        if mode == "position":
+            q, qdot = shaper.track(q_last, arm.get("wanted", arm["q"]), dt, vmax=arm.get("speed_limit"))
+        else:
+            q, qdot = shaper.follow(theta_a, arm["qdot"], dt)
+        self._limited = shaper.limited
+        return {**arm, "q": q, "qdot": qdot}
+
+    def shape_winch(self, rope_now: float, wanted: float, dt: float, *, fresh: bool = True) -> tuple[float, float]:
+        """``(rope, rate)``: the winch towards the ``wanted`` rope length within its speed and acceleration
+        limits, from ``rope_now`` (the last command, or in velocity mode the measured length)."""
+        shaper = self.winch_shaper
+        if not fresh:
+            shaper.reset()
+        q, qdot = shaper.track([rope_now], [wanted], dt)
+        self._limited |= shaper.limited
+        return float(q[0]), float(qdot[0])
+
     def count(self, command, limit: np.ndarray, sub_limit: np.ndarray | None, now: float,
               acceleration: np.ndarray | None = None) -> None:
-        """Book-keeping of one emitted command: ticks, saturated ticks (a joint at its speed limit, or
-        asked to change speed faster than its ``acceleration`` limit ``(n,)`` allows) and stale ticks."""
+        """Book-keeping of one emitted command: ticks, saturated ticks (a joint at its speed limit, a shaper's
+        bound changed what was wanted, or a speed change faster than the ``acceleration`` limit ``(n,)``)
+        and stale ticks."""
         self.ticks += 1
-        sat = bool(np.any(np.abs(command.qdot) >= SATURATION * limit))
+        sat, self._limited = self._limited, False
+        sat |= bool(np.any(np.abs(command.qdot) >= SATURATION * limit))
         if sub_limit is not None and command.qdot_sub is not None:
             sat |= bool(np.any(np.abs(command.qdot_sub) >= SATURATION * sub_limit))
         previous = getattr(self, "_last_qdot", None)
@@ -171,5 +285,5 @@ class Compensator:
 
     @property
     def saturation(self) -> float:
-        """Share of ticks [0, 1] with a joint at its speed limit."""
+        """Share of ticks [0, 1] on which a limit (speed, acceleration, braking) bound the command."""
         return self.saturated_ticks / self.ticks if self.ticks else 0.0

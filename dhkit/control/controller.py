@@ -214,6 +214,7 @@ class Controller:
         else:
             arm = self._hold_arm(theta_a, dt, "chain is end_effector")
         q_sub, qdot_sub = self._sub_step(s, q_sub_a, dt)
+        arm = self._at_sea_arm(arm, theta_a, dt)  # at sea: within the speed and acceleration limits
         return self._at_sea(self._emit(dt, arm, q_sub, qdot_sub), q_sub_actual, theta_a)
 
     def hold(self, theta_a, dt: float, reason: str = "dead man", *, theta_sub_a=None) -> Command:
@@ -268,6 +269,7 @@ class Controller:
             "solve_time_s": solve_time,
             "iterations": res.iterations,
             "guard": verdict.source,
+            "wanted": wanted, "speed_limit": limit,  # for the shaping at sea (_at_sea_arm)
         }
         if verdict.source != "solver":
             out["reason"] = verdict.reason
@@ -433,12 +435,16 @@ class Controller:
     compensation = None  # a Compensator while at sea (set_compensation)
     _sea_q_sub = None  # the last compensated winch command
     _sea_theta = None  # the arm's joints measured on the last tick
+    _sea_q_last = None  # the arm's command before this tick's
+    _sea_seq = -1  # the seq the last shaped command was emitted with
+    _sea_fresh = False
 
     def set_compensation(self, compensator) -> None:
         """Compensate the vessel's motion with ``compensator`` (a :class:`~dhkit.control.compensation.Compensator`,
         or None to stop); feed it poses with :meth:`receive_vessel`."""
         self.compensation = compensator
         self._sea_q_sub = None
+        self._sea_seq = -1
 
     def receive_vessel(self, vessel) -> None:
         """A vessel pose (``VesselState``: pose (6,), velocity (6,)) from the MRU, received now."""
@@ -463,11 +469,22 @@ class Controller:
         out[0] -= self.compensation.winch_offset
         return np.clip(out, self.sub.lower, self.sub.upper)
 
+    def _at_sea_arm(self, arm, theta_a, dt):
+        """The arm's command shaped within its joints' speed and acceleration limits (Compensator.shape_arm)."""
+        self._sea_q_last = None if self._q is None else self._q.copy()
+        comp = self.compensation
+        if comp is None:
+            return arm
+        self._sea_fresh = self._sea_seq == self._seq  # no hold (or other command) since the last shaped one
+        self._sea_seq = self._seq + 1
+        return comp.shape_arm(arm, self._q, theta_a, self.mode, dt, fresh=self._sea_fresh)
+
     def _at_sea(self, cmd, q_sub_actual, theta_a):
         """The emitted command with heave compensation on the winch (its first joint), within its limits.
 
-        The winch holds the hook against where the arm really is going to be (the measured joints moved on
-        at their measured speed for one tick), so it also takes up what the arm's own limits left over."""
+        The winch holds the hook against where the arm will be at the end of the tick: the shaped command
+        (which the joints can follow), plus the tracking error measured now; so it also takes up the
+        vertical motion the arm's own limits leave over."""
         comp = self.compensation
         if comp is None:
             return cmd
@@ -476,17 +493,16 @@ class Controller:
         now, changes = cmd.t - cmd.dt, {}
         if self.sub is not None and cmd.q_sub is not None:
             rope_op = float(cmd.q_sub[0])
-            previous = self._sea_theta if self._sea_theta is not None else theta_a
-            arm_next = self.robot.clamp(2.0 * theta_a - previous)
+            arm_next = np.array(cmd.q, dtype=float)
+            if self.mode == "position" and self._sea_q_last is not None:
+                arm_next = self.robot.clamp(arm_next + (theta_a - self._sea_q_last))
             wanted = comp.winch(rope_op, arm_next, now, cmd.dt)
             ref = q_sub_actual if self.mode == "velocity" or self._sea_q_sub is None else self._sea_q_sub
-            limit = self.sub.velocity_limit
             q_sub = np.array(cmd.q_sub, dtype=float)
-            q_sub[0] = np.clip(wanted, ref[0] - limit[0] * cmd.dt, ref[0] + limit[0] * cmd.dt)
-            q_sub = np.clip(q_sub, self.sub.lower, self.sub.upper)
-            comp.winch_offset = float(q_sub[0] - rope_op)  # what was really applied
             qdot_sub = np.array(cmd.qdot_sub, dtype=float)
-            qdot_sub[0] = (q_sub[0] - ref[0]) / cmd.dt
+            q_sub[0], qdot_sub[0] = comp.shape_winch(float(ref[0]), wanted, cmd.dt,
+                                                     fresh=self._sea_fresh and self._sea_q_sub is not None)
+            comp.winch_offset = float(q_sub[0] - rope_op)  # what was really applied
             self._sea_q_sub = q_sub
             changes.update(q_sub=_readonly(q_sub), qdot_sub=_readonly(qdot_sub))
         self._sea_theta = np.array(theta_a, dtype=float)
@@ -497,7 +513,6 @@ class Controller:
         comp.count(cmd, self.robot.velocity_limit, None if self.sub is None else self.sub.velocity_limit, now,
                    getattr(self.robot, "acceleration_limit", None))
         return cmd
-
 
     # ---- anti-sway: the hook into dhkit.control.shaping (input shaping, swing feedback) --------------
     anti_sway = None  # an AntiSway (set_anti_sway); None is the same as "off"
