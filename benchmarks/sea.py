@@ -3,8 +3,13 @@
 Part 1 steps the MuJoCo plant of each shipped robot (the crane on its vessel in a sea, the others on
 fixed ground) and prints simulated seconds per wall-clock second at the default timestep. Part 2 runs
 ``dhkit sea-report``'s loop (no sockets) at Hs 1, 2.5 and 4 m (Tp 7, 9 and 11 s) and prints the
-efficiency ``1 - std(compensated) / std(off)`` per axis with the share of saturated ticks.
-Run: ``.venv/bin/python benchmarks/sea.py [--duration 120] [--seed 101]``.
+efficiency ``1 - std(compensated) / std(off)`` per axis with the share of saturated ticks. Part 3 repeats
+part 2's hook and tip figures on more seeds (``--more-seeds``).
+
+Seeds: the compensation's constants (``ACCEL_SHARE``, ``CATCH_UP`` in dhkit/control/compensation.py, and
+the report starting with the crane on its compensated target) were chosen on seeds 0-19 (the tune set);
+101 and 201-205 (the defaults here) were not looked at while choosing them.
+Run: ``.venv/bin/python benchmarks/sea.py [--duration 120] [--seed 101] [--more-seeds 201,202,203,204,205]``.
 """
 
 from __future__ import annotations
@@ -38,6 +43,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=120.0, help="simulated seconds per compensation run")
     ap.add_argument("--seed", type=int, default=101, help="wave seed (the tests use others)")
+    ap.add_argument("--more-seeds", default="201,202,203,204,205",
+                    help="comma-separated seeds for part 3 (empty: skip); not the tune set 0-19")
     ap.add_argument("--rtf-seconds", type=float, default=20.0, help="simulated seconds for the real-time factor")
     args = ap.parse_args()
     console = Console(width=150)
@@ -72,6 +79,24 @@ def main() -> None:
                         f"{run['swing_max_deg']:.1f}°")
     console.print(eff)
     console.print("goal: hook_z >= 95 % at Hs 2.5 m, Tp 9 s; tip horizontal as far as the joint speeds allow")
+
+    seeds = [int(x) for x in args.more_seeds.split(",") if x.strip()]
+    if not seeds:
+        return
+    more = Table(title=f"knuckle, more seeds ({args.duration:g} s per run): efficiency tip_z / hook_z (saturation), "
+                       "compensation tip+winch; off: std of hook_z")
+    for col in ("Hs [m]", "Tp [s]", *(f"seed {k}" for k in seeds)):
+        more.add_column(col, justify="right")
+    for hs, tp in SEAS:
+        cells = []
+        for k in seeds:
+            summary = sea_report(robot, SeaState(hs, tp), duration=args.duration, seed=k, modes=("off", "tip+winch"))
+            off, on = summary["runs"]
+            e = on["efficiency"]
+            cells.append(f"{100 * e['tip_z']:.1f} / {100 * e['hook_z']:.1f} % ({100 * on['saturation']:.1f} %); "
+                         f"off {off['std']['hook_z']:.2f} m")
+        more.add_row(f"{hs:g}", f"{tp:g}", *cells)
+    console.print(more)
 
 
 if __name__ == "__main__":

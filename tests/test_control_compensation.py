@@ -136,3 +136,98 @@ def test_vessel_message_round_trip_and_bad_fields():
         with pytest.raises(ProtocolError) as err:
             proto.parse_message({"type": "vessel", **bad}, dims)
         assert err.value.field == field
+
+
+@pytest.mark.slow
+def test_velocity_mode_at_sea_holds_limits_and_compensates(knuckle):
+    """The plant driven in velocity mode (a released stick: only the compensation's feed-forward moves the
+    arm), no sockets: every command within position, speed and acceleration limits, the plant's joints
+    within their speed limits, and the tip and hook held earth-fixed."""
+    sea = SeaState(2.5, 9.0)
+    off = run_at_sea(knuckle, sea, compensation="off", duration=25.0, seed=5, mode="velocity")
+    on = run_at_sea(knuckle, sea, compensation="tip+winch", duration=25.0, seed=5, mode="velocity")
+    assert off.limit_violations == 0 and on.limit_violations == 0
+    assert np.all(on.speed_use <= 1.0 + 0.02)
+    for axis in range(3):
+        assert on.tip[:, axis].std() <= 0.1 * off.tip[:, axis].std()
+    assert on.hook[:, 2].std() <= 0.05 * off.hook[:, 2].std()
+    assert off.hook[:, 2].std() > 0.2  # there was something to compensate
+    assert np.linalg.norm(on.tip[-1] - on.tip[0]) < 0.05  # velocity mode integrates: no drift to speak of
+
+
+def test_bad_controller_mode_in_a_sea_run_is_refused(knuckle):
+    with pytest.raises(InvalidParameterError, match="mode 'fast'"):
+        run_at_sea(knuckle, SeaState(1.0, 7.0), compensation="tip", duration=11.0, seed=1, mode="fast")
+
+
+def _shaper(acceleration=(2.0,), velocity=(1.0,), lower=(-100.0,), upper=(100.0,)):
+    from dhkit.control.compensation import LimitShaper
+
+    return LimitShaper(lower, upper, velocity, acceleration)
+
+
+def test_shaper_keeps_every_command_within_speed_acceleration_and_position_limits():
+    from dhkit.control.compensation import ACCEL_SHARE
+
+    rng = np.random.default_rng(4)
+    lower, upper = np.array([-1.0, 0.0]), np.array([1.0, 8.0])
+    vmax, amax = np.array([0.1, 0.5]), np.array([0.04, 0.25])
+    shaper = _shaper(amax, vmax, lower, upper)
+    q, v, dt = np.array([0.0, 4.0]), np.zeros(2), 0.05
+    for k in range(2000):  # wild wanted positions, some far beyond the limits, every 50 ticks a new one
+        if k % 50 == 0:
+            wanted = rng.uniform(lower - 1.0, upper + 1.0)
+        q_new, v_new = shaper.track(q, wanted + 0.01 * rng.normal(size=2), dt)
+        assert np.all(q_new >= lower) and np.all(q_new <= upper)
+        assert np.all(np.abs(v_new) <= vmax * (1 + 1e-12))
+        assert np.all(np.abs(v_new - v) <= ACCEL_SHARE * amax * dt * (1 + 1e-9))
+        q, v = q_new, v_new
+    for _ in range(400):  # velocity mode: a wanted speed far beyond the limits, towards a position limit
+        q_new, v_new = shaper.follow(q, np.array([5.0, -5.0]), dt)
+        assert np.all(q_new >= lower) and np.all(q_new <= upper)
+        assert np.all(np.abs(v_new - v) <= ACCEL_SHARE * amax * dt * (1 + 1e-9))
+        q, v = q_new, v_new
+    assert np.allclose(q, [upper[0], lower[1]], atol=1e-3) and np.allclose(v, 0.0, atol=1e-9)  # braked in time
+
+
+def test_shaper_follows_what_it_can_exactly_and_stops_on_a_far_target_without_overshoot():
+    dt = 0.05
+    shaper = _shaper()
+    t = np.arange(400) * dt
+    wave = 0.3 * np.sin(0.8 * t)  # 0.24 m/s, 0.19 m/s^2: well within the limits
+    q = np.array([0.0])
+    errors = []
+    for k in range(1, t.size):
+        q, _ = shaper.track(q, [wave[k]], dt)
+        errors.append(abs(q[0] - wave[k]))
+    assert max(errors[40:]) < 1e-9 and not shaper.limited  # no lag: the wanted position at the end of each tick
+    shaper = _shaper()
+    q, path = np.array([0.0]), []
+    for _ in range(400):  # 5 m away: full speed, then braking on its curve
+        q, qdot = shaper.track(q, [5.0], dt)
+        path.append(q[0])
+    assert max(path) <= 5.0 + 1e-9 and path[-1] == pytest.approx(5.0, abs=1e-6)
+    unbounded = _shaper(acceleration=(np.inf,))  # no acceleration limit: speed only, one tick to any speed
+    q, qdot = unbounded.track([0.0], [5.0], dt)
+    assert qdot[0] == pytest.approx(1.0)
+
+
+def test_controller_at_sea_commands_only_what_the_joints_can_do(knuckle):
+    """Position mode under a sudden 2 m heave: the commands change speed by at most the acceleration limit
+    per tick (without the shaping the arm was told to jump at full speed) and still reach the target."""
+    ctrl = Controller(knuckle, "dls")
+    comp = Compensator(knuckle, "tip+winch")
+    ctrl.set_compensation(comp)
+    neutral = ControlInput(axes=np.zeros(3))
+    ctrl.receive_vessel(VesselState(0.0, np.zeros(6), np.zeros(6)))
+    cmd = ctrl.step(neutral, None, 0.05)
+    previous = cmd
+    for _ in range(400):
+        ctrl.receive_vessel(VesselState(ctrl._t, np.array([0, 0, 2.0, 0, 0, 0]), np.zeros(6)))
+        cmd = ctrl.step(neutral, previous.q, 0.05)
+        assert np.all(np.abs(cmd.qdot - previous.qdot) <= knuckle.acceleration_limit * 0.05 * (1 + 1e-9))
+        assert np.all(np.abs(cmd.qdot) <= knuckle.velocity_limit * (1 + 1e-12))
+        assert abs(cmd.qdot_sub[0] - previous.qdot_sub[0]) <= knuckle.end_effector.acceleration_limit[0] * 0.05 * 1.0001
+        previous = cmd
+    assert np.linalg.norm(cmd.position - cmd.target) < 1e-3  # and it got there: the tip 2 m lower in the base
+    assert comp.saturated_ticks > 0

@@ -52,21 +52,30 @@ class SeaRun:
     stale_ticks: int
 
 
-def _violations(robot, cmd, tol: float = 1e-9) -> int:
+def _violations(robot, cmd, previous=None, tol: float = 1e-9) -> int:
+    """1 if ``cmd`` leaves a position or speed limit, or changes speed from the ``previous`` command faster
+    than an acceleration limit allows (what is commanded must be what the joints can do), else 0."""
     bad = int(np.any(cmd.q < robot.lower - tol) or np.any(cmd.q > robot.upper + tol)
               or np.any(np.abs(cmd.qdot) > robot.velocity_limit * (1 + 1e-9) + tol))
     sub = robot.end_effector
     if sub is not None and cmd.q_sub is not None:
         bad |= int(np.any(cmd.q_sub < sub.lower - tol) or np.any(cmd.q_sub > sub.upper + tol)
                    or np.any(np.abs(cmd.qdot_sub) > sub.velocity_limit * (1 + 1e-9) + tol))
+    if previous is not None:
+        bad |= int(np.any(np.abs(cmd.qdot - previous.qdot) > robot.acceleration_limit * cmd.dt * (1 + 1e-6) + tol))
+        if sub is not None and cmd.qdot_sub is not None and previous.qdot_sub is not None:
+            bad |= int(np.any(np.abs(cmd.qdot_sub - previous.qdot_sub)
+                              > sub.acceleration_limit * cmd.dt * (1 + 1e-6) + tol))
     return bad
 
 
 def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed: int, dt: float = DEFAULT_DT,
                rao: RAOTable | None = None, motion=None, solver: str = "dls", rope: float | None = None,
-               mru_dropout: tuple[float, float] | None = None) -> SeaRun:
+               mru_dropout: tuple[float, float] | None = None, mode: str = "position") -> SeaRun:
     """One run of the loop without sockets. ``motion`` overrides the sea (e.g. a replayed MRU log);
-    ``mru_dropout`` ``(start, end)`` [s] silences the MRU (the stale test)."""
+    ``mru_dropout`` ``(start, end)`` [s] silences the MRU (the stale test); ``mode`` the controller's
+    (``position``: the stick holds the tip at ``x_w``; ``velocity``: a released stick, so only the
+    compensation's feed-forward moves the arm)."""
     if compensation not in MODES:
         raise InvalidParameterError(f"compensation '{compensation}' is not one of {', '.join(MODES)}")
     if robot.mount is None:
@@ -74,7 +83,7 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
     if not (math.isfinite(duration) and duration > SETTLE):
         raise InvalidParameterError(f"duration must be more than the {SETTLE:g} s settling time, got {duration}")
     motion = motion if motion is not None else VesselMotion(wave_components(sea, seed), rao)
-    ctrl = Controller(robot, solver, mode="position")
+    ctrl = Controller(robot, solver, mode=mode)
     x_w = ctrl.mapping.x_w
     q0 = ctrl.solver.position(x_w, q_seed=robot.home).q
     sub = robot.end_effector
@@ -85,19 +94,25 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
             q_sub0[0] = rope
     plant = MujocoPlant(robot, vessel=motion, q0=q0, q_sub0=q_sub0)
     comp = Compensator(robot, mode=compensation, frame="vessel" if compensation == "off" else "earth")
+    if comp.enabled:  # compensation is already running when the record starts: the tip on its earth-fixed point
+        comp.update(plant.mru(), 0.0)
+        q0 = ctrl.solver.position(comp.target(x_w, 0.0, 0.0), q_seed=q0).q
+        plant = MujocoPlant(robot, vessel=motion, q0=q0, q_sub0=q_sub0)
+        comp.reset()
     ctrl.set_compensation(comp)
     ctrl.sync(plant.theta, plant.theta_sub)
     neutral = ControlInput(axes=np.zeros(3))
     limits = robot.velocity_limit if sub is None else np.concatenate([robot.velocity_limit, sub.velocity_limit])
     rows: dict[str, list] = {k: [] for k in ("t", "tip", "hook", "pose", "rope", "swing", "use", "theta")}
-    violations = 0
+    violations, previous = 0, None
     for _ in range(int(round(duration / dt))):
         st = plant.state()
         silent = mru_dropout is not None and mru_dropout[0] <= st.t < mru_dropout[1]
         if not silent:
             ctrl.receive_vessel(st.vessel)
         cmd = ctrl.step(neutral, st.theta, dt, theta_sub_a=st.theta_sub)
-        violations += _violations(robot, cmd)
+        violations += _violations(robot, cmd, previous)
+        previous = cmd
         plant.step(cmd, dt)
         st = plant.state()
         qdot = st.thetadot if sub is None else np.concatenate([st.thetadot, st.thetadot_sub])
@@ -126,9 +141,11 @@ def efficiency(run: SeaRun, off: SeaRun) -> dict[str, float]:
 
 
 def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, dt: float = DEFAULT_DT,
-               rao: RAOTable | None = None, motion=None, modes=MODES, out: str | Path | None = None) -> dict:
+               rao: RAOTable | None = None, motion=None, modes=MODES, out: str | Path | None = None,
+               mode: str = "position") -> dict:
     """All three runs, the summary (``summary.json``'s content) and, with ``out``, the files."""
-    runs = {m: run_at_sea(robot, sea, compensation=m, duration=duration, seed=seed, dt=dt, rao=rao, motion=motion)
+    runs = {m: run_at_sea(robot, sea, compensation=m, duration=duration, seed=seed, dt=dt, rao=rao, motion=motion,
+                          mode=mode)
             for m in modes}
     off = runs.get("off")
     summary_runs = []
@@ -150,7 +167,7 @@ def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, 
     summary = {
         "robot": robot.name,
         "sea": {"hs": sea.hs, "tp": sea.tp, "gamma": sea.gamma, "heading_deg": math.degrees(sea.heading)},
-        "seed": seed, "duration_s": duration, "dt_s": dt, "settle_s": SETTLE,
+        "seed": seed, "duration_s": duration, "dt_s": dt, "settle_s": SETTLE, "mode": mode,
         "vessel_source": (motion.source if hasattr(motion, "source")
                           else (rao.source if rao is not None else "default RAO table")),
         "runs": summary_runs,
