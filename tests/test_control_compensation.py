@@ -231,3 +231,10 @@ def test_controller_at_sea_commands_only_what_the_joints_can_do(knuckle):
         previous = cmd
     assert np.linalg.norm(cmd.position - cmd.target) < 1e-3  # and it got there: the tip 2 m lower in the base
     assert comp.saturated_ticks > 0
+
+
+def test_cli_sea_report_refuses_a_bad_mode(tmp_path):
+    res = CliRunner().invoke(app, ["sea-report", "--robot", "knuckle", "--mode", "fast", "--duration", "15",
+                                   "--out", str(tmp_path / "sea")])
+    assert res.exit_code == 1 and "--mode must be position or velocity" in res.output
+    assert not (tmp_path / "sea").exists()

@@ -27,6 +27,9 @@ def register(app: typer.Typer) -> None:
         duration: Annotated[float, typer.Option("--duration", help="Simulated time per run \\[s].")] = 300.0,
         seed: Annotated[int, typer.Option("--seed", help="Seed of the wave record (>= 0).")] = 1,
         dt: Annotated[float, typer.Option("--dt", help="Control tick \\[s].")] = 0.05,
+        mode: Annotated[
+            str, typer.Option("--mode", help="Controller mode: position (stick holds x_w) or velocity (released).")
+        ] = "position",
         rao: Annotated[
             Path | None, typer.Option("--rao", help="Your vessel's RAO CSV (docs/reports.md); default: the 90 m table.")
         ] = None,
@@ -46,6 +49,8 @@ def register(app: typer.Typer) -> None:
         from dhkit.sea.spectrum import SeaState
         from dhkit.sea.vessel import read_mru_log, read_rao_csv
 
+        if mode not in ("position", "velocity"):
+            fail(f"--mode must be position or velocity, got '{mode}'")
         if seed < 0:
             fail(f"--seed must be >= 0, got {seed}")
         if not (math.isfinite(dt) and 0.005 <= dt <= 0.2):
@@ -54,12 +59,13 @@ def register(app: typer.Typer) -> None:
         sea = SeaState(hs, tp, gamma=gamma, heading=math.radians(heading))
         table = read_rao_csv(rao) if rao is not None else None
         motion = read_mru_log(mru_log) if mru_log is not None else None
-        summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out)
+        summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out,
+                             mode=mode)
         if json_out:
             print_json(summary)
             return
         t = Table(title=f"{r.name} at sea: Hs {hs:g} m, Tp {tp:g} s, heading {heading:g}°, seed {seed}, "
-                        f"{duration:g} s", box=box.SIMPLE)
+                        f"{duration:g} s, {mode} mode", box=box.SIMPLE)
         for col in ("compensation", *(f"eff {a}" for a in AXES), "saturation", "limit viol.", "max swing"):
             t.add_column(col, justify="right")
         for run in summary["runs"]:
