@@ -12,6 +12,11 @@ Active heave compensation pays the rope out and in by how much the tip's earth h
 where the same joints would put it on a calm sea, so the hook holds its earth-fixed height while the
 operator's winch axis moves the set point.
 
+What is commanded is what the joints can do: at sea every arm and winch command is shaped by a
+:class:`LimitShaper` within the joints' speed AND acceleration limits (``acceleration`` in the robot
+file), so the winch, shaped the same way, can take up the vertical motion the boom cannot follow,
+against where the arm will really be.
+
 Never beyond what it knows: the pose is predicted ahead by at most one tick plus the message's age,
 and a pose older than ``stale_after`` (250 ms) stops compensation (the crane then simply rides with
 the vessel); :attr:`Compensator.status` says so.
