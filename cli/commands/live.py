@@ -566,6 +566,8 @@ def _at_sea_options(robot, plant: str, sea: str | None, compensation: str, frame
             seed = int(seeds[-1]) if seeds else 1
         except ValueError:
             raise InvalidParameterError(f"--sea: seed '{seeds[-1]}' is not an integer") from None
+        if seed < 0:  # numpy's seeds are non-negative
+            raise InvalidParameterError(f"--sea: seed '{seeds[-1]}' must be an integer >= 0")
         state = SeaState.parse(",".join(parts))
         motion = VesselMotion(wave_components(state, seed))
         description = (f"Hs {state.hs:g} m, Tp {state.tp:g} s, seed {seed}; compensation {compensation}, "
