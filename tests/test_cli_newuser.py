@@ -26,3 +26,34 @@ def test_a_bad_sea_seed_is_one_line_not_a_traceback(seed):
                                  "--sea", f"hs=2.5,tp=9,seed={seed}"])
     line = _one_red_line(result)
     assert result.exit_code == 1 and "seed" in line and seed in line
+
+
+def _help(*args: str) -> str:
+    result = runner.invoke(app, [*args, "--help"], terminal_width=200)
+    assert result.exit_code == 0, result.output
+    return " ".join(result.output.replace("│", " ").split())  # rich's box borders out: phrases rejoin
+
+
+def test_help_names_every_solver_and_does_not_list_three_robots_of_eleven():
+    for command in ("ik", "grid-report"):
+        text = _help(command)
+        assert "placo-best" in text and "memetic (the default)" in text, command
+    for command in ("show", "fk", "urdf", "ik"):
+        assert "(knuckle, scara, youbot)" not in _help(command), command  # eleven are shipped
+        assert "dhkit robots" in _help(command), command
+
+
+def test_ik_help_gives_the_exit_codes_the_cli_uses():
+    text = _help("ik")
+    assert "exit code 2: a usage mistake" in text and "a usage or input error" not in text
+    unknown = runner.invoke(app, ["ik", "youbot", "--bogus"])
+    assert unknown.exit_code == 2
+
+
+def test_every_command_summary_is_one_sentence_in_the_command_list():
+    # a summary that wraps mid-phrase in the source shows up broken in `dhkit --help`
+    for command in app.registered_commands:
+        name = command.name or command.callback.__name__
+        doc = (command.callback.__doc__ or "").strip()
+        first = doc.split("\n\n")[0]
+        assert "\n" not in first, f"{name}: the summary spans lines: {first!r}"

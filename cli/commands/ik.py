@@ -12,20 +12,17 @@ import typer
 from rich.table import Table
 
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
-from dhkit_cli.common import console, errors_to_exit, fail, fmt, load, print_json
+from dhkit_cli.common import SOLVER_HELP, console, errors_to_exit, fail, fmt, load, print_json
 
 RobotArg = Annotated[
-    str, typer.Argument(help="A shipped robot name (knuckle, scara, youbot) or a path to a robot XML file.")
+    str, typer.Argument(help="A shipped robot name (`dhkit robots` lists them) or a path to a robot XML file.")
 ]
 SolverOpt = Annotated[
     str,
     typer.Option(
         "--solver",
         "-s",
-        help=(
-            "Solver, optionally with parameters: NAME or NAME:KEY=VALUE,KEY=VALUE (e.g. ga:population_size=60,"
-            "refresh=false). Names: dls, memetic, ga, placo, or a plugin's."
-        ),
+        help=SOLVER_HELP,
     ),
 ]
 SeedOpt = Annotated[
@@ -267,8 +264,8 @@ def register(app: typer.Typer) -> None:
 
         Exit code 0: every answer is within the tolerance of the best achievable error (of the target
         itself when it is reachable; with --no-reference, of the target). Exit code 3: the solver
-        stopped further away than that (the answer is still printed). Exit code 1: a usage or input
-        error (one red line).
+        stopped further away than that (the answer is still printed). Exit code 1: a bad value or
+        file; exit code 2: a usage mistake such as an unknown option (either: one red line).
         """
         from dhkit.errors import DHKitError
         from dhkit.solvers import make_solver

@@ -23,7 +23,8 @@ SolverOpt = Annotated[
         "--solver",
         "-s",
         help="Solver, optionally with parameters: NAME or NAME:KEY=VALUE,KEY=VALUE (e.g. "
-        "ga:max_generations=50); names: ga, memetic, dls, placo, or a plugin's; repeat to compare several.",
+        "ga:max_generations=50); names: memetic (the default), dls, ga, placo, placo-best, or a plug-in's; repeat "
+        "to compare several.",
     ),
 ]
 ParamOpt = Annotated[

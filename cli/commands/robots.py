@@ -12,7 +12,7 @@ from rich.table import Table
 from dhkit_cli.common import console, errors_to_exit, fmt, load, print_json
 
 RobotArg = Annotated[
-    str, typer.Argument(help="A shipped robot name (knuckle, scara, youbot) or a path to a robot XML file.")]
+    str, typer.Argument(help="A shipped robot name (`dhkit robots` lists them) or a path to a robot XML file.")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON (SI units: m, rad) for scripts.")]
 
 

@@ -40,8 +40,10 @@ def register(app: typer.Typer) -> None:
             bool, typer.Option("--json", help="Print summary.json's content instead of a table.")
         ] = False,
     ) -> None:
-        """Run the control loop on the MuJoCo plant in a sea state (no sockets): compensation off, tip,
-        tip+winch; efficiency per axis, saturation, limit violations, hook swing; CSV, JSON, PNG, HTML."""
+        """The crane at sea on the MuJoCo plant: compensation off, tip and tip+winch compared.
+
+        No sockets; per run: efficiency per axis, saturation, limit violations, hook swing; CSV, JSON, PNG, HTML.
+        """
         from dhkit.reports.sea import AXES, sea_report
         from dhkit.sea.spectrum import SeaState
         from dhkit.sea.vessel import read_mru_log, read_rao_csv

@@ -35,8 +35,10 @@ def register(app: typer.Typer) -> None:
             bool, typer.Option("--json", help="Print summary.json's content instead of a table.")
         ] = False,
     ) -> None:
-        """Slew 30 deg, luff out and a figure-8 at a short and a long rope, per anti-sway method (and the shapers
-        tuned for a rope 20 % too long and too short): max and residual swing, move time; CSV, JSON, PNG, HTML."""
+        """Anti-sway methods compared on the MuJoCo plant: slew 30 deg, luff out and a figure-8.
+
+        Short and long rope, per method (shapers also tuned 20 % off): max and residual swing, move time; CSV, HTML.
+        """
         from dhkit.control.shaping import METHODS
         from dhkit.reports.sway import MANOEUVRES, ROPES, sway_report
 
