@@ -37,7 +37,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Anti-sway methods compared on the MuJoCo plant: slew 30 deg, luff out and a figure-8.
 
-        Short and long rope, per method (shapers also tuned 20 % off): max and residual swing, move time; CSV, HTML.
+        Short and long rope, per method (shapers also tuned 20 % off): max/residual swing, move time; CSV, PNG, HTML.
         """
         from dhkit.control.shaping import METHODS
         from dhkit.reports.sway import MANOEUVRES, ROPES, sway_report
