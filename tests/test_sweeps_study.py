@@ -110,7 +110,7 @@ def test_csv_targets_relative_to_the_study(tmp_path: Path):
     (cell,) = study.cells()
     assert cell.target_set == "csv:pts.csv" and np.allclose(cell.points[1], [0.1, 0.1, 0.3])
     (tmp_path / "pts.csv").write_text("x,y,z\n0.2,zero,0.3\n", encoding="utf-8")
-    with pytest.raises(StudyError, match=r"pts.csv:2: expected 3 finite numbers"):
+    with pytest.raises(StudyError, match=r"pts.csv:2: column .y.: .zero. is not a number"):
         load_study(tmp_path / "s.toml")
 
 
@@ -124,3 +124,17 @@ def test_a_cold_target_gets_the_same_answer_in_any_batch():
     for column in ("index", "error", "iterations", "q", "stop"):
         assert rows[column] == [v for part in split for v in part[column]], column
     assert set(rows["stop"]) <= {"converged", "max_generations"}  # a budget in generations, not the clock
+
+
+def test_a_study_reads_a_targets_file_as_dhkit_ik_does(tmp_path: Path):
+    # one reader (dhkit.tables): a byte-order mark, a comment line and an upper-case header work in both
+    from dhkit_cli.commands.ik import read_targets_csv as ik_reader
+
+    (tmp_path / "pts.csv").write_bytes("\ufeff# two targets\nX,Y,Z\n0.2,0.0,0.3\n0.1,0.1,0.3\n".encode())
+    (tmp_path / "s.toml").write_text('robots = ["youbot"]\n[targets]\ncsv = "pts.csv"\n[[solvers]]\nname = "dls"\n')
+    (cell,) = load_study(tmp_path / "s.toml").cells()
+    points, rpy = ik_reader(tmp_path / "pts.csv")
+    assert rpy is None and np.array_equal(cell.points, points)
+    (tmp_path / "pts.csv").write_text("x,y,z,roll,pitch,yaw\n0.2,0,0.3,0,0,0\n", encoding="utf-8")
+    with pytest.raises(StudyError, match=r"pts.csv:1: unknown column 'roll'; the header is x,y,z \(metres\)"):
+        load_study(tmp_path / "s.toml")

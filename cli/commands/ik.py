@@ -12,6 +12,7 @@ import typer
 from rich.table import Table
 
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
+from dhkit.tables import POSE_COLUMNS, TARGET_COLUMNS  # the columns of a targets file
 from dhkit_cli.common import SOLVER_HELP, console, errors_to_exit, fail, fmt, load, print_json
 
 RobotArg = Annotated[
@@ -32,21 +33,12 @@ EXIT_MISSED = 3  # ik: the answer is further than the tolerance from the best ac
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON (SI units: m, rad, s); keys in docs/cli-json.md.")]
 
 
-TARGET_COLUMNS = ("x", "y", "z")
-POSE_COLUMNS = ("x", "y", "z", "roll", "pitch", "yaw")
-
-
 def read_targets_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     """Targets ``(N, 3)`` [m] and orientations ``(N, 3)`` [rad] (or ``None``) from a CSV whose header is
     ``x,y,z`` or ``x,y,z,roll,pitch,yaw``; read by :mod:`dhkit.tables`, errors name ``file:line``."""
-    from dhkit.tables import TableFileError, read_numeric_csv
+    from dhkit.tables import read_targets
 
-    valid = "the header is x,y,z (metres) or x,y,z,roll,pitch,yaw (metres, radians)"
-    table = read_numeric_csv(
-        path, what="targets file", valid_columns=valid, is_valid_column=lambda n: n in POSE_COLUMNS
-    )
-    if table.columns not in (TARGET_COLUMNS, POSE_COLUMNS):
-        raise TableFileError(f"{path}:{table.header_line}: {valid}, in that order; got '{','.join(table.columns)}'")
+    table = read_targets(path)
     for row in range(len(table)):
         for j, name in enumerate(TARGET_COLUMNS):
             check_target_value(table.data[row, j], where=table.where(row, name))

@@ -461,29 +461,7 @@ def target_sets(robot, targets: dict[str, Any], study_path: Path | None = None) 
 
 
 def read_targets_csv(path: Path) -> np.ndarray:
-    """Targets ``(N, 3)`` [m] from a CSV with the header ``x,y,z``; errors name ``file:line``."""
-    import csv
+    """Targets ``(N, 3)`` [m] from a CSV with the header ``x,y,z``, read by :func:`dhkit.tables.read_targets`."""
+    from dhkit.tables import read_targets
 
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except OSError as exc:
-        raise StudyError(f"cannot read the targets file: {exc.strerror or exc}", path=str(path)) from None
-    except UnicodeDecodeError:
-        raise StudyError("not UTF-8 text (a CSV with the header x,y,z in metres)", path=str(path)) from None
-    rows = list(csv.reader(text.splitlines()))
-    if not rows or [c.strip().lower() for c in rows[0]] != ["x", "y", "z"]:
-        raise StudyError("the header must be 'x,y,z' (metres)", path=str(path), line=1)
-    points = []
-    for line, row in enumerate(rows[1:], start=2):
-        if not any(c.strip() for c in row):
-            continue
-        try:
-            values = [float(c) for c in row]
-        except ValueError:
-            values = []
-        if len(values) != 3 or not all(np.isfinite(values)):
-            raise StudyError(f"expected 3 finite numbers x,y,z [m]; got '{','.join(row)}'", path=str(path), line=line)
-        points.append(values)
-    if not points:
-        raise StudyError("no targets after the header 'x,y,z'", path=str(path))
-    return np.array(points, dtype=float)
+    return read_targets(path, pose=False).data
