@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 import dhkit
+from dhkit.model.workspace import snake_order
 from dhkit.reports.reference import REACHABLE_TOLERANCE, best_achievable
 from dhkit.solvers.base import make_solver
 
@@ -25,17 +26,6 @@ VARIANTS = {
     "memetic": ("memetic", {}),
     "placo-best": ("placo-best", {}),
 }
-
-
-def snake_order(n: int) -> np.ndarray:
-    """Indices of ``Workspace.grid(n)`` (x slowest) visited so that consecutive targets are neighbours."""
-    order = []
-    for i in range(n):
-        ys = range(n) if i % 2 == 0 else range(n - 1, -1, -1)
-        for row, j in enumerate(ys):
-            zs = range(n) if (i * n + row) % 2 == 0 else range(n - 1, -1, -1)
-            order.extend((i * n + j) * n + k for k in zs)
-    return np.array(order)
 
 
 def run(robot, variant: str, targets: np.ndarray, order: np.ndarray, warm: bool, seed: int):

@@ -7,6 +7,7 @@ import pytest
 
 import dhkit
 from dhkit.errors import InvalidParameterError, UnknownSolverError
+from dhkit.model.workspace import snake_order
 from dhkit.reports.bench import (
     WITHIN,
     IkpyPeer,
@@ -14,7 +15,6 @@ from dhkit.reports.bench import (
     parse_solver_spec,
     run_benchmark,
     run_solver,
-    snake_order,
 )
 
 

@@ -44,6 +44,23 @@ class Workspace:
         return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
+def snake_order(n: int) -> np.ndarray:
+    """Indices into :meth:`Workspace.grid` ``(n**3,)`` visiting neighbours only: a 3D boustrophedon.
+
+    Consecutive targets are one grid step apart, so a warm start follows a path (grid and bench reports,
+    studies). x is the slowest axis, as in ``grid``; y and z reverse direction on every pass.
+    """
+    order = []
+    flip_j = flip_k = False
+    for i in range(n):
+        for j in reversed(range(n)) if flip_j else range(n):
+            for k in reversed(range(n)) if flip_k else range(n):
+                order.append((i * n + j) * n + k)
+            flip_k = not flip_k
+        flip_j = not flip_j
+    return np.array(order, dtype=np.int64)
+
+
 def _refine_extremes(chain, seeds: np.ndarray, direction: np.ndarray, iters: int = 80) -> np.ndarray:
     """Projected gradient ascent of ``direction · p(q)`` within limits; returns the best values found."""
     q = seeds.copy()

@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from dhkit.errors import InvalidParameterError
+from dhkit.model.workspace import snake_order
 
 WITHIN = 1e-3  # [m] a target counts as solved when its error is within this of the best achievable
 PEERS = ("rtb", "ikpy")
@@ -61,17 +62,6 @@ class BenchRow:
 
 
 # ---- grid ---------------------------------------------------------------------------------------
-def snake_order(n: int) -> np.ndarray:
-    """Indices into ``Workspace.grid(n)`` (x slowest) visiting the grid so each step moves one cell."""
-    order = []
-    for i in range(n):
-        js = range(n) if i % 2 == 0 else range(n - 1, -1, -1)
-        for jj, j in enumerate(js):
-            ks = range(n) if (i * n + jj) % 2 == 0 else range(n - 1, -1, -1)
-            order.extend(i * n * n + j * n + k for k in ks)
-    return np.array(order)
-
-
 def parse_solver_spec(spec: str) -> tuple[str, dict]:
     """``"ga:refresh=False,population_size=60"`` -> ``("ga", {...})``; values are Python literals.
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from dhkit.errors import InvalidParameterError
 from dhkit.jsonable import jsonable
+from dhkit.model.workspace import snake_order
 
 WITHIN = 1e-3  # [m] "within 1 mm of the best achievable", the benchmark's count
 GRID_MIN, GRID_MAX = 2, 40  # targets per axis: corners need 2; 40**3 = 64 000 targets is minutes already
@@ -181,19 +182,6 @@ def check_grid_size(n) -> None:
         raise InvalidParameterError(
             f"grid size n must be an integer from {GRID_MIN} to {GRID_MAX} (n^3 targets, corners included); got {n}"
         )
-
-
-def snake_order(n: int) -> np.ndarray:
-    """Indices into ``Workspace.grid(n)`` (x slowest) visiting neighbours only: a 3D boustrophedon."""
-    order = []
-    flip_j = flip_k = False
-    for i in range(n):
-        for j in reversed(range(n)) if flip_j else range(n):
-            for k in reversed(range(n)) if flip_k else range(n):
-                order.append((i * n + j) * n + k)
-            flip_k = not flip_k
-        flip_j = not flip_j
-    return np.array(order, dtype=np.int64)
 
 
 def target_seed(seed: int, index: int) -> np.random.SeedSequence:

@@ -442,7 +442,7 @@ def _range(r: _Reader, where: tuple, table: dict) -> list:
 # ---- targets ----------------------------------------------------------------------------------------
 def target_sets(robot, targets: dict[str, Any], study_path: Path | None = None) -> list[TargetSet]:
     """The study's target sets for one robot (grid, random, CSV), each with its warm order."""
-    from dhkit.reports.grid import snake_order
+    from dhkit.model.workspace import snake_order
 
     out = []
     if "grid" in targets:
