@@ -21,7 +21,7 @@ import time
 from rich.console import Console
 from rich.table import Table
 
-from dhkit.sweeps.executor import Executor
+from dhkit.parallel import Executor
 from dhkit.sweeps.runner import run_cell
 from dhkit.sweeps.study import parse_study
 

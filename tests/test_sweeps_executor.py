@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from dhkit.parallel import Executor, ExecutorError, run_parallel
 from dhkit.reports.bench import run_benchmark
-from dhkit.sweeps.executor import Executor, ExecutorError, run_parallel
 from dhkit_cli.main import app
 
 HANG_GUARD = 120  # [s]
@@ -116,3 +116,25 @@ def _state(pid: int) -> str:
         return (Path(f"/proc/{pid}/status").read_text().split("State:")[1].split("\n")[0]).lower()
     except (OSError, IndexError):
         return "zombie"
+
+
+def _dhkit_imports(path: Path) -> set[str]:
+    import ast
+
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+    return {n for n in names if n.startswith("dhkit")}
+
+
+def test_reports_and_sweeps_do_not_import_each_other_in_a_cycle():
+    # sweeps sit above reports (a study reuses the grid's limits and the bench's solver specs); the executor
+    # both need lives below them in dhkit.parallel, which imports neither (lazy imports in functions count)
+    root = Path(__file__).resolve().parents[1] / "dhkit"
+    upward = {f"reports/{p.name}": sorted(n for n in _dhkit_imports(p) if n.startswith("dhkit.sweeps"))
+              for p in sorted((root / "reports").glob("*.py"))}
+    assert {k: v for k, v in upward.items() if v} == {}
+    assert not {n for n in _dhkit_imports(root / "parallel.py") if n.startswith(("dhkit.reports", "dhkit.sweeps"))}

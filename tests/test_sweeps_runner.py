@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from dhkit.sweeps.executor import Executor
+from dhkit.parallel import Executor
 from dhkit.sweeps.runner import run_cell, run_study, write_cell, write_results
 from dhkit.sweeps.study import parse_study
 

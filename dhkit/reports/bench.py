@@ -338,14 +338,14 @@ def run_benchmark(robots, solvers, *, peers=PEERS, modes=("cold", "warm"), grid:
     """Every solver spec and peer, in every mode, on every robot (names or :class:`Robot`).
 
     ``jobs > 1`` runs the (robot, solver, mode) runs on that many Dask workers
-    (:mod:`dhkit.sweeps.executor`, as ``dhkit sweep`` and ``grid-report --jobs``); the rows come back
+    (:mod:`dhkit.parallel`, as ``dhkit sweep`` and ``grid-report --jobs``); the rows come back
     in the same order, but each run's times then share the machine with the others.
     """
     import dhkit
     from dhkit.errors import UnknownSolverError
+    from dhkit.parallel import run_parallel
     from dhkit.reports.reference import best_achievable
     from dhkit.solvers import available_solvers
-    from dhkit.sweeps.executor import run_parallel
 
     known = available_solvers()
     for spec in solvers:  # a typo fails now, not after minutes of benchmarking

@@ -228,8 +228,8 @@ def _pack(results: list[tuple]) -> list[tuple]:
 def _worker_solver(fingerprint: str, spec, workspace, solver_name: str, params: dict[str, Any], seed: int):
     """The robot and warmed-up solver of one grid run, built once per worker process."""
     from dhkit.model.robot import Robot
+    from dhkit.parallel import worker_cache
     from dhkit.solvers.base import make_solver
-    from dhkit.sweeps.executor import worker_cache
 
     def build():
         robot = Robot(spec)
@@ -344,9 +344,9 @@ def solve_grid(
 
 
 def _solve_parallel(robot, solver_name, params, seed, targets, jobs, chunk, progress) -> list[tuple]:
-    """Chunks of targets on ``jobs`` Dask workers (:mod:`dhkit.sweeps.executor`, as ``dhkit sweep``)."""
+    """Chunks of targets on ``jobs`` Dask workers (:mod:`dhkit.parallel`, as ``dhkit sweep``)."""
+    from dhkit.parallel import run_parallel
     from dhkit.reports.reference import robot_fingerprint
-    from dhkit.sweeps.executor import run_parallel
 
     count = targets.shape[0]
     fingerprint = robot_fingerprint(robot)

@@ -62,7 +62,7 @@ class SweepOutcome:
 # ---- one cell (runs on a worker) ----------------------------------------------------------------------
 def _robot(source: str):
     from dhkit import load_robot
-    from dhkit.sweeps.executor import worker_cache
+    from dhkit.parallel import worker_cache
 
     def build():
         robot = load_robot(source)
@@ -73,8 +73,8 @@ def _robot(source: str):
 
 
 def _solver(cell: Cell):
+    from dhkit.parallel import worker_cache
     from dhkit.solvers import make_solver
-    from dhkit.sweeps.executor import worker_cache
 
     robot = _robot(cell.robot_source)
 
@@ -203,12 +203,12 @@ def run_study(
 ) -> SweepOutcome:
     """Run the cells of ``study`` not yet stored in ``out``; write each as it finishes, then ``results.parquet``.
 
-    ``executor``: an open :class:`~dhkit.sweeps.executor.Executor` (else one is opened with ``workers``
+    ``executor``: an open :class:`~dhkit.parallel.Executor` (else one is opened with ``workers``
     or ``scheduler``). ``progress(done, total, failed)`` after each cell (and once at the start);
     ``on_cell(cell, path)`` after each computed cell is stored. Ctrl-C (``KeyboardInterrupt``) stops
     at once; the cells stored so far are kept and a rerun skips them.
     """
-    from dhkit.sweeps.executor import Executor
+    from dhkit.parallel import Executor
 
     out = Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
