@@ -1,13 +1,31 @@
-"""The reachable workspace's bounding box, and the normalisation the GA's cost uses."""
+"""The reachable workspace's bounding box, and the normalisation the GA's cost uses.
+
+Computing a box takes 0.1 to 0.4 s per arm (60 000 FK samples, then each face pushed out by a bounded
+ascent), so ``dhkit robots`` would spend seconds on eleven arms at every call. The result is kept on disk:
+``$DHKIT_CACHE_DIR/workspace/`` (default ``~/.cache/dhkit/workspace/``), one small JSON file per key.
+The key is the arm's kinematic fingerprint (joint limits, and the tool position at a fixed set of
+configurations, which covers the D-H rows, base and tool), the sampling settings and
+:data:`ALGORITHM_VERSION`. A file that cannot be read or written is recomputed, never an error.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import json
+import logging
+import os
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 DEFAULT_SAMPLES = 60_000
 DEFAULT_SEED = 0
+ALGORITHM_VERSION = 1  # bump when compute_workspace() gives another box for the same arm and settings
+PROBES = 32  # configurations whose FK enters the fingerprint
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -80,7 +98,72 @@ def _refine_extremes(chain, seeds: np.ndarray, direction: np.ndarray, iters: int
     return value
 
 
-def compute_workspace(chain, samples: int = DEFAULT_SAMPLES, seed: int = DEFAULT_SEED) -> Workspace:
+def cache_dir() -> Path:
+    """Where boxes are cached: ``$DHKIT_CACHE_DIR/workspace`` or ``~/.cache/dhkit/workspace``."""
+    root = os.environ.get("DHKIT_CACHE_DIR") or str(Path.home() / ".cache" / "dhkit")
+    return Path(root).expanduser() / "workspace"
+
+
+def kinematic_fingerprint(chain) -> str:
+    """A hash of what the box depends on: the limits and the tool's FK (D-H rows, base, tool) at fixed probes."""
+    lower = np.ascontiguousarray(chain.lower, dtype=np.float64)
+    upper = np.ascontiguousarray(chain.upper, dtype=np.float64)
+    probes = np.random.default_rng(20261216).uniform(0.0, 1.0, size=(PROBES, chain.n))
+    # probes spread over the limits and beyond them: every row moves the tool somewhere
+    q = lower + probes * (upper - lower) + (probes - 0.5)
+    h = hashlib.sha256()
+    h.update(repr((chain.n, lower.tolist(), upper.tolist())).encode())
+    h.update(np.round(np.ascontiguousarray(chain.fk_batch(q), dtype=np.float64), 12).tobytes())
+    return h.hexdigest()[:32]
+
+
+def compute_workspace(chain, samples: int = DEFAULT_SAMPLES, seed: int = DEFAULT_SEED, *,
+                      cache: bool = True) -> Workspace:
+    """The box of :func:`sample_workspace`, from the disk cache when it is there (see the module's note)."""
+    if not cache:
+        return sample_workspace(chain, samples, seed)
+    key = hashlib.sha256(repr((ALGORITHM_VERSION, kinematic_fingerprint(chain), samples, seed)).encode())
+    path = cache_dir() / f"{key.hexdigest()[:32]}.json"
+    cached = _load(path)
+    if cached is not None:
+        return cached
+    ws = sample_workspace(chain, samples, seed)
+    _save(path, ws)
+    return ws
+
+
+def _load(path: Path) -> Workspace | None:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        lower, upper = np.array(data["lower"], dtype=float), np.array(data["upper"], dtype=float)
+        reach = float(data["reach"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None  # absent, or written by something else: compute it again
+    if lower.shape != (3,) or upper.shape != (3,) or not (np.all(np.isfinite(lower)) and np.all(lower <= upper)):
+        return None
+    lower.setflags(write=False)
+    upper.setflags(write=False)
+    return Workspace(lower=lower, upper=upper, reach=reach)
+
+
+def _save(path: Path, ws: Workspace) -> None:
+    # floats as JSON round-trip exactly (repr), so a cached box equals the computed one bit for bit
+    text = json.dumps({"lower": ws.lower.tolist(), "upper": ws.upper.tolist(), "reach": ws.reach,
+                       "algorithm": ALGORITHM_VERSION})
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp")
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)  # atomic: a process reading at the same time sees the whole file or none
+    except OSError as exc:
+        log.debug("workspace cache %s not written: %s", path, exc)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+
+
+def sample_workspace(chain, samples: int = DEFAULT_SAMPLES, seed: int = DEFAULT_SEED) -> Workspace:
     """Seeded sampling within the limits, then each box face pushed out by a bounded ascent."""
     rng = np.random.default_rng(seed)
     n = chain.n
