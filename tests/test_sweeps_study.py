@@ -138,3 +138,17 @@ def test_a_study_reads_a_targets_file_as_dhkit_ik_does(tmp_path: Path):
     (tmp_path / "pts.csv").write_text("x,y,z,roll,pitch,yaw\n0.2,0,0.3,0,0,0\n", encoding="utf-8")
     with pytest.raises(StudyError, match=r"pts.csv:1: unknown column 'roll'; the header is x,y,z \(metres\)"):
         load_study(tmp_path / "s.toml")
+
+
+def test_an_unknown_robot_lists_the_shipped_ones_once_and_a_bad_file_says_its_line(tmp_path: Path):
+    study = tmp_path / "s.toml"
+    study.write_text('robots = ["nosuch"]\n[targets]\ngrid = 2\n[[solvers]]\nname = "dls"\n', encoding="utf-8")
+    with pytest.raises(StudyError) as info:
+        load_study(study)
+    message = str(info.value)
+    assert message.startswith(f"{study}:1: robots: 'nosuch' is neither a shipped robot nor a file")
+    assert message.count("youbot") == 1, message
+    (tmp_path / "arm.xml").write_text('<robot name="x" format="7"/>', encoding="utf-8")
+    study.write_text(study.read_text(encoding="utf-8").replace("nosuch", "arm.xml"), encoding="utf-8")
+    with pytest.raises(StudyError, match=r"s.toml:1: robots: 'arm.xml': .*arm.xml:1: robot.format: '7'"):
+        load_study(study)

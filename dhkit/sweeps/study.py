@@ -286,11 +286,13 @@ def _robots(r: _Reader, data: dict, path: Path) -> tuple[str, ...]:
         source = name
         if name not in shipped_robots():
             candidate = Path(name) if Path(name).is_absolute() else path.parent / name
+            if not candidate.is_file():  # the list of what is valid once, not once more from load_robot
+                r.fail(("robots",), f"'{name}' is neither a shipped robot nor a file ({candidate}); {valid}")
             source = str(candidate)
         try:
             load_robot(source)
-        except DHKitError as exc:
-            r.fail(("robots",), f"'{name}': {exc}; {valid}")
+        except DHKitError as exc:  # the robot file's own file:line: field: message
+            r.fail(("robots",), f"'{name}': {exc}")
         out.append(source)
     if len(set(out)) != len(out):
         r.fail(("robots",), f"a robot is listed twice: {robots}")
