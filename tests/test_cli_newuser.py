@@ -57,3 +57,13 @@ def test_every_command_summary_is_one_sentence_in_the_command_list():
         doc = (command.callback.__doc__ or "").strip()
         first = doc.split("\n\n")[0]
         assert "\n" not in first, f"{name}: the summary spans lines: {first!r}"
+
+
+@pytest.mark.parametrize("args", [["sweep", "examples/studies/quickstart.toml", "--workers", "0"],
+                                  ["grid-report", "--robot", "youbot", "--jobs", "0"],
+                                  ["bench", "--quick", "--jobs", "0"]])
+def test_a_count_below_one_is_a_bad_value_everywhere(args):
+    # exit 1 (bad value) for every command, not 2 (usage) for one and 1 for the others
+    result = runner.invoke(app, args)
+    line = _one_red_line(result)
+    assert result.exit_code == 1 and "must be >= 1; got 0" in line, line

@@ -37,7 +37,7 @@ def register(app: typer.Typer) -> None:
         ] = None,
         workers: Annotated[
             int | None,
-            typer.Option("--workers", "-w", help="Local Dask worker processes (default: one per core).", min=1),
+            typer.Option("--workers", "-w", help="Local Dask worker processes, >= 1 (default: one per core)."),
         ] = None,
         scheduler: Annotated[
             str | None,
@@ -66,6 +66,8 @@ def _sweep(study_file: Path, out: Path | None, workers: int | None, scheduler: s
 
     if workers is not None and scheduler is not None:
         fail("give --workers or --scheduler, not both (a cluster has the workers its user started)")
+    if workers is not None and workers < 1:  # a bad value (exit 1), as grid-report's and bench's --jobs
+        fail(f"--workers must be >= 1; got {workers}")
     study = load_study(study_file)
     folder = out if out is not None else Path("reports/sweep") / study.path.stem
     if folder.exists() and not folder.is_dir():
