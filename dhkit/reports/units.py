@@ -21,28 +21,26 @@ def _sig(value: float, digits: int) -> str:
     return text.rstrip("0").rstrip(".") if "." in text else text  # "1.20" -> "1.2", "1.000" -> "1"
 
 
-def length_text(value: float | None, digits: int = 3) -> str:
-    """A length [m] as ``"0 mm"``, ``"0.412 mm"``, ``"129 mm"``, ``"5.78 m"`` or ``"85983 m"``."""
+def _milli_or_unit(value: float | None, digits: int, floor: float, unit: str) -> str:
+    """``value`` [unit] in milli-units below 1000 of them, else in units; below ``floor``: ``"0 m<unit>"``."""
     if value is None or not math.isfinite(value):
         return "-"
     a = abs(value)
-    if a < FLOOR_M:
-        return "0 mm"
+    if a < floor:
+        return f"0 m{unit}"
     if round(a * 1e3, max(0, digits - 1 - math.floor(math.log10(a * 1e3)))) < 1000:
-        return f"{_sig(value * 1e3, digits)} mm"
-    return f"{_sig(value, digits)} m"
+        return f"{_sig(value * 1e3, digits)} m{unit}"
+    return f"{_sig(value, digits)} {unit}"
+
+
+def length_text(value: float | None, digits: int = 3) -> str:
+    """A length [m] as ``"0 mm"``, ``"0.412 mm"``, ``"129 mm"``, ``"5.78 m"`` or ``"85983 m"``."""
+    return _milli_or_unit(value, digits, FLOOR_M, "m")
 
 
 def duration_text(value: float | None, digits: int = 3) -> str:
     """A duration [s] as ``"0 ms"``, ``"0.35 ms"``, ``"120 ms"`` or ``"1.38 s"``."""
-    if value is None or not math.isfinite(value):
-        return "-"
-    a = abs(value)
-    if a < FLOOR_S:
-        return "0 ms"
-    if round(a * 1e3, max(0, digits - 1 - math.floor(math.log10(a * 1e3)))) < 1000:
-        return f"{_sig(value * 1e3, digits)} ms"
-    return f"{_sig(value, digits)} s"
+    return _milli_or_unit(value, digits, FLOOR_S, "s")
 
 
 __all__ = ["duration_text", "length_text"]
