@@ -12,20 +12,18 @@ import typer
 from rich.table import Table
 
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
-from dhkit_cli.common import console, errors_to_exit, fail, fmt, load, print_json
+from dhkit.tables import POSE_COLUMNS, TARGET_COLUMNS  # the columns of a targets file
+from dhkit_cli.common import SOLVER_HELP, console, errors_to_exit, fail, fmt, load, print_json
 
 RobotArg = Annotated[
-    str, typer.Argument(help="A shipped robot name (knuckle, scara, youbot) or a path to a robot XML file.")
+    str, typer.Argument(help="A shipped robot name (`dhkit robots` lists them) or a path to a robot XML file.")
 ]
 SolverOpt = Annotated[
     str,
     typer.Option(
         "--solver",
         "-s",
-        help=(
-            "Solver, optionally with parameters: NAME or NAME:KEY=VALUE,KEY=VALUE (e.g. ga:population_size=60,"
-            "refresh=false). Names: dls, memetic, ga, placo, or a plugin's."
-        ),
+        help=SOLVER_HELP,
     ),
 ]
 SeedOpt = Annotated[
@@ -35,21 +33,12 @@ EXIT_MISSED = 3  # ik: the answer is further than the tolerance from the best ac
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON (SI units: m, rad, s); keys in docs/cli-json.md.")]
 
 
-TARGET_COLUMNS = ("x", "y", "z")
-POSE_COLUMNS = ("x", "y", "z", "roll", "pitch", "yaw")
-
-
 def read_targets_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     """Targets ``(N, 3)`` [m] and orientations ``(N, 3)`` [rad] (or ``None``) from a CSV whose header is
     ``x,y,z`` or ``x,y,z,roll,pitch,yaw``; read by :mod:`dhkit.tables`, errors name ``file:line``."""
-    from dhkit.tables import TableFileError, read_numeric_csv
+    from dhkit.tables import read_targets
 
-    valid = "the header is x,y,z (metres) or x,y,z,roll,pitch,yaw (metres, radians)"
-    table = read_numeric_csv(
-        path, what="targets file", valid_columns=valid, is_valid_column=lambda n: n in POSE_COLUMNS
-    )
-    if table.columns not in (TARGET_COLUMNS, POSE_COLUMNS):
-        raise TableFileError(f"{path}:{table.header_line}: {valid}, in that order; got '{','.join(table.columns)}'")
+    table = read_targets(path)
     for row in range(len(table)):
         for j, name in enumerate(TARGET_COLUMNS):
             check_target_value(table.data[row, j], where=table.where(row, name))
@@ -267,8 +256,8 @@ def register(app: typer.Typer) -> None:
 
         Exit code 0: every answer is within the tolerance of the best achievable error (of the target
         itself when it is reachable; with --no-reference, of the target). Exit code 3: the solver
-        stopped further away than that (the answer is still printed). Exit code 1: a usage or input
-        error (one red line).
+        stopped further away than that (the answer is still printed). Exit code 1: a bad value or
+        file; exit code 2: a usage mistake such as an unknown option (either: one red line).
         """
         from dhkit.errors import DHKitError
         from dhkit.solvers import make_solver

@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from dhkit.errors import InvalidParameterError
+from dhkit.model.workspace import snake_order
 
 WITHIN = 1e-3  # [m] a target counts as solved when its error is within this of the best achievable
 PEERS = ("rtb", "ikpy")
@@ -61,17 +62,6 @@ class BenchRow:
 
 
 # ---- grid ---------------------------------------------------------------------------------------
-def snake_order(n: int) -> np.ndarray:
-    """Indices into ``Workspace.grid(n)`` (x slowest) visiting the grid so each step moves one cell."""
-    order = []
-    for i in range(n):
-        js = range(n) if i % 2 == 0 else range(n - 1, -1, -1)
-        for jj, j in enumerate(js):
-            ks = range(n) if (i * n + jj) % 2 == 0 else range(n - 1, -1, -1)
-            order.extend(i * n * n + j * n + k for k in ks)
-    return np.array(order)
-
-
 def parse_solver_spec(spec: str) -> tuple[str, dict]:
     """``"ga:refresh=False,population_size=60"`` -> ``("ga", {...})``; values are Python literals.
 
@@ -348,14 +338,14 @@ def run_benchmark(robots, solvers, *, peers=PEERS, modes=("cold", "warm"), grid:
     """Every solver spec and peer, in every mode, on every robot (names or :class:`Robot`).
 
     ``jobs > 1`` runs the (robot, solver, mode) runs on that many Dask workers
-    (:mod:`dhkit.sweeps.executor`, as ``dhkit sweep`` and ``grid-report --jobs``); the rows come back
+    (:mod:`dhkit.parallel`, as ``dhkit sweep`` and ``grid-report --jobs``); the rows come back
     in the same order, but each run's times then share the machine with the others.
     """
     import dhkit
     from dhkit.errors import UnknownSolverError
+    from dhkit.parallel import run_parallel
     from dhkit.reports.reference import best_achievable
     from dhkit.solvers import available_solvers
-    from dhkit.sweeps.executor import run_parallel
 
     known = available_solvers()
     for spec in solvers:  # a typo fails now, not after minutes of benchmarking

@@ -30,6 +30,7 @@ import numpy as np
 
 from dhkit.errors import InvalidParameterError
 from dhkit.jsonable import jsonable
+from dhkit.model.workspace import snake_order
 
 WITHIN = 1e-3  # [m] "within 1 mm of the best achievable", the benchmark's count
 GRID_MIN, GRID_MAX = 2, 40  # targets per axis: corners need 2; 40**3 = 64 000 targets is minutes already
@@ -183,19 +184,6 @@ def check_grid_size(n) -> None:
         )
 
 
-def snake_order(n: int) -> np.ndarray:
-    """Indices into ``Workspace.grid(n)`` (x slowest) visiting neighbours only: a 3D boustrophedon."""
-    order = []
-    flip_j = flip_k = False
-    for i in range(n):
-        for j in reversed(range(n)) if flip_j else range(n):
-            for k in reversed(range(n)) if flip_k else range(n):
-                order.append((i * n + j) * n + k)
-            flip_k = not flip_k
-        flip_j = not flip_j
-    return np.array(order, dtype=np.int64)
-
-
 def target_seed(seed: int, index: int) -> np.random.SeedSequence:
     """The RNG stream of target ``index``: independent of the order and process it is solved in."""
     return np.random.SeedSequence([int(seed), int(index)])
@@ -240,8 +228,8 @@ def _pack(results: list[tuple]) -> list[tuple]:
 def _worker_solver(fingerprint: str, spec, workspace, solver_name: str, params: dict[str, Any], seed: int):
     """The robot and warmed-up solver of one grid run, built once per worker process."""
     from dhkit.model.robot import Robot
+    from dhkit.parallel import worker_cache
     from dhkit.solvers.base import make_solver
-    from dhkit.sweeps.executor import worker_cache
 
     def build():
         robot = Robot(spec)
@@ -356,9 +344,9 @@ def solve_grid(
 
 
 def _solve_parallel(robot, solver_name, params, seed, targets, jobs, chunk, progress) -> list[tuple]:
-    """Chunks of targets on ``jobs`` Dask workers (:mod:`dhkit.sweeps.executor`, as ``dhkit sweep``)."""
+    """Chunks of targets on ``jobs`` Dask workers (:mod:`dhkit.parallel`, as ``dhkit sweep``)."""
+    from dhkit.parallel import run_parallel
     from dhkit.reports.reference import robot_fingerprint
-    from dhkit.sweeps.executor import run_parallel
 
     count = targets.shape[0]
     fingerprint = robot_fingerprint(robot)
