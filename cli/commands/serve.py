@@ -120,7 +120,8 @@ def check_input_rate(rate: float, option: str = "--rate") -> None:
 def anti_sway_option(robot, method: str, *, swing_measured: bool):
     """``--anti-sway`` checked and turned into an :class:`~dhkit.control.shaping.AntiSway` (None for off).
 
-    ``feedback`` needs the hook's measured swing, which only an in-process plant provides for now."""
+    ``feedback`` needs the hook's measured swing: an in-process plant (``run``) or, over the network, ``swing``
+    messages from the plant's view (``dhkit view --plant mujoco``) or a rope-angle sensor client (``serve``)."""
     from dhkit.control.shaping import AntiSway, check_method
     from dhkit.errors import InvalidParameterError
 
@@ -132,7 +133,7 @@ def anti_sway_option(robot, method: str, *, swing_measured: bool):
         raise InvalidParameterError(f"--anti-sway {method}: robot '{robot.name}' has no hanging hook")
     if method == "feedback" and not swing_measured:
         raise InvalidParameterError("--anti-sway feedback needs the hook's measured swing: use dhkit run --plant "
-                                    "mujoco (the protocol has no swing message yet)")
+                                    "mujoco, or dhkit serve with a view that sends 'swing' messages")
     return AntiSway(method, default_length=float(0.5 * (sub.lower[0] + sub.upper[0])))
 
 
@@ -182,7 +183,8 @@ def register(app: typer.Typer) -> None:
         max_clients: MaxClientsOpt = 256,
         verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Log connections and refusals.")] = False,
         anti_sway: Annotated[
-            str, typer.Option("--anti-sway", help="Hook anti-sway: off, zv, zvd or ei (input shaping of the tip).")
+            str, typer.Option("--anti-sway", help="Hook anti-sway: off, zv, zvd or ei (input shaping of the tip), or "
+                              "feedback (from the 'swing' messages of dhkit view --plant mujoco or a swing sensor).")
         ] = "off",
         compensation: Annotated[
             str, typer.Option("--compensation", help="At sea (a robot with <mount>): off, tip or tip+winch, from "
@@ -213,7 +215,7 @@ def register(app: typer.Typer) -> None:
         config.ssl_context()  # a bad certificate is refused before the robot loads
         r = load(robot)
         the_solver = solver_from_spec(solver, r)  # NAME[:KEY=VALUE,...], as ik and bench take it
-        sway = anti_sway_option(r, anti_sway, swing_measured=False)
+        sway = anti_sway_option(r, anti_sway, swing_measured=True)  # feedback: from the views' 'swing' messages
         compensator = _compensator(r, compensation, frame)
 
         async def main():
@@ -237,6 +239,9 @@ def register(app: typer.Typer) -> None:
             )
             if sway is not None:
                 console.print(f"  {sway.describe()} (retuned from the winch each tick)", highlight=False)
+                if sway.method == "feedback":
+                    console.print("  feedback damps the swing reported by 'swing' messages (dhkit view --plant "
+                                  "mujoco sends them); none for 250 ms: no damping", highlight=False)
             if compensator is not None:
                 console.print(f"  at sea: compensation {compensation} in the {frame} frame, from the 'vessel' "
                               "messages of the plant's view or an MRU client", highlight=False)
@@ -439,12 +444,14 @@ def register(app: typer.Typer) -> None:
             at_sea = _at_sea_options(r, plant, sea, "off", "earth")
             the_plant = at_sea["plant"] if at_sea else None
         publish = the_plant is not None and getattr(the_plant, "vessel_motion", None) is not None
+        publish_swing = the_plant is not None and the_plant.state().swing is not None  # a hanging hook: 'swing'
         if not headless:
             from dhkit.viz.meshcat_view import run_view
 
             result = run_view(
                 plant=the_plant,
                 publish_vessel=publish,
+                publish_swing=publish_swing,
                 robot=r,
                 host=host,
                 port=port,
@@ -489,6 +496,7 @@ def register(app: typer.Typer) -> None:
                 on_state=on_state,
                 on_status=_print_status,
                 publish_vessel=publish,
+                publish_swing=publish_swing,
             )
             if the_plant is not None:
                 view.actuators = the_plant  # the MuJoCo plant steps instead of the simulated joints

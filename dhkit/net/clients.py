@@ -380,10 +380,13 @@ class ViewClient:
         keep_history: bool = False,
         tls_ca: str | None = None,
         publish_vessel: bool = False,
+        publish_swing: bool = False,
     ):
         self._conn = _Connection(host, port, "view", token=token, feedback=feedback, name=name, tls_ca=tls_ca)
         # A plant on a vessel (anything with ``mru()``) also sends the MRU's pose before each state.
         self.publish_vessel = publish_vessel
+        # A plant with a hanging hook (``state().swing``) also sends the hook's swing before each state.
+        self.publish_swing = publish_swing
         self.robot = robot
         if lag is not None and not (math.isfinite(lag) and lag > 0):  # before connecting, not after
             raise InvalidParameterError(f"lag must be a time constant > 0 s or None, got {lag}")
@@ -433,6 +436,12 @@ class ViewClient:
         act = self.actuators
         if self.publish_vessel:
             await self._conn.send(proto.vessel_message(act.mru()))
+        if self.publish_swing:
+            from dhkit.control.shaping import SwingMeasurement
+
+            swing = SwingMeasurement.from_plant(act.state())
+            if swing is not None:
+                await self._conn.send(proto.swing_message(swing))
         msg = {"type": "state", "theta_a": act.theta, "thetadot_a": act.thetadot}
         if seq is not None:
             msg["seq"] = seq

@@ -292,10 +292,20 @@ def _vessel(obj: dict, dims: Dimensions) -> VesselMsg:
     for i, name in ((3, "roll"), (4, "pitch")):
         if abs(pose[i]) > VESSEL_MAX_ANGLE:
             raise ProtocolError(f"{name} {pose[i]:g} rad is beyond +-pi/2", field=f"pose[{i}]")
+    return VesselMsg(pose=pose, velocity=np.zeros(6) if vel is None else vel, t=_time(obj))
+
+
+def _time(obj: dict) -> float | None:
+    """The optional sender's clock ``t`` [s]: a finite number of at most 1e300 (a longer integer would
+    overflow a float)."""
     t = obj.get("t")
-    if t is not None and not _is_number(t):
+    if t is None:
+        return None
+    if not _is_number(t):
         raise ProtocolError(f"must be a number [s], got {_kind(t)}", field="t")
-    return VesselMsg(pose=pose, velocity=np.zeros(6) if vel is None else vel, t=None if t is None else float(t))
+    if abs(t) > 1e300:
+        raise ProtocolError("is out of range (|t| <= 1e300 s)", field="t")
+    return float(t)
 
 
 def vessel_message(state) -> dict:
@@ -306,6 +316,58 @@ def vessel_message(state) -> dict:
 
 _PARSERS["vessel"] = _vessel
 CLIENT_TYPES = CLIENT_TYPES + ("vessel",)
+
+# ---- anti-sway: the hook's measured swing from the plant or a rope-angle sensor (docs/protocol.md, "swing") -
+SWING_MAX_ANGLE = math.pi / 2  # [rad] a hook offset beyond the rope's length is not a swing
+SWING_MAX_RATE = 100.0  # [rad/s] far beyond any pendulum on a rope of 0.5 m or more (sqrt(g/L) ~ 4.4 rad/s)
+SWING_MAX_LENGTH = 10_000.0  # [m] rope length
+
+
+@dataclass(frozen=True)
+class SwingMsg:
+    """``angle`` ``(2,)`` [rad]: the hook's horizontal offset from straight below the rope's top over the rope
+    length (robot frame x, y); ``rate`` ``(2,)`` its rate [rad/s] (zeros when not sent); ``rope_length`` [m]
+    (None: the controller's own, from the winch joint); ``t`` [s] the sender's clock."""
+
+    angle: np.ndarray
+    rate: np.ndarray
+    rope_length: float | None = None
+    t: float | None = None
+
+    def measurement(self, t: float = 0.0):
+        """As the controller's :class:`~dhkit.control.shaping.SwingMeasurement` (its age counts from receipt)."""
+        from dhkit.control.shaping import SwingMeasurement
+
+        return SwingMeasurement(float(t), self.angle.copy(), self.rate.copy(), self.rope_length)
+
+
+def _swing(obj: dict, dims: Dimensions) -> SwingMsg:
+    angle = _numbers(obj, "angle", required=True, min_len=2, max_len=2, lo=-SWING_MAX_ANGLE, hi=SWING_MAX_ANGLE)
+    rate = _numbers(obj, "rate", min_len=2, max_len=2, lo=-SWING_MAX_RATE, hi=SWING_MAX_RATE)
+    length = obj.get("rope_length")
+    if length is not None:
+        if not _is_number(length):
+            raise ProtocolError(f"must be a number [m], got {_kind(length)}", field="rope_length")
+        if not 0 < length <= SWING_MAX_LENGTH:  # a huge integer compares without overflow
+            shown = f"{length:g} m" if abs(length) <= 1e300 else "the value"
+            raise ProtocolError(f"{shown} is outside (0, {SWING_MAX_LENGTH:g}] m", field="rope_length")
+    t = _time(obj)
+    return SwingMsg(angle=angle, rate=np.zeros(2) if rate is None else rate,
+                    rope_length=None if length is None else float(length), t=None if t is None else float(t))
+
+
+def swing_message(measurement) -> dict:
+    """The ``swing`` message for a :class:`~dhkit.control.shaping.SwingMeasurement` (what the MuJoCo plant's
+    view sends, from ``SwingMeasurement.from_plant(plant.state())``)."""
+    msg = {"type": "swing", "t": float(measurement.t), "angle": [float(v) for v in measurement.angle],
+           "rate": [float(v) for v in measurement.rate]}
+    if measurement.length is not None:
+        msg["rope_length"] = float(measurement.length)
+    return msg
+
+
+_PARSERS["swing"] = _swing
+CLIENT_TYPES = CLIENT_TYPES + ("swing",)
 
 # ---- field checks -------------------------------------------------------------------------------------
 def _kind(value) -> str:

@@ -70,6 +70,7 @@ WATCHER_WRITE_BUFFER = 16384  # [bytes] a watcher's transport buffer high-water 
 HELLO_TIMEOUT = 10.0  # [s] a connection that has not said a valid hello by then is closed
 TOKEN_FREE_TRIES = 2  # wrong tokens from one address before its hellos are slowed down
 TOKEN_MAX_DELAY = 30.0  # [s] the longest wait imposed on a hello from an address that guessed wrong
+SWAY_RETUNE = 0.05  # the anti-sway frequency moved by more than this fraction: a new ``anti_sway`` status event
 TOKEN_FORGET = 600.0  # [s] an address's wrong tokens are forgotten after this long without one
 
 
@@ -657,6 +658,8 @@ class ControlServer:
             self._on_mapping(client, msg)
         elif isinstance(msg, proto.VesselMsg):
             self._on_vessel(client, msg)
+        elif isinstance(msg, proto.SwingMsg):
+            self._on_swing(client, msg)
         elif isinstance(msg, proto.Ping):
             client.send({"type": "pong", "id": msg.id, "time": time.time()})
         elif isinstance(msg, proto.Bye):
@@ -744,6 +747,7 @@ class ControlServer:
             "driving": self._driver is not None,
             "watch_rate": self.config.rate / self.config.watch_every,
             "max_clients": self.config.max_clients,
+            "anti_sway": self.anti_sway_status(),
         }
 
     def _on_input(self, client: _Client, msg: proto.InputMsg) -> None:
@@ -767,6 +771,43 @@ class ControlServer:
                                               field="type"))
             return
         self.controller.receive_vessel(msg)  # pose (6,), velocity (6,); its age counts from now
+
+    def _on_swing(self, client: _Client, msg: proto.SwingMsg) -> None:
+        """The hook's measured swing (from the plant's view or a rope-angle sensor / camera client, both views):
+        to the controller's anti-sway feedback; its age counts from now (stale after 250 ms)."""
+        if client.role != "view":
+            self._error(client, ProtocolError("'swing' messages come from a view or swing-sensor client; this is an "
+                                              "input", field="type"))
+            return
+        self.controller.receive_swing(msg.measurement())
+
+    # ---- anti-sway status: the method and its current frequency, to every client when it changes ----------
+    _sway_shown: tuple | None = None
+
+    def anti_sway_status(self) -> dict | None:
+        """The controller's anti-sway status (method, rope length [m], omega [rad/s], period [s], shaper delay
+        [s], message), None without anti-sway: in the welcome and in the ``anti_sway`` status events."""
+        sway = getattr(self.controller, "anti_sway", None)
+        return None if sway is None else sway.status().as_dict()
+
+    def _sway_event(self) -> None:
+        """Broadcast ``anti_sway`` when the method's tuning moved by more than 5 % or its message changed."""
+        st = self.anti_sway_status()
+        if st is None:
+            return
+        shown = self._sway_shown
+        omega = st["omega"]
+        if shown is not None and shown[1] == st["message"] and (
+            omega is None or (shown[0] is not None and abs(omega - shown[0]) <= SWAY_RETUNE * shown[0])
+        ):
+            return
+        self._sway_shown = (omega, st["message"])
+        sway = self.controller.anti_sway
+        msg = {"type": "status", "event": "anti_sway", "message": sway.describe(), "hold": False, "anti_sway": st}
+        for c in list(self._clients):
+            if c.hello:
+                c.send(msg)
+        self._record("event", event="anti_sway", message=msg["message"])
 
     def _on_state(self, client: _Client, msg: proto.StateMsg) -> None:
         if client.role != "view":
@@ -951,6 +992,7 @@ class ControlServer:
             log.warning("control step failed: %s", exc)
             return
         self._last = cmd
+        self._sway_event()
         if cmd.event:  # the branch guard starts or ends a deliberate change of branch
             self._broadcast_status(cmd.event, cmd.event_message)
         self._emit(cmd, call)

@@ -21,6 +21,16 @@ one scalar keeps the cost a true, isotropic distance.
 
 The operators are small pure functions so that each one can be tested alone.
 
+The paper's stop, ``cost < 0.01``, is the default (``step_stop=None``). In velocity mode it hardly
+moves the robot: a tick's step (``x_t - x_a``, eq. 7) is far shorter than 1 % of the workspace, so the
+seed individual (the actual joints) already has a cost below 0.01 and is returned unchanged. With
+``step_stop=f`` the stop is relative to the commanded step instead: the solve ends when the cost is
+below ``f`` times the step from the seed's tool point to the target (both normalised), never stricter
+than the solver's ``tolerance`` and never looser than ``target_cost``. The step is what the seed
+leaves to do, so the same rule applies in position mode (the step between consecutive targets).
+On the command line: ``--solver ga:step_stop=0.3`` (``benchmarks/ga_velocity_stop.py`` tuned the 0.3
+and shows both stops side by side).
+
 Beyond the paper, one fix is on by default (``refresh=True``, turn it off to get the paper's
 behaviour): the carried-over population collapses to a tiny spread after each solve (0.1-0.5 %
 of the joint range), so a warm start searches worse than a cold one. At each new target a fraction
@@ -135,6 +145,10 @@ class GASolver(Solver):
     * ``population_size`` = 125 random individuals; genes = joint values within the limits,
       chromosome length = ``robot.n`` (the end-effector sub-chain is not solved here).
     * ``target_cost`` = 0.01: stop when the normalised cost drops below it (1 % of the box diagonal).
+    * ``step_stop`` = None (the paper's stop): a fraction in (0, 1]; stop instead when the cost drops
+      below ``step_stop`` times the step from the seed's tool point to the target (normalised), bounded
+      below by ``tolerance`` and above by ``target_cost`` (see the module docstring; 0.3 is tuned for
+      velocity mode).
     * ``penalty`` = 10: an individual with genes outside the limits gets
       ``penalty * (1 + violation in joint ranges)`` added, far above any in-limit cost (<= ~1).
     * ``crossover_switch`` = 0.5: probability of single-point (else uniform) crossover per mating.
@@ -156,7 +170,8 @@ class GASolver(Solver):
                  penalty: float = 10.0, crossover_switch: float = 0.5, mutation_rate: float = 0.005,
                  mutation_size: float = 0.05, elite_fraction: float = 0.1,
                  max_generations: int | None = None, refresh: bool = True,
-                 immigrant_fraction: float = 1.0, time_limit: float = 0.1, **common):
+                 immigrant_fraction: float = 1.0, time_limit: float = 0.1, step_stop: float | None = None,
+                 **common):
         super().__init__(robot, time_limit=time_limit, **common)
         checks = [
             bounded("population_size", population_size, 4, MAX_ROWS,
@@ -170,6 +185,9 @@ class GASolver(Solver):
             (0 < elite_fraction < 1, f"elite_fraction must be in (0, 1), got {elite_fraction}"),
             bounded("max_generations", max_generations, 0, MAX_COUNT, none_ok=True),
             (0 <= immigrant_fraction <= 1, f"immigrant_fraction must be in [0, 1], got {immigrant_fraction}"),
+            (step_stop is None or (isinstance(step_stop, (int, float)) and not isinstance(step_stop, bool)
+                                   and 0 < step_stop <= 1),
+             f"step_stop must be none (the paper's stop) or a fraction in (0, 1] of the step, got {step_stop!r}"),
         ]
         check_parameters("ga", checks)
         self.population_size = int(population_size)
@@ -182,6 +200,7 @@ class GASolver(Solver):
         self.max_generations = max_generations
         self.refresh = bool(refresh)
         self.immigrant_fraction = float(immigrant_fraction)
+        self.step_stop = None if step_stop is None else float(step_stop)
         self.population: np.ndarray | None = None  # (population_size, n), carried between targets
         self.last_generations = 0
 
@@ -238,8 +257,21 @@ class GASolver(Solver):
             cost[start : start + CHUNK_ROWS] = self.cost(pop[start : start + CHUNK_ROWS], request)
         return cost, True
 
+    def stop_cost(self, request: SolveRequest) -> float:
+        """The cost below which this solve stops: ``target_cost`` (the paper's), or with ``step_stop`` that
+        fraction of the normalised step from the seed's tool point to the target, within
+        ``[tolerance, target_cost]`` (normalised)."""
+        if self.step_stop is None:
+            return self.target_cost
+        ws = self.robot.workspace
+        x_seed = self.robot.fk_batch(request.q_seed[None])[0]
+        step = float(np.linalg.norm(ws.normalize(request.target) - ws.normalize(x_seed)))
+        floor = self.tolerance / ws.scale
+        return min(self.target_cost, max(self.step_stop * step, floor))
+
     def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
         lower, upper = self.robot.lower, self.robot.upper
+        stop = self.stop_cost(request)
         pop = self._initial_population(request.q_seed)
         cost, _ = self._costs(pop, request)  # the first chunk (the carried elites, the seed) always
         children_count = self.population_size - self.elite_count
@@ -247,7 +279,7 @@ class GASolver(Solver):
         generation = 0
         while True:
             best = float(cost.min())
-            if best < self.target_cost:
+            if best < stop:
                 reason = "converged"
                 break
             if self.max_generations is not None and generation >= self.max_generations:

@@ -633,6 +633,79 @@ class RobotScene:
         self.vis[self.path("trail")].set_object(g.Line(g.PointsGeometry(pts), g.LineBasicMaterial(color=TRAIL_COLOR)))
 
 
+    # -- anti-sway status: a label over the scene (the method, the rope and the frequency it is tuned for)
+    def show_status(self, text: str | None) -> None:
+        """A text label ``text`` (lines split at newlines) above the workspace, facing the default camera;
+        None or empty hides it. Drawn as a thin textured box at ``/meshcat/dhkit/status``."""
+        import meshcat.geometry as g
+
+        node = self.vis[self.path("status")]
+        if not text:
+            node.set_property("visible", False)
+            return
+        png, aspect = status_png(text)
+        height = 0.09 * self.sizes.reach * max(1, text.count("\n") + 1)
+        width = height * aspect
+        node.set_object(
+            g.Box([width, height, 1e-4 * self.sizes.reach]),
+            g.MeshBasicMaterial(map=g.ImageTexture(image=g.PngImage(png)), transparent=True),
+        )
+        ws = self.robot.workspace
+        up = np.array([0.0, 0.0, 1.0])
+        facing = np.array([1.0, -1.35, 0.0]) / np.hypot(1.0, 1.35)  # the default camera's side, horizontal
+        right = np.cross(up, facing)
+        where = np.array([self.view_center[0], self.view_center[1], ws.upper[2] + 0.6 * height])
+        place = np.eye(4)
+        place[:3, :3] = np.column_stack([right, up, facing])
+        place[:3, 3] = where
+        node.set_transform(place)
+        node.set_property("visible", True)
+
+
+def sway_label(status: dict | None) -> str | None:
+    """The view's anti-sway line for a status ``anti_sway`` dict (``SwayStatus.as_dict()``; the welcome's and
+    the ``anti_sway`` status events'): method, rope length, tuned frequency and period; None without one."""
+    if not status:
+        return None
+    method = str(status.get("method", "off"))
+    if method == "off":
+        return "anti-sway off"
+    parts = [f"anti-sway {method.upper() if method != 'feedback' else method}"]
+    if status.get("rope_length") is not None:
+        parts.append(f"rope {float(status['rope_length']):.1f} m")
+    if status.get("omega") is not None:
+        parts.append(f"{float(status['omega']):.3f} rad/s")
+    if status.get("period") is not None:
+        parts.append(f"period {float(status['period']):.2f} s")
+    text = " \u00b7 ".join(parts)
+    if status.get("message"):
+        text += "\n" + str(status["message"])
+    return text
+
+
+def status_png(text: str, font_size: int = 40) -> tuple[bytes, float]:
+    """``text`` rendered dark on a light, slightly transparent panel: ``(PNG bytes, width / height)``."""
+    import io
+
+    from PIL import Image, ImageDraw, ImageFont
+
+    font = ImageFont.load_default(size=font_size)
+    lines = text.split("\n")
+    probe = ImageDraw.Draw(Image.new("RGBA", (1, 1)))
+    boxes = [probe.textbbox((0, 0), line, font=font) for line in lines]
+    pad = font_size // 2
+    line_h = int(font_size * 1.3)
+    width = max(b[2] - b[0] for b in boxes) + 2 * pad
+    height = line_h * len(lines) + 2 * pad
+    image = Image.new("RGBA", (width, height), (255, 255, 255, 215))
+    draw = ImageDraw.Draw(image)
+    for k, line in enumerate(lines):
+        draw.text((pad, pad + k * line_h), line, fill=(20, 30, 60, 255), font=font)
+    buf = io.BytesIO()
+    image.save(buf, format="PNG")
+    return buf.getvalue(), width / height
+
+
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation ``(3, 3)`` turning direction ``a`` into direction ``b`` (Rodrigues)."""
     a = a / max(np.linalg.norm(a), 1e-12)
@@ -705,15 +778,29 @@ class SceneDrawer:
             )
             self._cv.notify()
 
+    _status: str | None = None  # anti-sway: the label text waiting to be drawn (see submit_status)
+    _status_new = False
+
+    def submit_status(self, text: str | None) -> None:
+        """The anti-sway label's new text (drawn with the next frame, in the drawer's thread)."""
+        with self._cv:
+            self._status, self._status_new = text, True
+            self._cv.notify()
+
     def _loop(self) -> None:
         while True:
             with self._cv:
-                self._cv.wait_for(lambda: self._stop or self._latest is not None)
+                self._cv.wait_for(lambda: self._stop or self._latest is not None or self._status_new)
                 if self._stop:
                     return
                 item, self._latest = self._latest, None
+                status, new_status, self._status_new = self._status, self._status_new, False
             started = time.monotonic()
             try:
+                if new_status:
+                    self.scene.show_status(status)
+                if item is None:
+                    continue
                 self.scene.update(*item[:3])
                 if item[3] is not None:
                     self.scene.update_sea(*item[3])
@@ -761,6 +848,7 @@ async def run_view_async(
     plant=None,
     on_vessel: Callable | None = None,
     publish_vessel: bool = False,
+    publish_swing: bool = False,
 ) -> ViewResult:
     """The Meshcat view client: the headless view's simulated joints and feedback, drawn in Meshcat.
 
@@ -772,7 +860,9 @@ async def run_view_async(
     ``plant`` (a :class:`~dhkit.sim.plant.MujocoPlant`) replaces the simulated joints: the view then
     draws the sea, the deck riding on it and the hook where the plant says, and calls
     ``on_vessel(plant.mru())`` after each command (the MRU's pose, for the controller's compensation).
-    ``publish_vessel`` also sends that pose to the server as a ``vessel`` message before each state.
+    ``publish_vessel`` also sends that pose to the server as a ``vessel`` message before each state;
+    ``publish_swing`` the plant's hook swing as a ``swing`` message (for ``serve --anti-sway feedback``).
+    The server's anti-sway status (welcome, ``anti_sway`` events) is drawn as a label over the scene.
     """
     from dhkit.net.clients import ViewClient
 
@@ -790,6 +880,16 @@ async def run_view_async(
         if drawer is not None:
             drawer.submit(theta, view.actuators.theta_sub, command.target, sea)
 
+    sway_text: list = [None]  # anti-sway: the welcome's status, then each 'anti_sway' status event
+
+    def on_sway_status(msg: dict) -> None:
+        if msg.get("type") == "status" and msg.get("event") == "anti_sway":
+            sway_text[0] = sway_label(msg.get("anti_sway"))
+            if drawer is not None:
+                drawer.submit_status(sway_text[0])
+        if on_status is not None:
+            on_status(msg)
+
     server = None if zmq_url else MeshcatServer(host=meshcat_host, port=meshcat_port)
     client = ViewClient(
         robot,
@@ -800,10 +900,11 @@ async def run_view_async(
         feedback=feedback,
         name="meshcat view",
         on_state=on_state,
-        on_status=on_status,
+        on_status=on_sway_status,
         q0=q0,
         q_sub0=q_sub0,
         publish_vessel=publish_vessel,
+        publish_swing=publish_swing,
     )
     if plant is not None:
         client.actuators = plant  # the view client steps it instead of the simulated joints
@@ -818,6 +919,11 @@ async def run_view_async(
         if plant is not None:
             scene.build_sea()
         drawer = SceneDrawer(scene, rate=draw_rate)
+        welcome_sway = (client.welcome or {}).get("anti_sway")
+        if sway_text[0] is None and welcome_sway:
+            sway_text[0] = sway_label(welcome_sway)
+        if sway_text[0]:
+            drawer.submit_status(sway_text[0])
         web_url = vis.url()
         if on_ready is not None:
             on_ready(web_url)
