@@ -29,11 +29,12 @@ SETS = {
 }
 
 
-def run(robot, path: str, seed: int, stop, generations: int):
+def run(robot, path: str, seed: int, stop, generations: int, solver: str = "ga"):
     from dhkit.reports.tracking import run_tracking
 
-    params = {"max_generations": generations, "time_limit": 10.0, "step_stop": stop}
-    res = run_tracking(robot, path, mode="velocity", solver="ga", params=params, seed=seed, time_budget=10.0)
+    params = {"max_generations": generations, "time_limit": 10.0, "step_stop": stop} if solver == "ga" else {}
+    budget = 10.0 if solver == "ga" else None  # a peer runs as track-report runs it (its own clock)
+    res = run_tracking(robot, path, mode="velocity", solver=solver, params=params, seed=seed, time_budget=budget)
     want = float(np.linalg.norm(np.diff(res.desired, axis=0), axis=1).sum())
     moved = float(np.linalg.norm(np.diff(res.actual, axis=0), axis=1).sum())
     return res, moved / want if want > 0 else float("nan")
@@ -44,13 +45,15 @@ def main() -> None:
     parser.add_argument("--set", choices=sorted(SETS), default="report")
     parser.add_argument("--generations", type=int, default=40)
     parser.add_argument("--robots", help="comma-separated robots instead of the set's")
+    parser.add_argument("--peers", default="", help="comma-separated other solvers run alongside (e.g. dls)")
     args = parser.parse_args()
     import dhkit
 
     spec = SETS[args.set]
     robots = args.robots.split(",") if args.robots else spec["robots"]
     table = Table(title=f"GA, velocity mode, {args.generations} generations per tick: set '{args.set}'")
-    for col in ("robot", "path", "seed", "stop", "RMSE [mm]", "max [mm]", "RMSE x/y/z [mm]", "travel", "wall [s]"):
+    for col in ("robot", "path", "seed", "stop", "RMSE [mm]", "max [mm]", "RMSE x/y/z [mm]", "travel",
+                "at speed limit", "wall [s]"):
         table.add_column(col, justify="right")
     totals: dict = {}
     start_all = time.perf_counter()
@@ -58,13 +61,16 @@ def main() -> None:
         robot = dhkit.load_robot(name)
         for path in spec["paths"]:
             for seed in spec["seeds"]:
-                for stop in spec["stops"]:
+                peers = [("ga", stop) for stop in spec["stops"]] + [(p, None) for p in args.peers.split(",") if p]
+                for solver, stop in peers:
                     start = time.perf_counter()
-                    res, travel = run(robot, path, seed, stop, args.generations)
+                    res, travel = run(robot, path, seed, stop, args.generations, solver)
                     per_axis = np.sqrt(np.mean((res.desired - res.actual) ** 2, axis=0)) * 1e3
-                    label = "paper (0.01)" if stop is None else f"step_stop={stop:g}"
+                    label = solver if solver != "ga" else "paper (0.01)" if stop is None else f"step_stop={stop:g}"
+                    # ticks whose command has a joint at its velocity limit (the controller scaled the answer down)
+                    limited = float(np.mean(np.max(np.abs(res.qdot_cmd) / robot.velocity_limit, axis=1) > 0.99))
                     table.add_row(name, path, str(seed), label, f"{res.rmse * 1e3:.1f}", f"{res.max_error * 1e3:.1f}",
-                                  "/".join(f"{v:.1f}" for v in per_axis), f"{travel:.2f}",
+                                  "/".join(f"{v:.1f}" for v in per_axis), f"{travel:.2f}", f"{limited:.0%}",
                                   f"{time.perf_counter() - start:.1f}")
                     totals.setdefault(label, []).append((res.rmse / robot.workspace.scale, travel))
             table.add_section()

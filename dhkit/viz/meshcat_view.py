@@ -644,7 +644,7 @@ class RobotScene:
             node.set_property("visible", False)
             return
         png, aspect = status_png(text)
-        height = 0.09 * self.sizes.reach * max(1, text.count("\n") + 1)
+        height = 0.06 * self.sizes.reach * max(1, text.count("\n") + 1)
         width = height * aspect
         node.set_object(
             g.Box([width, height, 1e-4 * self.sizes.reach]),
@@ -654,7 +654,8 @@ class RobotScene:
         up = np.array([0.0, 0.0, 1.0])
         facing = np.array([1.0, -1.35, 0.0]) / np.hypot(1.0, 1.35)  # the default camera's side, horizontal
         right = np.cross(up, facing)
-        where = np.array([self.view_center[0], self.view_center[1], ws.upper[2] + 0.6 * height])
+        # over the robot, below the top of the view: halfway from the view's centre to the workspace's top
+        where = self.view_center + np.array([0.0, 0.0, 0.55 * max(ws.upper[2] - self.view_center[2], height)])
         place = np.eye(4)
         place[:3, :3] = np.column_stack([right, up, facing])
         place[:3, 3] = where
