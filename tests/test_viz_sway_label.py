@@ -149,11 +149,12 @@ def test_the_view_shows_the_servers_anti_sway_status(browser):
     img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
     # the light panel (the sky is blue, nothing else is near white) lies in the upper half, wholly in the page
     light = img.min(axis=2) > 225
-    ys, xs = np.nonzero(light)
-    assert light.mean() > 0.005
-    assert ys.min() > 5 and ys.max() < img.shape[0] // 2 and xs.min() > 5 and xs.max() < img.shape[1] - 5
-    panel = img[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
-    assert (panel.sum(axis=2) < 250).mean() > 0.01  # dark text on it
+    rows = np.nonzero(light.sum(axis=1) > 150)[0]  # rows crossing the panel (150+ light pixels in a row)
+    assert rows.size > 10, "no label panel in the page"
+    cols = np.nonzero(light[rows].sum(axis=0) > 0.5 * rows.size)[0]
+    assert rows.min() > 5 and rows.max() < img.shape[0] // 2 and cols.min() > 5 and cols.max() < img.shape[1] - 5
+    panel = img[rows.min():rows.max() + 1, cols.min():cols.max() + 1]
+    assert (panel.sum(axis=2) < 450).mean() > 0.02  # dark (anti-aliased) text on it
 
 
 @pytest.fixture(scope="module")
