@@ -28,7 +28,11 @@ seed individual (the actual joints) already has a cost below 0.01 and is returne
 below ``f`` times the step from the seed's tool point to the target (both normalised), never stricter
 than the solver's ``tolerance`` and never looser than ``target_cost``. The step is what the seed
 leaves to do, so the same rule applies in position mode (the step between consecutive targets).
-On the command line: ``--solver ga:step_stop=0.3`` (``benchmarks/ga_velocity_stop.py`` tuned the 0.3
+In velocity mode the relative stop also asks that the answer be reachable within the step's ``dt`` at the
+joint velocity limits (every ``|theta_f - theta_a| <= velocity_limit dt``): the stop and the returned
+individual count only those (the seed, no motion, when none is), so the controller never has to scale
+down a far answer, which would move the tool off the commanded line (a posture jump); the cost and the
+breeding are unchanged. On the command line: ``--solver ga:step_stop=0.3`` (``benchmarks/ga_velocity_stop.py`` tuned the 0.3
 and shows both stops side by side).
 
 Beyond the paper, one fix is on by default (``refresh=True``, turn it off to get the paper's
@@ -257,6 +261,17 @@ class GASolver(Solver):
             cost[start : start + CHUNK_ROWS] = self.cost(pop[start : start + CHUNK_ROWS], request)
         return cost, True
 
+    # ---- velocity mode with step_stop: the step's reach --------------------------------------------
+    _reach: tuple[np.ndarray, np.ndarray] | None = None  # (q_actual (n,), max |q - q_actual| (n,)) while solving
+
+    def _within_reach(self, pop: np.ndarray) -> np.ndarray:
+        q_actual, reach = self._reach
+        return np.all(np.abs(pop - q_actual) <= reach, axis=1)
+
+    def _reachable_best(self, pop: np.ndarray, cost: np.ndarray) -> float:
+        ok = self._within_reach(pop)
+        return float(cost[ok].min()) if ok.any() else float("inf")
+
     def stop_cost(self, request: SolveRequest) -> float:
         """The cost below which this solve stops: ``target_cost`` (the paper's), or with ``step_stop`` that
         fraction of the normalised step from the seed's tool point to the target, within
@@ -278,7 +293,7 @@ class GASolver(Solver):
         pairs = (children_count + 1) // 2
         generation = 0
         while True:
-            best = float(cost.min())
+            best = float(cost.min()) if self._reach is None else self._reachable_best(pop, cost)
             if best < stop:
                 reason = "converged"
                 break
@@ -309,6 +324,10 @@ class GASolver(Solver):
         self.population = pop
         self.last_generations = generation
         inside = np.all((pop >= lower) & (pop <= upper), axis=1)
+        if self._reach is not None:  # velocity mode with step_stop: only what the joints reach this step
+            inside &= self._within_reach(pop)
+            if not inside.any():
+                return request.q_seed.copy(), generation, reason  # nothing reachable found: no motion
         # the fittest within-limit individual; the base class clamps as a last resort
         q = pop[int(np.argmax(inside))] if inside.any() else pop[0]
         return q.copy(), generation, reason
@@ -326,6 +345,11 @@ class GASolver(Solver):
             raise InvalidParameterError(f"dt must be > 0 s, got {dt}")
         x_a = self.robot.fk_batch(q_actual[None])[0]
         x_t = x_a + xdot * dt  # eq. (7)
-        result = self.position(x_t, q_seed=self.robot.clamp(q_actual), rpy=rpy,
-                               orientation_weight=orientation_weight, time_limit=time_limit)
+        if self.step_stop is not None:  # the answer must be reachable at the joint speed limits within dt
+            self._reach = (q_actual, self.robot.velocity_limit * dt * (1.0 + 1e-9))
+        try:
+            result = self.position(x_t, q_seed=self.robot.clamp(q_actual), rpy=rpy,
+                                   orientation_weight=orientation_weight, time_limit=time_limit)
+        finally:
+            self._reach = None
         return _replace(result, qdot=(result.q - q_actual) / dt)  # eq. (9)
