@@ -247,3 +247,46 @@ def test_no_anti_sway_no_status(knuckle):
             await server.stop()
 
     run(main())
+
+
+@pytest.mark.slow
+def test_serve_takes_feedback_and_the_view_cli_sends_the_plants_swing(knuckle):
+    """The refusal is lifted: `dhkit serve --anti-sway feedback` runs, and `dhkit view --headless --plant mujoco`
+    sends the plant's swing to it: the status goes from no measurement to measured, then stale once it left."""
+    from tests.netutil import Lines, free_port, start_cli, stop, wait_listening
+
+    port = free_port()
+    server = start_cli("serve", "--robot", "knuckle", "--anti-sway", "feedback", "--port", str(port), "--rate", "20")
+    plant_view = None
+    try:
+        wait_listening(port, server)
+        Lines(server).wait_for("feedback damps the swing reported by 'swing' messages")
+
+        async def main():
+            nonlocal plant_view
+            robot = ViewClient(knuckle, "127.0.0.1", port)  # the driving view (simulated joints, no swing)
+            welcome = await robot.connect()
+            assert welcome["anti_sway"]["method"] == "feedback"
+            task = asyncio.create_task(robot.run(duration=WAIT))
+            stop_input = asyncio.Event()
+            async with InputClient("127.0.0.1", port) as client:
+                driver = asyncio.create_task(_drive_released(client, stop_input))
+
+                def messages():
+                    return [s["anti_sway"]["message"] for s in robot.statuses if s.get("event") == "anti_sway"]
+
+                await until(lambda: "feedback: no swing measurement" in messages())
+                plant_view = start_cli("view", "--headless", "--robot", "knuckle", "--plant", "mujoco", "--port",
+                                       str(port), "--duration", "2")
+                await until(lambda: messages()[-1] == "", timeout=60.0)  # the plant's swing arrives
+                await until(lambda: messages()[-1] == "feedback: swing measurement stale", timeout=60.0)
+                stop_input.set()
+                await driver
+            task.cancel()
+            await robot.close()
+
+        run(main(), timeout=120.0)
+    finally:
+        if plant_view is not None:
+            stop(plant_view)
+        stop(server)

@@ -265,7 +265,8 @@ async def live_session(
         server.controller.set_anti_sway(anti_sway)
         summary["anti_sway"] = anti_sway.method
         if plant is not None:
-            on_vessel = _with_swing(server.controller, plant, on_vessel, None if quiet else out)
+            # the tuning is printed from the server's 'anti_sway' status events (status() above)
+            on_vessel = _with_swing(server.controller, plant, on_vessel, None)
         elif not quiet:
             out.print(f"[cyan]{anti_sway.describe()}[/] (retuned from the winch each tick)", highlight=False)
     view_task = waiter = None

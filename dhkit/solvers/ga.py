@@ -32,8 +32,8 @@ In velocity mode the relative stop also asks that the answer be reachable within
 joint velocity limits (every ``|theta_f - theta_a| <= velocity_limit dt``): the stop and the returned
 individual count only those (the seed, no motion, when none is), so the controller never has to scale
 down a far answer, which would move the tool off the commanded line (a posture jump); the cost and the
-breeding are unchanged. On the command line: ``--solver ga:step_stop=0.3`` (``benchmarks/ga_velocity_stop.py`` tuned the 0.3
-and shows both stops side by side).
+breeding are unchanged. On the command line: ``--solver ga:step_stop=0.3``
+(``benchmarks/ga_velocity_stop.py`` tuned the 0.3 and shows both stops side by side).
 
 Beyond the paper, one fix is on by default (``refresh=True``, turn it off to get the paper's
 behaviour): the carried-over population collapses to a tiny spread after each solve (0.1-0.5 %
