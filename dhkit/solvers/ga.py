@@ -21,6 +21,20 @@ one scalar keeps the cost a true, isotropic distance.
 
 The operators are small pure functions so that each one can be tested alone.
 
+The paper's stop, ``cost < 0.01``, is the default (``step_stop=None``). In velocity mode it hardly
+moves the robot: a tick's step (``x_t - x_a``, eq. 7) is far shorter than 1 % of the workspace, so the
+seed individual (the actual joints) already has a cost below 0.01 and is returned unchanged. With
+``step_stop=f`` the stop is relative to the commanded step instead: the solve ends when the cost is
+below ``f`` times the step from the seed's tool point to the target (both normalised), never stricter
+than the solver's ``tolerance`` and never looser than ``target_cost``. The step is what the seed
+leaves to do, so the same rule applies in position mode (the step between consecutive targets).
+In velocity mode the relative stop also asks that the answer be reachable within the step's ``dt`` at the
+joint velocity limits (every ``|theta_f - theta_a| <= velocity_limit dt``): the stop and the returned
+individual count only those (the seed, no motion, when none is), so the controller never has to scale
+down a far answer, which would move the tool off the commanded line (a posture jump); the cost and the
+breeding are unchanged. On the command line: ``--solver ga:step_stop=0.3``
+(``benchmarks/ga_velocity_stop.py`` tuned the 0.3 and shows both stops side by side).
+
 Beyond the paper, one fix is on by default (``refresh=True``, turn it off to get the paper's
 behaviour): the carried-over population collapses to a tiny spread after each solve (0.1-0.5 %
 of the joint range), so a warm start searches worse than a cold one. At each new target a fraction
@@ -135,6 +149,10 @@ class GASolver(Solver):
     * ``population_size`` = 125 random individuals; genes = joint values within the limits,
       chromosome length = ``robot.n`` (the end-effector sub-chain is not solved here).
     * ``target_cost`` = 0.01: stop when the normalised cost drops below it (1 % of the box diagonal).
+    * ``step_stop`` = None (the paper's stop): a fraction in (0, 1]; stop instead when the cost drops
+      below ``step_stop`` times the step from the seed's tool point to the target (normalised), bounded
+      below by ``tolerance`` and above by ``target_cost`` (see the module docstring; 0.3 is tuned for
+      velocity mode).
     * ``penalty`` = 10: an individual with genes outside the limits gets
       ``penalty * (1 + violation in joint ranges)`` added, far above any in-limit cost (<= ~1).
     * ``crossover_switch`` = 0.5: probability of single-point (else uniform) crossover per mating.
@@ -156,7 +174,8 @@ class GASolver(Solver):
                  penalty: float = 10.0, crossover_switch: float = 0.5, mutation_rate: float = 0.005,
                  mutation_size: float = 0.05, elite_fraction: float = 0.1,
                  max_generations: int | None = None, refresh: bool = True,
-                 immigrant_fraction: float = 1.0, time_limit: float = 0.1, **common):
+                 immigrant_fraction: float = 1.0, time_limit: float = 0.1, step_stop: float | None = None,
+                 **common):
         super().__init__(robot, time_limit=time_limit, **common)
         checks = [
             bounded("population_size", population_size, 4, MAX_ROWS,
@@ -170,6 +189,9 @@ class GASolver(Solver):
             (0 < elite_fraction < 1, f"elite_fraction must be in (0, 1), got {elite_fraction}"),
             bounded("max_generations", max_generations, 0, MAX_COUNT, none_ok=True),
             (0 <= immigrant_fraction <= 1, f"immigrant_fraction must be in [0, 1], got {immigrant_fraction}"),
+            (step_stop is None or (isinstance(step_stop, (int, float)) and not isinstance(step_stop, bool)
+                                   and 0 < step_stop <= 1),
+             f"step_stop must be none (the paper's stop) or a fraction in (0, 1] of the step, got {step_stop!r}"),
         ]
         check_parameters("ga", checks)
         self.population_size = int(population_size)
@@ -182,6 +204,7 @@ class GASolver(Solver):
         self.max_generations = max_generations
         self.refresh = bool(refresh)
         self.immigrant_fraction = float(immigrant_fraction)
+        self.step_stop = None if step_stop is None else float(step_stop)
         self.population: np.ndarray | None = None  # (population_size, n), carried between targets
         self.last_generations = 0
 
@@ -238,16 +261,40 @@ class GASolver(Solver):
             cost[start : start + CHUNK_ROWS] = self.cost(pop[start : start + CHUNK_ROWS], request)
         return cost, True
 
+    # ---- velocity mode with step_stop: the step's reach --------------------------------------------
+    _reach: tuple[np.ndarray, np.ndarray] | None = None  # (q_actual (n,), max |q - q_actual| (n,)) while solving
+
+    def _within_reach(self, pop: np.ndarray) -> np.ndarray:
+        q_actual, reach = self._reach
+        return np.all(np.abs(pop - q_actual) <= reach, axis=1)
+
+    def _reachable_best(self, pop: np.ndarray, cost: np.ndarray) -> float:
+        ok = self._within_reach(pop)
+        return float(cost[ok].min()) if ok.any() else float("inf")
+
+    def stop_cost(self, request: SolveRequest) -> float:
+        """The cost below which this solve stops: ``target_cost`` (the paper's), or with ``step_stop`` that
+        fraction of the normalised step from the seed's tool point to the target, within
+        ``[tolerance, target_cost]`` (normalised)."""
+        if self.step_stop is None:
+            return self.target_cost
+        ws = self.robot.workspace
+        x_seed = self.robot.fk_batch(request.q_seed[None])[0]
+        step = float(np.linalg.norm(ws.normalize(request.target) - ws.normalize(x_seed)))
+        floor = self.tolerance / ws.scale
+        return min(self.target_cost, max(self.step_stop * step, floor))
+
     def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
         lower, upper = self.robot.lower, self.robot.upper
+        stop = self.stop_cost(request)
         pop = self._initial_population(request.q_seed)
         cost, _ = self._costs(pop, request)  # the first chunk (the carried elites, the seed) always
         children_count = self.population_size - self.elite_count
         pairs = (children_count + 1) // 2
         generation = 0
         while True:
-            best = float(cost.min())
-            if best < self.target_cost:
+            best = float(cost.min()) if self._reach is None else self._reachable_best(pop, cost)
+            if best < stop:
                 reason = "converged"
                 break
             if self.max_generations is not None and generation >= self.max_generations:
@@ -277,6 +324,10 @@ class GASolver(Solver):
         self.population = pop
         self.last_generations = generation
         inside = np.all((pop >= lower) & (pop <= upper), axis=1)
+        if self._reach is not None:  # velocity mode with step_stop: only what the joints reach this step
+            inside &= self._within_reach(pop)
+            if not inside.any():
+                return request.q_seed.copy(), generation, reason  # nothing reachable found: no motion
         # the fittest within-limit individual; the base class clamps as a last resort
         q = pop[int(np.argmax(inside))] if inside.any() else pop[0]
         return q.copy(), generation, reason
@@ -294,6 +345,11 @@ class GASolver(Solver):
             raise InvalidParameterError(f"dt must be > 0 s, got {dt}")
         x_a = self.robot.fk_batch(q_actual[None])[0]
         x_t = x_a + xdot * dt  # eq. (7)
-        result = self.position(x_t, q_seed=self.robot.clamp(q_actual), rpy=rpy,
-                               orientation_weight=orientation_weight, time_limit=time_limit)
+        if self.step_stop is not None:  # the answer must be reachable at the joint speed limits within dt
+            self._reach = (q_actual, self.robot.velocity_limit * dt * (1.0 + 1e-9))
+        try:
+            result = self.position(x_t, q_seed=self.robot.clamp(q_actual), rpy=rpy,
+                                   orientation_weight=orientation_weight, time_limit=time_limit)
+        finally:
+            self._reach = None
         return _replace(result, qdot=(result.q - q_actual) / dt)  # eq. (9)
