@@ -25,7 +25,7 @@ SETS = {
     "tune": {"robots": ("youbot", "scara"), "paths": ("circle",), "seeds": (0, 1),
              "stops": (None, 0.5, 0.3, 0.2, 0.1, 0.05)},
     "report": {"robots": ("ur5e", "puma560", "iiwa14", "irb120"), "paths": ("figure8", "line"), "seeds": (100,),
-               "stops": (None, 0.3)},
+               "stops": (None, 0.2)},
 }
 
 

@@ -55,11 +55,12 @@ def test_the_relative_stop_is_reachable_by_name_from_the_cli_spec(youbot):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("stop, moves", [(None, False), (0.3, True)])
+@pytest.mark.parametrize("stop, moves", [(None, False), (0.2, True)])
 def test_velocity_mode_tracks_only_with_the_relative_stop(youbot, stop, moves):
     """A 3 s circle in velocity mode, 40 generations a tick (about the controller's budget), no clock: the
     paper's stop returns the actual joints whenever the tick's step is under 1 % of the workspace (17 mm on
-    the youBot), so the tool hardly moves; relative to the step, it follows the path."""
+    the youBot), so the tool hardly moves; relative to the step (and searching the step's reach), it follows
+    the path."""
     params = {"max_generations": 40, "time_limit": 10.0, "step_stop": stop}
     res = run_tracking(youbot, "circle", mode="velocity", solver="ga", params=params, seed=3, duration=3.0,
                        time_budget=10.0)
@@ -68,8 +69,8 @@ def test_velocity_mode_tracks_only_with_the_relative_stop(youbot, stop, moves):
     standing = float(np.sqrt(np.mean(np.sum((res.desired - res.actual[0]) ** 2, axis=1))))  # never moving
     assert res.limit_violations == 0 and res.velocity_violations == 0
     if moves:
-        assert travel > 0.4, travel
-        assert res.rmse < 0.75 * standing, (res.rmse, standing)
+        assert 0.85 < travel < 1.1, travel  # it follows the path, not a part of it
+        assert res.rmse < 0.25 * standing, (res.rmse, standing)
     else:
         assert travel < 0.1, travel
         assert res.rmse > 0.9 * standing, (res.rmse, standing)

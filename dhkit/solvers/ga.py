@@ -31,9 +31,14 @@ leaves to do, so the same rule applies in position mode (the step between consec
 In velocity mode the relative stop also asks that the answer be reachable within the step's ``dt`` at the
 joint velocity limits (every ``|theta_f - theta_a| <= velocity_limit dt``): the stop and the returned
 individual count only those (the seed, no motion, when none is), so the controller never has to scale
-down a far answer, which would move the tool off the commanded line (a posture jump); the cost and the
-breeding are unchanged. On the command line: ``--solver ga:step_stop=0.3``
-(``benchmarks/ga_velocity_stop.py`` tuned the 0.3 and shows both stops side by side).
+down a far answer, which would move the tool off the commanded line (a posture jump). That box (the
+joints' reach in ``dt``, within the limits) is then also the search space: individuals outside it are
+replaced by uniform draws inside it, each gene mutates with probability ``max(mutation_rate, 1/n)`` by
+up to ``LOCAL_MUTATION`` (10 %) of the box, and children are kept in it; a mutation of 5 % of a joint's
+range is hundreds of ticks' reach, so without this the stop is met by standing still. Selection,
+crossover and elitism are the paper's. On the command line: ``--solver ga:step_stop=0.2``
+(``benchmarks/ga_velocity_stop.py --set tune`` chose 0.2 and 10 %; ``--set report`` shows the stops side
+by side on other arms, paths and seeds).
 
 Beyond the paper, one fix is on by default (``refresh=True``, turn it off to get the paper's
 behaviour): the carried-over population collapses to a tiny spread after each solve (0.1-0.5 %
@@ -62,6 +67,7 @@ from dhkit.solvers.base import (
     check_parameters,
 )
 
+LOCAL_MUTATION = 0.1  # velocity mode with step_stop: mutation size, a fraction of the step's reach box
 FITNESS_EPS = 1e-6  # keeps 1 / cost finite at cost 0; far below the 0.01 stop
 CHUNK_ROWS = 1024  # costs are evaluated this many rows at a time, the clock read between chunks (~1 ms each)
 
@@ -234,7 +240,23 @@ class GASolver(Solver):
     def _random(self, k: int) -> np.ndarray:
         return self.rng.uniform(self.robot.lower, self.robot.upper, size=(k, self.robot.n))
 
+    def _local(self, k: int) -> np.ndarray:
+        """``k`` rows drawn uniformly in this step's reach box (velocity mode with ``step_stop``)."""
+        lo, hi = self._reach_box()
+        return self.rng.uniform(lo, hi, size=(k, self.robot.n))
+
+    def _reach_box(self) -> tuple[np.ndarray, np.ndarray]:
+        q_actual, reach = self._reach
+        return np.maximum(self.robot.lower, q_actual - reach), np.minimum(self.robot.upper, q_actual + reach)
+
     def _initial_population(self, q_seed: np.ndarray) -> np.ndarray:
+        if self._reach is not None:  # velocity mode with step_stop: search this step's reach, not the range
+            pop = self._local(self.population_size) if self.population is None else self.population.copy()
+            far = ~self._within_reach(pop)
+            if far.any():
+                pop[far] = self._local(int(far.sum()))
+            pop[min(self.elite_count, self.population_size - 1)] = q_seed
+            return pop
         if self.population is None:
             return self._random(self.population_size)
         pop = self.population.copy()  # sorted best first by the previous solve
@@ -308,7 +330,12 @@ class GASolver(Solver):
             parents = pop[self.rng.permutation(sus_select(fitness, 2 * pairs, self.rng))]
             c1, c2 = hybrid_crossover(parents[:pairs], parents[pairs:], self.rng, self.crossover_switch)
             children = np.concatenate([c1, c2])[:children_count]
-            children = mutate(children, self.mutation_rate, self.mutation_size, lower, upper, self.rng)
+            if self._reach is None:
+                children = mutate(children, self.mutation_rate, self.mutation_size, lower, upper, self.rng)
+            else:  # the step's reach box is the search space: mutations sized to it, children kept in it
+                lo, hi = self._reach_box()
+                children = np.clip(mutate(children, max(self.mutation_rate, 1.0 / self.robot.n), LOCAL_MUTATION,
+                                          lo, hi, self.rng), lo, hi)
             if len(children) > CHUNK_ROWS and self.clock() >= request.deadline:  # breeding a large one is costly
                 reason = "time_limit"
                 break
