@@ -116,7 +116,7 @@ def test_cli_sea_report_writes_the_documented_keys(tmp_path):
         assert 0.0 <= r["saturation"] <= 1.0 and r["limit_violations"] == 0
     header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
     assert header[:8] == list(TIMESERIES_COLUMNS[:8])
-    assert (out / "sea.png").stat().st_size > 0 and "<table>" in (out / "index.html").read_text()
+    assert (out / "sea.png").stat().st_size > 0 and "<table>" in (out / "report.html").read_text()
     bad = CliRunner().invoke(app, ["sea-report", "--robot", "scara", "--duration", "15", "--out", str(out)])
     assert bad.exit_code == 1
 

@@ -40,5 +40,20 @@ def test_tls_refusals_are_one_red_line(tmp_path):
     result = runner.invoke(app, ["serve", "--robot", "youbot", "--tls-cert", str(tmp_path / "none.pem"),
                                  "--tls-key", str(tmp_path / "none.pem")])
     assert result.exit_code == 1 and "no such file" in result.output
+    assert f"--tls-cert: cannot read {tmp_path / 'none.pem'}" in result.output.replace("\n", "")  # names the file
     result = runner.invoke(app, ["input", "--tls-ca", str(tmp_path / "none.pem")])
     assert result.exit_code == 1 and "--tls-ca" in result.output and "no such file" in result.output
+
+
+def test_a_port_in_use_is_one_line_that_says_so_once():
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        result = CliRunner().invoke(app, ["serve", "--robot", "youbot", "--port", str(port)])
+    text = result.output.replace("\n", "")
+    assert result.exit_code == 1 and "Traceback" not in text, text
+    assert f"cannot listen on 127.0.0.1:{port}: address already in use" in text, text
+    assert "attempting to bind" not in text, text

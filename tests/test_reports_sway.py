@@ -62,9 +62,9 @@ def test_sway_report_cli_json_and_files(tmp_path):
     summary = json.loads(result.output)
     _check_summary(summary, ["off", "zv"])
     assert json.loads((out / "summary.json").read_text()) == summary
-    for name in ("runs.csv", "timeseries.csv", "sway.png", "index.html"):
+    for name in ("runs.csv", "timeseries.csv", "sway.png", "report.html"):
         assert (out / name).stat().st_size > 0
-    assert "data:image/png;base64" in (out / "index.html").read_text()
+    assert "data:image/png;base64" in (out / "report.html").read_text()
     header = (out / "runs.csv").read_text().splitlines()[0].split(",")
     assert header[:3] == ["method", "manoeuvre", "rope"]
 

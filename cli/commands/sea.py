@@ -75,4 +75,4 @@ def register(app: typer.Typer) -> None:
             t.add_row(run["compensation"], *(f"{100 * eff[a]:.1f} %" for a in AXES), f"{100 * run['saturation']:.1f} %",
                       str(run["limit_violations"]), f"{run['swing_max_deg']:.2f}°")
         console.print(t)
-        console.print(f"files in {out}: summary.json, timeseries.csv, sea.png, index.html")
+        console.print(f"files in {out}: summary.json, timeseries.csv, sea.png, report.html")

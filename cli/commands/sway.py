@@ -72,4 +72,4 @@ def register(app: typer.Typer) -> None:
                       f"{run['max_swing_deg']:.2f}°", f"{run['residual_swing_deg']:.3f}°", vs,
                       f"{run['move_time']:.1f} s", pen)
         console.print(t)
-        console.print(f"files in {out}: summary.json, runs.csv, timeseries.csv, sway.png, index.html")
+        console.print(f"files in {out}: summary.json, runs.csv, timeseries.csv, sway.png, report.html")

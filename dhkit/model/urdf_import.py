@@ -108,6 +108,9 @@ def _parse(data: bytes, path: str):
             links[cattrs.get("name", "")] = cline
         elif ctag == "joint":
             joints.append(_joint(cattrs, cline, cchildren, path))
+    if not links:
+        hint = " (this is a dhkit robot file, not a URDF)" if any(c[0] == "kinematics" for c in children) else ""
+        raise URDFImportError(f"<robot> has no <link>: not a URDF{hint}", path=path, line=line)
     return links, joints, attrs.get("name", "imported")
 
 

@@ -137,10 +137,13 @@ class ServerConfig:
             return None
         ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
         ctx.minimum_version = ssl.TLSVersion.TLSv1_2
+        for option, name in (("--tls-cert", self.tls_cert), ("--tls-key", self.tls_key)):
+            if name and not os.path.isfile(name):  # ssl's FileNotFoundError does not name the file
+                raise InvalidParameterError(f"{option}: cannot read {name}: no such file")
         try:
             ctx.load_cert_chain(self.tls_cert, self.tls_key)
         except FileNotFoundError as exc:
-            raise InvalidParameterError(f"TLS: cannot read {exc.filename}: no such file") from None
+            raise InvalidParameterError(f"TLS: cannot read {exc.filename or self.tls_cert}: no such file") from None
         except (ssl.SSLError, OSError) as exc:
             raise InvalidParameterError(
                 f"TLS: {self.tls_cert} / {self.tls_key} is not a PEM certificate and its key ({exc})"
@@ -395,9 +398,10 @@ class ControlServer:
                 ssl_handshake_timeout=5.0 if context else None,
             )
         except OSError as exc:
-            raise InvalidParameterError(
-                f"cannot listen on {self.config.host}:{self.config.port}: {exc.strerror or exc}"
-            ) from None
+            # asyncio's message repeats the address ("error while attempting to bind on address (...): ...");
+            # the errno's own text is the part worth reading
+            reason = os.strerror(exc.errno).lower() if exc.errno else (exc.strerror or str(exc))
+            raise InvalidParameterError(f"cannot listen on {self.config.host}:{self.config.port}: {reason}") from None
         self._loop_task = asyncio.create_task(self._run_loop(), name="dhkit-control-loop")
         log.info(
             "serving %s on %s:%d%s at %g Hz with %s",

@@ -178,7 +178,7 @@ def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, 
 
 
 def write_files(out: Path, summary: dict, runs: dict[str, SeaRun]) -> None:
-    """``summary.json``, ``timeseries.csv``, ``sea.png`` (time series and spectra) and ``index.html``."""
+    """``summary.json``, ``timeseries.csv``, ``sea.png`` (time series and spectra) and ``report.html``."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2) + "\n")
     with open(out / "timeseries.csv", "w", newline="") as fh:
@@ -191,7 +191,7 @@ def write_files(out: Path, summary: dict, runs: dict[str, SeaRun]) -> None:
                             f"{math.degrees(r.pose[i, 4]):.4f}", f"{r.rope[i]:.4f}",
                             f"{math.degrees(r.swing[i]):.4f}"])
     _plot(out / "sea.png", summary, runs)
-    _html(out / "index.html", summary, out / "sea.png")
+    _html(out / "report.html", summary, out / "sea.png")
 
 
 def _plot(path: Path, summary: dict, runs: dict[str, SeaRun]) -> None:
@@ -203,17 +203,24 @@ def _plot(path: Path, summary: dict, runs: dict[str, SeaRun]) -> None:
     fig, axes = plt.subplots(4, 2, figsize=(12, 11))
     series = [("tip_x", lambda r: r.tip[:, 0]), ("tip_y", lambda r: r.tip[:, 1]), ("tip_z", lambda r: r.tip[:, 2]),
               ("hook_z", lambda r: r.hook[:, 2])]
+    # tip and tip+winch move the tip alike (the winch only moves the hook): dashes let both lines show
+    styles = {"off": dict(ls="-", lw=0.9), "tip": dict(ls="-", lw=2.2, alpha=0.6), "tip+winch": dict(ls="--", lw=1.0)}
     for row, (name, get) in enumerate(series):
+        peak = 0.0
         for m, r in runs.items():
             x = get(r)
-            axes[row, 0].plot(r.t, x - x.mean(), lw=0.8, label=m)
+            style = styles.get(m, dict(lw=0.9))
+            axes[row, 0].plot(r.t, x - x.mean(), label=m, **style)
             if x.size > 16:
                 f = np.fft.rfftfreq(x.size, r.t[1] - r.t[0])
                 p = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(x.size))) ** 2
-                axes[row, 1].semilogy(f[1:], p[1:] + 1e-12, lw=0.8, label=m)
+                axes[row, 1].semilogy(f[1:], p[1:] + 1e-12, label=m, **style)
+                peak = max(peak, float(p[1:].max()))
         axes[row, 0].set_ylabel(f"{name} - mean [m]")
         axes[row, 1].set_ylabel(f"{name} power [m² s]")
         axes[row, 1].set_xlim(0, 0.5)
+        if peak > 0:  # eight decades below the strongest line (99.99 % efficiency); a 1e-12 floor squeezes the rest
+            axes[row, 1].set_ylim(peak * 1e-8, peak * 3)
     axes[-1, 0].set_xlabel("t [s]")
     axes[-1, 1].set_xlabel("f [Hz]")
     axes[0, 0].legend(loc="upper right")

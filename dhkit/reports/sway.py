@@ -258,7 +258,7 @@ def sway_report(robot, *, methods=METHODS, manoeuvres=MANOEUVRES, ropes=tuple(RO
 
 
 def write_files(out: Path, summary: dict, runs: list[SwayRun]) -> None:
-    """``summary.json``, ``runs.csv``, ``timeseries.csv``, ``sway.png`` and ``index.html``."""
+    """``summary.json``, ``runs.csv``, ``timeseries.csv``, ``sway.png`` and ``report.html``."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2) + "\n")
     with open(out / "runs.csv", "w", newline="") as fh:
@@ -274,7 +274,7 @@ def write_files(out: Path, summary: dict, runs: list[SwayRun]) -> None:
                 w.writerow([r.method, r.manoeuvre, r.rope, f"{r.rope_error:g}", f"{r.t[i]:.3f}", f"{r.swing[i]:.6f}",
                             *(f"{v:.4f}" for v in r.tip[i])])
     png = plot_swing(runs, out / "sway.png", summary["robot"])
-    _html(out / "index.html", summary, png)
+    _html(out / "report.html", summary, png)
 
 
 def plot_swing(runs: list[SwayRun], path: Path, robot: str) -> Path:

@@ -8,6 +8,7 @@ position solve (the paper's equations (7) and (9)).
 
 from __future__ import annotations
 
+import math
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -82,8 +83,8 @@ class Solver(ABC):
 
     def __init__(self, robot, *, tolerance: float = DEFAULT_TOLERANCE, time_limit: float = 0.1,
                  seed: int | None = 0, orientation_weight: float = 0.0, orientation_tolerance: float | None = None):
-        if not tolerance > 0:
-            raise InvalidParameterError(f"tolerance must be > 0 m, got {tolerance}")
+        if not (tolerance > 0 and math.isfinite(tolerance)):
+            raise InvalidParameterError(f"tolerance must be a finite number > 0 m, got {tolerance}")
         if not time_limit > 0:
             raise InvalidParameterError(f"time_limit must be > 0 s, got {time_limit}")
         if not orientation_weight >= 0:
