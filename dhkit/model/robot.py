@@ -261,6 +261,33 @@ class Robot(Chain):
         model, data, tool = self._pin
         return pin.computeFrameJacobian(model, data, self.check_q(q), tool, pin.LOCAL_WORLD_ALIGNED)
 
+    # ---- keep-out zones (dhkit.model.keepout) ---------------------------------------------------
+    @cached_property
+    def keepout(self):
+        """The file's ``<keepout>`` zones and the checks against the robot's capsules (a
+        :class:`~dhkit.model.keepout.KeepOut`, falsy when the file has none)."""
+        from dhkit.model.keepout import KeepOut
+
+        return KeepOut(self, tuple(getattr(self.spec, "keepout", ())))
+
+    @property
+    def link_geometry(self):
+        """The capsules (segments of the D-H stick figure, one radius each) the zones are checked against
+        and the viewer draws (:class:`~dhkit.model.keepout.LinkGeometry`)."""
+        return self.keepout.geometry
+
+    @cached_property
+    def _keepout_plan(self):
+        from dhkit.model.keepout import _plan
+
+        return _plan(self)
+
+    @cached_property
+    def _keepout_sub_plan(self):
+        from dhkit.model.keepout import _plan
+
+        return None if self.end_effector is None else _plan(self.end_effector)
+
     # ---- derived artefacts --------------------------------------------------------------------
     def to_urdf(self) -> str:
         """A URDF of the arm (fixed base) that Pinocchio and Placo load with the same FK."""

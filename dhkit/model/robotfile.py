@@ -82,6 +82,10 @@ class RobotSpec:
     end_effector: SubChainSpec | None
     path: str | None
     mount: MountSpec | None = None
+    # <keepout> zones, converted to the base frame (the frame Robot.fk answers in), SI units
+    keepout: tuple = ()  # tuple[dhkit.model.keepout.Zone, ...]
+    # per-joint capsule radius overrides from <joint radius=...> [m], (joint name, radius) pairs
+    link_radii: tuple[tuple[str, float], ...] = ()
 
 
 def _parse_tree(data: bytes, path: str) -> _Node:
@@ -215,7 +219,7 @@ def _placement(node: _Node, path: str, units: _Units) -> np.ndarray:
     return pose(xyz, rpy)
 
 
-_JOINT_ATTRS = {"name", "type", "theta", "d", "a", "alpha", "min", "max", "velocity", "acceleration"}
+_JOINT_ATTRS = {"name", "type", "theta", "d", "a", "alpha", "min", "max", "velocity", "acceleration", "radius"}
 
 
 def _joint(node: _Node, path: str, units: _Units) -> DHJoint:
@@ -273,7 +277,19 @@ def _mount(node: _Node, path: str, units: _Units) -> MountSpec:
     return MountSpec(placement=placement, **sizes)
 
 
-def _chain(node: _Node, path: str, units: _Units, names: dict[str, int]):
+def _link_radius(node: _Node, path: str, units: _Units, radii: list) -> None:
+    """``<joint radius=...>``: the capsule radius of the link this joint moves (file's length unit)."""
+    if "radius" not in node.attrs:
+        return
+    r = _Reader(node, path, _JOINT_ATTRS)
+    value = r.number("radius") * units.length
+    if value <= 0:
+        r.fail("link radius must be positive", "radius")
+    _check_length(r, "radius", value)
+    radii.append((node.attrs["name"].strip(), value))
+
+
+def _chain(node: _Node, path: str, units: _Units, names: dict[str, int], radii: list | None = None):
     joints, base, tool = [], np.eye(4), np.eye(4)
     seen_base = seen_tool = False
     for child in node.children:
@@ -287,6 +303,8 @@ def _chain(node: _Node, path: str, units: _Units, names: dict[str, int]):
                                      path=path, line=child.line, field="joint.name")
             names[j.name] = child.line
             joints.append(j)
+            if radii is not None:
+                _link_radius(child, path, units, radii)
         elif child.tag in ("base", "tool"):
             if (seen_base if child.tag == "base" else seen_tool):
                 raise RobotFileError(f"more than one <{child.tag}>", path=path, line=child.line,
@@ -326,6 +344,7 @@ def parse_robot(data: bytes | str, path: str = "<string>") -> RobotSpec:
     kin: _Node | None = None
     ee: _Node | None = None
     mount_node: _Node | None = None
+    zone_nodes: list[_Node] = []
     for child in root.children:
         if child.tag in texts:
             _leaf(child, path)
@@ -344,9 +363,14 @@ def parse_robot(data: bytes | str, path: str = "<string>") -> RobotSpec:
             if mount_node is not None:
                 raise RobotFileError("more than one <mount>", path=path, line=child.line, field="mount")
             mount_node = child
+        elif child.tag == "keepout":
+            if kin is None:
+                raise RobotFileError("<keepout> must come after <kinematics> (zones use its length unit)",
+                                     path=path, line=child.line, field="keepout")
+            zone_nodes.append(child)
         else:
             raise RobotFileError(f"unknown element <{child.tag}>; valid: description, source, kinematics, "
-                                 "end_effector, mount", path=path, line=child.line, field=child.tag)
+                                 "end_effector, mount, keepout", path=path, line=child.line, field=child.tag)
     if kin is None:
         raise RobotFileError("missing <kinematics> (the D-H table)", path=path, line=root.line, field="robot")
     kr = _Reader(kin, path, {"convention", "angle", "length"})
@@ -355,7 +379,8 @@ def parse_robot(data: bytes | str, path: str = "<string>") -> RobotSpec:
     length_unit = kr.choice("length", tuple(LENGTH_UNITS))
     units = _Units(angle_unit, length_unit)
     names: dict[str, int] = {}
-    joints, base, tool = _chain(kin, path, units, names)
+    radii: list[tuple[str, float]] = []
+    joints, base, tool = _chain(kin, path, units, names, radii)
     sub = None
     if ee is not None:
         er = _Reader(ee, path, {"name", "attach", "orientation"})
@@ -364,13 +389,88 @@ def parse_robot(data: bytes | str, path: str = "<string>") -> RobotSpec:
             er.fail(f"'{attach}' is neither 'tool' nor an arm joint; valid: tool, "
                     + ", ".join(j.name for j in joints), "attach")
         orientation = er.choice("orientation", ("world", "attached"), "attached")
-        sj, sb, st = _chain(ee, path, units, names)
+        sj, sb, st = _chain(ee, path, units, names, radii)
         sub = SubChainSpec(name=er.text("name"), attach=attach, orientation=orientation, joints=sj,
                            base=sb, tool=st)
     mount = _mount(mount_node, path, units) if mount_node is not None else None
+    zones = _zones(zone_nodes, path, units, mount, base)
     return RobotSpec(name=name, description=texts["description"], source=texts["source"],
                      convention=convention, angle_unit=angle_unit, length_unit=length_unit, joints=joints,
-                     base=base, tool=tool, end_effector=sub, path=path, mount=mount)
+                     base=base, tool=tool, end_effector=sub, path=path, mount=mount, keepout=zones,
+                     link_radii=tuple(radii))
+
+
+_ZONE_ATTRS = {
+    "box": {"xyz", "size"},
+    "cylinder": {"xyz", "radius", "length"},
+    "halfspace": {"xyz", "normal"},
+}
+ZONE_FRAMES = ("base", "vessel")
+
+
+def _zones(nodes: list[_Node], path: str, units: _Units, mount: MountSpec | None, base: np.ndarray) -> tuple:
+    """``<keepout>`` elements -> :class:`~dhkit.model.keepout.Zone` in the base frame (see docs/robot-format.md)."""
+    from dhkit.model.keepout import Zone
+
+    zones, seen = [], {}
+    for node in nodes:
+        _leaf(node, path)
+        r = _Reader(node, path, {"name", "type", "frame", "xyz", "size", "radius", "length", "normal"})
+        name = r.text("name").strip()
+        if not name:
+            r.fail("zone name is empty", "name")
+        if name in seen:
+            r.fail(f"duplicate zone name '{name}' (first on line {seen[name]})", "name")
+        seen[name] = node.line
+        kind = r.choice("type", tuple(_ZONE_ATTRS))
+        extra = sorted(set(node.attrs) - {"name", "type", "frame"} - _ZONE_ATTRS[kind])
+        if extra:
+            r.fail(f"'{extra[0]}' does not apply to a {kind} zone; a {kind} takes "
+                   + ", ".join(sorted(_ZONE_ATTRS[kind])), extra[0])
+        frame = r.choice("frame", ZONE_FRAMES, "base")
+        if frame == "vessel" and mount is None:
+            r.fail("frame=\"vessel\" needs a <mount> (it places the base on the vessel)", "frame")
+        if "xyz" not in node.attrs:
+            r.fail("missing required attribute 'xyz'", "xyz")
+        xyz = np.array(r.vector("xyz")) * units.length
+        for value in xyz:
+            _check_length(r, "xyz", float(value))
+        size = np.zeros(3)
+        radius = length = 0.0
+        normal = np.array([0.0, 0.0, 1.0])
+        if kind == "box":
+            if "size" not in node.attrs:
+                r.fail("missing required attribute 'size'", "size")
+            size = np.array(r.vector("size")) * units.length
+            if np.any(size <= 0):
+                r.fail(f"'{node.attrs['size']}': every size must be positive", "size")
+            for value in size:
+                _check_length(r, "size", float(value))
+        elif kind == "cylinder":
+            radius = _check_length(r, "radius", r.number("radius") * units.length)
+            length = _check_length(r, "length", r.number("length") * units.length)
+            if radius <= 0:
+                r.fail("cylinder radius must be positive", "radius")
+            if length <= 0:
+                r.fail("cylinder length must be positive", "length")
+        else:
+            if "normal" not in node.attrs:
+                r.fail("missing required attribute 'normal'", "normal")
+            normal = np.array(r.vector("normal"))
+            norm = float(np.linalg.norm(normal))
+            if norm < 1e-12:
+                r.fail(f"'{node.attrs['normal']}' is not a direction (zero length)", "normal")
+            normal = normal / norm
+        # to the base frame: a vessel zone through base<-vessel = inverse of the mount's placement
+        to_base = np.linalg.inv(mount.placement) if frame == "vessel" else np.eye(4)
+        zone = Zone(name=name, type=kind, frame=frame, center=to_base[:3, :3] @ xyz + to_base[:3, 3],
+                    axes=to_base[:3, :3].copy(), size=size, radius=radius, length=length,
+                    normal=to_base[:3, :3] @ normal, line=node.line)
+        if zone.signed_distance(base[:3, 3][None])[0] < -1e-9:
+            r.fail(f"zone '{name}' contains the robot's base (D-H frame 0 at "
+                   f"{np.round(base[:3, 3], 6).tolist()} m): every configuration would be inside it")
+        zones.append(zone)
+    return tuple(zones)
 
 
 def read_robot_file(path: str | Path) -> RobotSpec:

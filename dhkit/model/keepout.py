@@ -1,0 +1,465 @@
+"""Keep-out zones (``<keepout>`` in the robot file) and the robot's link geometry they are checked against.
+
+Everything is in the robot's **base frame**: the frame :meth:`Robot.fk` answers in (where ``<base>`` places
+D-H frame 0), SI units. A ``frame="vessel"`` zone is converted once, at load, through the ``<mount>``
+(base <- vessel = the mount's placement inverted): it is rigid with the base, so it never moves in the base
+frame, at sea or not.
+
+The robot is a set of **capsules**: one per segment of the D-H stick figure (the same segments and radii the
+Meshcat view draws, :func:`link_geometry`), plus, when the sub-chain's joints ``q_sub`` are given, the
+sub-chain's segments (a crane's rope) and a sphere for its hook. Segments that no joint can move (the
+pedestal, drawn along the first joint's axis) are not checked: they stand where the file puts them.
+
+A zone is a convex set (box, finite cylinder along its z, half-space). The penetration of a capsule
+(segment ``p0 p1``, radius ``r``) into a zone is ``max(0, r - min_t sd(p0 + t (p1 - p0)))`` with ``sd`` the
+zone's signed distance (negative inside). ``sd`` of a convex set is convex, so the minimum along the segment
+is found by golden-section search (exact at the end points for a half-space, where ``sd`` is linear).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dhkit.model.robot import Robot
+
+# The radius rule (shared with dhkit.viz.meshcat_view, which draws these same capsules): a link's radius is
+# 2.2 % of the robot's reach unless its joint says otherwise (<joint radius=...>); a prismatic joint's slide
+# is 0.65 of its link's; a sub-chain's rope 0.12 and its other links 0.5 of the default; the hook 1.1.
+LINK_RADIUS_FRACTION = 0.022
+SLIDE_FRACTION = 0.65
+ROPE_FRACTION = 0.12
+SUB_LINK_FRACTION = 0.5
+HOOK_FRACTION = 1.1
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+_GOLDEN_STEPS = 32  # the bracket shrinks to 0.618**32 = 2e-7 of the segment
+
+
+def default_link_radius(reach: float) -> float:
+    """The default capsule radius [m] of a robot whose tool reaches ``reach`` [m] (the viewer's too)."""
+    return LINK_RADIUS_FRACTION * float(reach)
+
+
+@dataclass(frozen=True)
+class Zone:
+    """One keep-out zone in the base frame [m].
+
+    ``type`` ``box``: ``center``, full ``size`` (3,) along ``axes`` (3, 3) (columns: the zone's x, y, z in the
+    base frame; identity for ``frame="base"``, the vessel's axes for ``frame="vessel"``). ``cylinder``:
+    ``center``, ``radius``, ``length`` along the zone's z (``axes[:, 2]``). ``halfspace``: the point
+    ``center`` and the unit ``normal`` pointing **out** of the zone (into free space): the zone is the side
+    the normal points away from. ``line`` is its line in the robot file (0 when built by hand).
+    """
+
+    name: str
+    type: str
+    frame: str
+    center: np.ndarray
+    axes: np.ndarray = field(default_factory=lambda: np.eye(3))
+    size: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    radius: float = 0.0
+    length: float = 0.0
+    normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    line: int = 0
+
+    def __post_init__(self):
+        for name in ("center", "axes", "size", "normal"):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    @property
+    def thickness(self) -> float:
+        """The zone's smallest extent [m] (inf for a half-space): what a motion must not jump over."""
+        if self.type == "box":
+            return float(self.size.min())
+        if self.type == "cylinder":
+            return float(min(2.0 * self.radius, self.length))
+        return math.inf
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance [m] of ``points (..., 3)`` (base frame) to the zone: negative inside."""
+        p = np.asarray(points, dtype=float)
+        if self.type == "halfspace":
+            return (p - self.center) @ self.normal
+        local = (p - self.center) @ self.axes  # base -> zone axes
+        if self.type == "box":
+            d = np.abs(local) - 0.5 * self.size
+        else:
+            d = np.stack([np.hypot(local[..., 0], local[..., 1]) - self.radius,
+                          np.abs(local[..., 2]) - 0.5 * self.length], axis=-1)
+        outside = np.sqrt(np.sum(np.maximum(d, 0.0) ** 2, axis=-1))
+        return outside + np.minimum(d.max(axis=-1), 0.0)
+
+    def describe(self) -> dict:
+        """A JSON-able summary (base frame, SI)."""
+        out = {"name": self.name, "type": self.type, "frame": self.frame, "center": self.center.tolist()}
+        if self.type == "box":
+            out["size"] = self.size.tolist()
+        elif self.type == "cylinder":
+            out["radius"], out["length"] = self.radius, self.length
+        else:
+            out["normal"] = self.normal.tolist()
+        return out
+
+
+# ---- the link geometry: a batched D-H stick figure -----------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """How to compute a chain's stick-figure points from its frames, for a whole batch at once.
+
+    Point ``k`` is ``F[frame[k]] @ local[k]`` with ``F[-1]`` the chain's base placement and ``F[i]`` joint
+    i's moving frame (:meth:`Chain.joint_frames_batch`); where ``minus_q[k] >= 0`` the point's local z is
+    less that prismatic joint's variable (the fixed part of a telescope, drawn before its slide).
+    """
+
+    frame: np.ndarray  # (K,) int
+    local: np.ndarray  # (K, 3)
+    minus_q: np.ndarray  # (K,) int, -1 = none
+    kinds: tuple[str, ...]  # (K - 1,) "link" | "slide"
+    owner: tuple[int, ...]  # (K - 1,) the joint whose frame carries the segment, -1 = the base
+
+
+def _plan(chain, eps: float = 1e-9) -> _Plan:
+    """The stick figure of :func:`dhkit.viz.meshcat_view.skeleton`, as a plan (the same points, in order)."""
+    frame, local, minus, kinds, owner = [-1], [np.zeros(3)], [-1], [], []
+
+    def add(f: int, p, kind: str, m: int = -1) -> None:
+        frame.append(f)
+        local.append(np.asarray(p, dtype=float))
+        minus.append(m)
+        kinds.append(kind)
+        owner.append(f)
+
+    def constant(f: int, const: np.ndarray) -> None:
+        t = const[:3, 3]
+        along, across = float(t[2]), float(np.hypot(t[0], t[1]))
+        if abs(along) > eps and across > eps:
+            add(f, [0.0, 0.0, along], "link")
+        if abs(along) > eps or across > eps:
+            add(f, t, "link")
+
+    constant(-1, np.linalg.inv(chain.base) @ chain.consts[0])
+    for i in range(chain.n):
+        c = chain.consts[i + 1]
+        if chain.revolute[i]:
+            constant(i, c)
+            continue
+        along = float(c[2, 3])
+        if abs(along) > eps:
+            add(i, [0.0, 0.0, along], "link", m=i)
+        add(i, [0.0, 0.0, along], "slide")
+        if float(np.hypot(c[0, 3], c[1, 3])) > eps:
+            add(i, c[:3, 3], "link")
+    return _Plan(np.array(frame), np.array(local), np.array(minus), tuple(kinds), tuple(owner))
+
+
+def _points(chain, plan: _Plan, qs: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:
+    """Stick-figure points ``(N, K, 3)`` for ``qs (N, n)``; ``placement (N, 4, 4)`` carries the chain."""
+    frames, _ = chain.joint_frames_batch(qs)
+    n_cfg = qs.shape[0]
+    base = np.broadcast_to(chain.base, (n_cfg, 1, 4, 4))
+    all_frames = np.concatenate([frames, base], axis=1)  # index -1 is the base
+    f = all_frames[:, plan.frame]  # (N, K, 4, 4)
+    local = np.broadcast_to(plan.local, (n_cfg,) + plan.local.shape).copy()
+    slid = plan.minus_q >= 0
+    if np.any(slid):
+        local[:, slid, 2] -= qs[:, plan.minus_q[slid]]
+    pts = np.einsum("nkij,nkj->nki", f[..., :3, :3], local) + f[..., :3, 3]
+    if placement is not None:
+        pts = np.einsum("nij,nkj->nki", placement[:, :3, :3], pts) + placement[:, None, :3, 3]
+    return pts
+
+
+@dataclass(frozen=True)
+class LinkGeometry:
+    """The capsules the zones are checked against and the viewer draws (one radius per segment) [m].
+
+    ``arm_kinds``/``arm_radii``/``arm_owner`` (S,): the arm's segments (``owner`` a joint name or
+    ``"base"``); ``arm_checked`` (S,) is False for segments no joint moves. ``sub_kinds``/``sub_radii``:
+    the sub-chain's segments (rope), ``hook_radius`` its hook sphere, hanging below the sub-chain's end.
+    """
+
+    default_radius: float
+    arm_kinds: tuple[str, ...]
+    arm_radii: np.ndarray
+    arm_owner: tuple[str, ...]
+    arm_checked: np.ndarray
+    sub_kinds: tuple[str, ...] = ()
+    sub_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    hook_radius: float = 0.0
+
+    @property
+    def smallest_radius(self) -> float:
+        radii = [r for r, c in zip(self.arm_radii, self.arm_checked) if c] + list(self.sub_radii)
+        if self.sub_kinds:
+            radii.append(self.hook_radius)
+        return float(min(radii)) if radii else self.default_radius
+
+
+def link_geometry(robot: Robot) -> LinkGeometry:
+    """The robot's capsules: the default radius rule, the file's ``<joint radius>`` overrides."""
+    default = default_link_radius(float(robot.workspace.reach))
+    overrides = dict(getattr(robot.spec, "link_radii", ()))
+    plan = robot._keepout_plan
+    names = [("base" if o < 0 else robot.joints[o].name) for o in plan.owner]
+    radii = []
+    for kind, name in zip(plan.kinds, names):
+        r = overrides.get(name, default)
+        radii.append(r if kind == "link" else SLIDE_FRACTION * r)
+    # segments no joint moves: the same end points at home and at seeded random configurations
+    rng = np.random.default_rng(0)
+    lo, hi = robot.lower, robot.upper
+    qs = np.vstack([robot.home, lo + (hi - lo) * rng.random((6, robot.n))])
+    pts = _points(robot, plan, qs)
+    still = np.all(np.linalg.norm(pts - pts[:1], axis=-1) < 1e-9 * max(1.0, default), axis=0)  # (K,)
+    checked = ~(still[:-1] & still[1:])
+    sub_kinds: tuple[str, ...] = ()
+    sub_radii = np.zeros(0)
+    hook = 0.0
+    if robot.end_effector is not None:
+        sub = robot.end_effector
+        sub_plan = robot._keepout_sub_plan
+        sub_kinds = sub_plan.kinds
+        sub_radii = np.array([
+            overrides.get(sub.joints[o].name if o >= 0 else "", None)
+            or (ROPE_FRACTION if k == "slide" else SUB_LINK_FRACTION) * default
+            for k, o in zip(sub_plan.kinds, sub_plan.owner)
+        ])
+        hook = HOOK_FRACTION * default
+    return LinkGeometry(default_radius=default, arm_kinds=plan.kinds, arm_radii=np.array(radii),
+                        arm_owner=tuple(names), arm_checked=checked, sub_kinds=sub_kinds, sub_radii=sub_radii,
+                        hook_radius=hook)
+
+
+# ---- the zones of one robot -------------------------------------------------------------------------------
+
+
+class KeepOut:
+    """The zones of one robot and the checks against its capsules (``robot.keepout``).
+
+    Falsy when there are no zones. Every method takes the arm's joints and, optionally, the sub-chain's
+    ``q_sub``: with ``q_sub`` the rope and hook are checked too, without it the arm only.
+    """
+
+    def __init__(self, robot: Robot, zones: tuple[Zone, ...]):
+        self.robot = robot
+        self.zones = tuple(zones)
+        self._geometry: LinkGeometry | None = None
+
+    def __bool__(self) -> bool:
+        return bool(self.zones)
+
+    def __len__(self) -> int:
+        return len(self.zones)
+
+    def __repr__(self) -> str:
+        return f"KeepOut({', '.join(z.name for z in self.zones) or 'no zones'})"
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(z.name for z in self.zones)
+
+    @property
+    def geometry(self) -> LinkGeometry:
+        if self._geometry is None:
+            self._geometry = link_geometry(self.robot)
+        return self._geometry
+
+    # -- capsules
+    def capsules(self, qs, q_sub=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(p0, p1, radius)``: the checked capsules ``(N, C, 3), (N, C, 3), (C,)`` for ``qs (N, n)``.
+
+        With ``q_sub`` (``(m,)`` or ``(N, m)``) the sub-chain's segments and the hook (a capsule of length
+        zero, i.e. a sphere) follow the arm's.
+        """
+        robot, geo = self.robot, self.geometry
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        pts = _points(robot, robot._keepout_plan, qs)
+        keep = geo.arm_checked
+        p0, p1, radii = [pts[:, :-1][:, keep]], [pts[:, 1:][:, keep]], [geo.arm_radii[keep]]
+        if q_sub is not None and robot.end_effector is not None:
+            sub = robot.end_effector
+            q_sub = np.broadcast_to(np.asarray(q_sub, dtype=float), (qs.shape[0], sub.n))
+            attach = _attachments(robot, qs)
+            sp = _points(sub, robot._keepout_sub_plan, q_sub, placement=attach)
+            p0.append(sp[:, :-1])
+            p1.append(sp[:, 1:])
+            radii.append(geo.sub_radii)
+            # the hook hangs below the sub-chain's end (the viewer draws it there): a sphere of hook_radius
+            down = robot.base[:3, 2]
+            hook = sp[:, -1] - down * geo.hook_radius
+            p0.append(hook[:, None])
+            p1.append(hook[:, None])
+            radii.append(np.array([geo.hook_radius]))
+        return np.concatenate(p0, axis=1), np.concatenate(p1, axis=1), np.concatenate(radii)
+
+    def _distances(self, p0: np.ndarray, p1: np.ndarray, radii: np.ndarray, cutoff: float | None = None):
+        """``(N, C, Z)``: signed distance of each capsule's surface to each zone (negative = penetrating).
+
+        With ``cutoff``, pairs whose distance is certainly above it are left at a lower bound (> cutoff):
+        ``sd`` is 1-Lipschitz, so ``sd(mid) - half length`` bounds the segment from below.
+        """
+        n_cfg, n_cap = p0.shape[:2]
+        out = np.empty((n_cfg, n_cap, len(self.zones)))
+        axis = p1 - p0
+        for k, zone in enumerate(self.zones):
+            d0, d1 = zone.signed_distance(p0), zone.signed_distance(p1)
+            best = np.minimum(d0, d1)
+            if zone.type != "halfspace":  # linear sd: the ends are exact; else search the inside
+                half = 0.5 * np.linalg.norm(axis, axis=-1)
+                mid = zone.signed_distance(p0 + 0.5 * axis)
+                best = np.minimum(best, mid)
+                todo = half > 1e-12
+                if cutoff is not None:  # the rest stay at an upper bound, itself above the cutoff
+                    todo &= mid - half - radii[None] <= cutoff
+                if np.any(todo):
+                    best[todo] = np.minimum(best[todo], _segment_min(zone, p0[todo], axis[todo]))
+            out[..., k] = best - radii[None]
+        return out
+
+    # -- the API the solvers and the controller use
+    def penetration_batch(self, qs, q_sub=None, margin: float = 0.0) -> np.ndarray:
+        """``(N,)`` [m] >= 0: the penetration depths of every capsule into every zone, summed (0 = free).
+
+        ``margin`` [m] inflates the capsules (a clearance to keep)."""
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        if not self.zones:
+            return np.zeros(qs.shape[0])
+        p0, p1, radii = self.capsules(qs, q_sub)
+        d = self._distances(p0, p1, radii + margin, cutoff=0.0)
+        return np.sum(np.maximum(-d, 0.0), axis=(1, 2))
+
+    def clearance(self, q, q_sub=None) -> float:
+        """Signed distance [m] from the robot's capsules to the nearest zone (negative: inside; inf: no zones)."""
+        if not self.zones:
+            return math.inf
+        p0, p1, radii = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
+        return float(self._distances(p0, p1, radii).min())
+
+    def clearances(self, q, q_sub=None) -> dict[str, float]:
+        """Per zone: the signed distance [m] of the robot's capsules to it."""
+        if not self.zones:
+            return {}
+        p0, p1, radii = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
+        d = self._distances(p0, p1, radii)[0].min(axis=0)
+        return {z.name: float(v) for z, v in zip(self.zones, d)}
+
+    def hits(self, q, q_sub=None, margin: float = 0.0) -> tuple[str, ...]:
+        """The names of the zones the robot penetrates (in file order)."""
+        if not self.zones:
+            return ()
+        p0, p1, radii = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
+        d = self._distances(p0, p1, radii + margin, cutoff=0.0)[0]
+        return tuple(z.name for z, inside in zip(self.zones, np.any(d < 0.0, axis=0)) if inside)
+
+    @property
+    def max_step(self) -> float:
+        """The largest Cartesian motion [m] of any point of the robot allowed between two samples of a joint
+        motion: a quarter of the smaller of the thinnest zone and the thinnest capsule. Between two clear
+        samples a capsule then penetrates at most half of it (its points are within that of both samples)."""
+        thin = min([z.thickness for z in self.zones] + [self.geometry.smallest_radius])
+        return 0.25 * thin
+
+    @property
+    def lever(self) -> float:
+        """An upper bound [m] of the distance from any joint axis to any point of the robot's capsules: the
+        whole chain's length at full extension, the sub-chain's, the hook and the largest radius."""
+        robot = self.robot
+        total = 0.0
+        for chain in (robot,) + ((robot.end_effector,) if robot.end_effector is not None else ()):
+            consts = chain.consts[1:] if chain is robot else chain.consts  # the arm's base offset is before every axis
+            total += float(np.linalg.norm(consts[:, :3, 3], axis=1).sum())
+            travel = np.where(chain.revolute, 0.0, np.maximum(np.abs(chain.lower), np.abs(chain.upper)))
+            total += float(travel.sum())
+        geo = self.geometry
+        radii = list(geo.arm_radii) + list(geo.sub_radii) + [2.0 * geo.hook_radius]
+        return total + max(radii)
+
+    def samples_for(self, q0, q1, q_sub0=None, q_sub1=None) -> int:
+        """How many equal steps the straight joint motion ``q0 -> q1`` needs so that no point of the robot
+        moves more than :attr:`max_step` in one: ``sum |dq_i| * lever`` (revolute) ``+ sum |dq_i|``
+        (prismatic), the sub-chain's joints alike, divided by ``max_step``."""
+        robot = self.robot
+        dq = np.abs(np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float))
+        bound = float(np.sum(np.where(robot.revolute, dq * self.lever, dq)))
+        if q_sub0 is not None and q_sub1 is not None and robot.end_effector is not None:
+            sub = robot.end_effector
+            ds = np.abs(np.asarray(q_sub1, dtype=float) - np.asarray(q_sub0, dtype=float))
+            bound += float(np.sum(np.where(sub.revolute, ds * self.lever, ds)))
+        return max(1, int(math.ceil(bound / self.max_step)))
+
+    def path_penetration(self, q0, q1, q_sub0=None, q_sub1=None, margin: float = 0.0):
+        """``(s (K,), penetration (K,), per-zone (K, Z))`` along the straight joint motion, ``s`` from 0 to 1
+        in :meth:`samples_for` steps (at most 200 000 samples, in chunks)."""
+        q0, q1 = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
+        k = min(self.samples_for(q0, q1, q_sub0, q_sub1), 200_000)
+        s = np.linspace(0.0, 1.0, k + 1)
+        with_sub = q_sub0 is not None and q_sub1 is not None and self.robot.end_effector is not None
+        per_zone = np.empty((s.size, len(self.zones)))
+        for start in range(0, s.size, 4096):
+            chunk = s[start:start + 4096, None]
+            qs = q0 + chunk * (q1 - q0)
+            qsub = None
+            if with_sub:
+                a, b = np.asarray(q_sub0, dtype=float), np.asarray(q_sub1, dtype=float)
+                qsub = a + chunk * (b - a)
+            p0, p1, radii = self.capsules(qs, qsub)
+            d = self._distances(p0, p1, radii + margin, cutoff=0.0)
+            per_zone[start:start + chunk.shape[0]] = np.sum(np.maximum(-d, 0.0), axis=1)
+        return s, per_zone.sum(axis=1), per_zone
+
+    def segment_hit(self, q0, q1, q_sub0=None, q_sub1=None, margin: float = 0.0) -> tuple[float, str] | None:
+        """The first contact along the straight joint motion ``q0 -> q1``: ``(s in [0, 1], zone name)``, or
+        None when the whole motion is clear. Sampled by :meth:`samples_for` (no point of the robot moves more
+        than :attr:`max_step` between samples). A start already inside counts as contact at ``s = 0``."""
+        if not self.zones:
+            return None
+        s, _, per_zone = self.path_penetration(q0, q1, q_sub0, q_sub1, margin)
+        hit = np.flatnonzero(per_zone.sum(axis=1) > 0.0)
+        if hit.size == 0:
+            return None
+        k = int(hit[0])
+        return float(s[k]), self.zones[int(np.argmax(per_zone[k]))].name
+
+
+def _segment_min(zone: Zone, p0: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """``min_t sd(p0 + t axis)`` over ``t in [0, 1]`` for flat arrays ``(M, 3)``: golden-section search."""
+    a = np.zeros(p0.shape[0])
+    b = np.ones(p0.shape[0])
+    c = b - _GOLDEN * (b - a)
+    d = a + _GOLDEN * (b - a)
+    fc = zone.signed_distance(p0 + c[:, None] * axis)
+    fd = zone.signed_distance(p0 + d[:, None] * axis)
+    for _ in range(_GOLDEN_STEPS):
+        left = fc < fd  # the minimum is in [a, d]
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+        new_t = np.where(left, b - _GOLDEN * (b - a), a + _GOLDEN * (b - a))
+        f_new = zone.signed_distance(p0 + new_t[:, None] * axis)
+        c, d = np.where(left, new_t, d), np.where(left, c, new_t)
+        fc, fd = np.where(left, f_new, fd), np.where(left, fc, f_new)
+    return np.minimum(fc, fd)
+
+
+def _attachments(robot: Robot, qs: np.ndarray) -> np.ndarray:
+    """``(N, 4, 4)``: where the sub-chain hangs from (batched :meth:`SubChain.attachment`)."""
+    sub = robot.end_effector
+    frames, tool = robot.joint_frames_batch(qs)
+    if sub.attach == "tool":
+        place = tool.copy()
+    else:
+        i = robot.joint_names.index(sub.attach)
+        place = frames[:, i] @ robot.frame_after[i]
+    if sub.orientation == "world":
+        place[:, :3, :3] = robot.base[:3, :3]
+    return place
+
+
+__all__ = ["KeepOut", "LinkGeometry", "Zone", "default_link_radius", "link_geometry"]
