@@ -38,4 +38,15 @@
     <joint name="rope" type="prismatic" theta="0" d="0" a="0" alpha="0"
            min="1" max="40" velocity="1" acceleration="1"/>
   </end_effector>
+  <!-- Keep-out zones (docs/robot-format.md), in the vessel frame (x forward, y to port, z up from the centre
+       of motion): rigid with the base, so fixed in the base frame at sea too.
+       deck: the hull from its deck (4 m above the centre of motion) 8 m down, 90 m x 20 m; the boom and jib
+         stay out of it, the hook may land loads on it (applies="arm").
+       bridge: the forward superstructure (accommodation and wheelhouse), 14 m long from 28 m forward of
+         midships to 3 m short of the bow, 16 m wide, 16 m above the deck. Its aft face is 43 m forward of the
+         slew axis: 0.4 m beyond the jib's side at full telescope (tip 41.5 m out, jib radius 1.06 m), so the
+         scripted demo (which stretches the jib forward to full reach) stays clear; a longer jib or a mount
+         further forward would be stopped at it. -->
+  <keepout name="deck" type="box" xyz="0 0 0" size="90 20 8" frame="vessel" applies="arm"/>
+  <keepout name="bridge" type="box" xyz="35 0 12" size="14 16 16" frame="vessel"/>
 </robot>

@@ -64,6 +64,7 @@ class Zone:
     radius: float = 0.0
     length: float = 0.0
     normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    applies: str = "all"  # "all", "arm" (the arm's links only) or "hook" (the sub-chain's rope and hook only)
     line: int = 0
 
     def __post_init__(self):
@@ -97,7 +98,8 @@ class Zone:
 
     def describe(self) -> dict:
         """A JSON-able summary (base frame, SI)."""
-        out = {"name": self.name, "type": self.type, "frame": self.frame, "center": self.center.tolist()}
+        out = {"name": self.name, "type": self.type, "frame": self.frame, "applies": self.applies,
+               "center": self.center.tolist()}
         if self.type == "box":
             out["size"] = self.size.tolist()
         elif self.type == "cylinder":
@@ -273,8 +275,9 @@ class KeepOut:
         return self._geometry
 
     # -- capsules
-    def capsules(self, qs, q_sub=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(p0, p1, radius)``: the checked capsules ``(N, C, 3), (N, C, 3), (C,)`` for ``qs (N, n)``.
+    def capsules(self, qs, q_sub=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(p0, p1, radius, arm)``: the checked capsules ``(N, C, 3), (N, C, 3), (C,)`` for ``qs (N, n)``;
+        ``arm (C,)`` is True for the arm's (False for the sub-chain's and the hook).
 
         With ``q_sub`` (``(m,)`` or ``(N, m)``) the sub-chain's segments and the hook (a capsule of length
         zero, i.e. a sphere) follow the arm's.
@@ -298,9 +301,11 @@ class KeepOut:
             p0.append(hook[:, None])
             p1.append(hook[:, None])
             radii.append(np.array([geo.hook_radius]))
-        return np.concatenate(p0, axis=1), np.concatenate(p1, axis=1), np.concatenate(radii)
+        arm = np.arange(sum(len(r) for r in radii)) < int(np.count_nonzero(keep))
+        return np.concatenate(p0, axis=1), np.concatenate(p1, axis=1), np.concatenate(radii), arm
 
-    def _distances(self, p0: np.ndarray, p1: np.ndarray, radii: np.ndarray, cutoff: float | None = None):
+    def _distances(self, p0: np.ndarray, p1: np.ndarray, radii: np.ndarray, arm: np.ndarray,
+                   cutoff: float | None = None):
         """``(N, C, Z)``: signed distance of each capsule's surface to each zone (negative = penetrating).
 
         With ``cutoff``, pairs whose distance is certainly above it are left at a lower bound (> cutoff):
@@ -310,6 +315,11 @@ class KeepOut:
         out = np.empty((n_cfg, n_cap, len(self.zones)))
         axis = p1 - p0
         for k, zone in enumerate(self.zones):
+            if zone.applies != "all":
+                skip = ~arm if zone.applies == "arm" else arm
+                if np.all(skip):
+                    out[..., k] = np.inf
+                    continue
             d0, d1 = zone.signed_distance(p0), zone.signed_distance(p1)
             best = np.minimum(d0, d1)
             if zone.type != "halfspace":  # linear sd: the ends are exact; else search the inside
@@ -322,6 +332,8 @@ class KeepOut:
                 if np.any(todo):
                     best[todo] = np.minimum(best[todo], _segment_min(zone, p0[todo], axis[todo]))
             out[..., k] = best - radii[None]
+            if zone.applies != "all":
+                out[:, skip, k] = np.inf
         return out
 
     # -- the API the solvers and the controller use
@@ -332,31 +344,31 @@ class KeepOut:
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         if not self.zones:
             return np.zeros(qs.shape[0])
-        p0, p1, radii = self.capsules(qs, q_sub)
-        d = self._distances(p0, p1, radii + margin, cutoff=0.0)
+        p0, p1, radii, arm = self.capsules(qs, q_sub)
+        d = self._distances(p0, p1, radii + margin, arm, cutoff=0.0)
         return np.sum(np.maximum(-d, 0.0), axis=(1, 2))
 
     def clearance(self, q, q_sub=None) -> float:
         """Signed distance [m] from the robot's capsules to the nearest zone (negative: inside; inf: no zones)."""
         if not self.zones:
             return math.inf
-        p0, p1, radii = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
-        return float(self._distances(p0, p1, radii).min())
+        p0, p1, radii, arm = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
+        return float(self._distances(p0, p1, radii, arm).min())
 
     def clearances(self, q, q_sub=None) -> dict[str, float]:
         """Per zone: the signed distance [m] of the robot's capsules to it."""
         if not self.zones:
             return {}
-        p0, p1, radii = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
-        d = self._distances(p0, p1, radii)[0].min(axis=0)
+        p0, p1, radii, arm = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
+        d = self._distances(p0, p1, radii, arm)[0].min(axis=0)
         return {z.name: float(v) for z, v in zip(self.zones, d)}
 
     def hits(self, q, q_sub=None, margin: float = 0.0) -> tuple[str, ...]:
         """The names of the zones the robot penetrates (in file order)."""
         if not self.zones:
             return ()
-        p0, p1, radii = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
-        d = self._distances(p0, p1, radii + margin, cutoff=0.0)[0]
+        p0, p1, radii, arm = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
+        d = self._distances(p0, p1, radii + margin, arm, cutoff=0.0)[0]
         return tuple(z.name for z, inside in zip(self.zones, np.any(d < 0.0, axis=0)) if inside)
 
     @property
@@ -410,8 +422,8 @@ class KeepOut:
             if with_sub:
                 a, b = np.asarray(q_sub0, dtype=float), np.asarray(q_sub1, dtype=float)
                 qsub = a + chunk * (b - a)
-            p0, p1, radii = self.capsules(qs, qsub)
-            d = self._distances(p0, p1, radii + margin, cutoff=0.0)
+            p0, p1, radii, arm = self.capsules(qs, qsub)
+            d = self._distances(p0, p1, radii + margin, arm, cutoff=0.0)
             per_zone[start:start + chunk.shape[0]] = np.sum(np.maximum(-d, 0.0), axis=1)
         return s, per_zone.sum(axis=1), per_zone
 

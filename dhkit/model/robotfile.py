@@ -406,6 +406,7 @@ _ZONE_ATTRS = {
     "halfspace": {"xyz", "normal"},
 }
 ZONE_FRAMES = ("base", "vessel")
+ZONE_APPLIES = ("all", "arm", "hook")  # the whole robot, the arm's links only, the sub-chain (rope, hook) only
 
 
 def _zones(nodes: list[_Node], path: str, units: _Units, mount: MountSpec | None, base: np.ndarray) -> tuple:
@@ -415,7 +416,7 @@ def _zones(nodes: list[_Node], path: str, units: _Units, mount: MountSpec | None
     zones, seen = [], {}
     for node in nodes:
         _leaf(node, path)
-        r = _Reader(node, path, {"name", "type", "frame", "xyz", "size", "radius", "length", "normal"})
+        r = _Reader(node, path, {"name", "type", "frame", "applies", "xyz", "size", "radius", "length", "normal"})
         name = r.text("name").strip()
         if not name:
             r.fail("zone name is empty", "name")
@@ -423,11 +424,12 @@ def _zones(nodes: list[_Node], path: str, units: _Units, mount: MountSpec | None
             r.fail(f"duplicate zone name '{name}' (first on line {seen[name]})", "name")
         seen[name] = node.line
         kind = r.choice("type", tuple(_ZONE_ATTRS))
-        extra = sorted(set(node.attrs) - {"name", "type", "frame"} - _ZONE_ATTRS[kind])
+        extra = sorted(set(node.attrs) - {"name", "type", "frame", "applies"} - _ZONE_ATTRS[kind])
         if extra:
             r.fail(f"'{extra[0]}' does not apply to a {kind} zone; a {kind} takes "
                    + ", ".join(sorted(_ZONE_ATTRS[kind])), extra[0])
         frame = r.choice("frame", ZONE_FRAMES, "base")
+        applies = r.choice("applies", ZONE_APPLIES, "all")
         if frame == "vessel" and mount is None:
             r.fail("frame=\"vessel\" needs a <mount> (it places the base on the vessel)", "frame")
         if "xyz" not in node.attrs:
@@ -465,7 +467,7 @@ def _zones(nodes: list[_Node], path: str, units: _Units, mount: MountSpec | None
         to_base = np.linalg.inv(mount.placement) if frame == "vessel" else np.eye(4)
         zone = Zone(name=name, type=kind, frame=frame, center=to_base[:3, :3] @ xyz + to_base[:3, 3],
                     axes=to_base[:3, :3].copy(), size=size, radius=radius, length=length,
-                    normal=to_base[:3, :3] @ normal, line=node.line)
+                    normal=to_base[:3, :3] @ normal, applies=applies, line=node.line)
         if zone.signed_distance(base[:3, 3][None])[0] < -1e-9:
             r.fail(f"zone '{name}' contains the robot's base (D-H frame 0 at "
                    f"{np.round(base[:3, 3], 6).tolist()} m): every configuration would be inside it")
@@ -493,8 +495,9 @@ _FINGERPRINT_NUMBERS = ("theta", "d", "a", "alpha", "lower", "upper", "velocity"
 def fingerprint(spec: RobotSpec) -> str:
     """The robot's one fingerprint (16 hex digits): a hash of what makes two robot files the same robot.
 
-    The D-H convention and table, the joint names, types, limits and speeds, base and tool, and the
-    sub-chain's; not the name, description or units. The same value as the protocol's
+    The D-H convention and table, the joint names, types, limits, speeds and accelerations, base and tool,
+    the sub-chain's, the ``<mount>``, the ``<keepout>`` zones and the link radii; not the name, description
+    or units. The same value as the protocol's
     ``robot.fingerprint`` (docs/protocol.md), report summaries and recording headers.
     """
     import hashlib
@@ -505,6 +508,9 @@ def fingerprint(spec: RobotSpec) -> str:
 
     def matrix(m):
         return [round(float(v), 9) for v in np.asarray(m, dtype=float).ravel()]
+
+    def accelerations(js):
+        return [None if j.acceleration is None else round(float(j.acceleration), 9) for j in js]
 
     sub = spec.end_effector
     canon = {
@@ -517,4 +523,19 @@ def fingerprint(spec: RobotSpec) -> str:
             "base": matrix(sub.base), "tool": matrix(sub.tool),
         },
     }
+    # Added later (issue 12); a key only when the file has it, so older files keep their fingerprint.
+    every = spec.joints + (sub.joints if sub is not None else ())
+    if any(j.acceleration is not None for j in every):
+        canon["acceleration"] = accelerations(every)
+    if spec.mount is not None:
+        m = spec.mount
+        canon["mount"] = {"placement": matrix(m.placement), "length": round(float(m.length), 9),
+                          "beam": round(float(m.beam), 9), "deck": round(float(m.deck), 9)}
+    if spec.keepout:
+        canon["keepout"] = [
+            [z.name, z.type, z.frame, z.applies, matrix(z.center), matrix(z.axes), matrix(z.size),
+             round(float(z.radius), 9), round(float(z.length), 9), matrix(z.normal)] for z in spec.keepout
+        ]
+    if spec.link_radii:
+        canon["link_radii"] = [[name, round(float(r), 9)] for name, r in spec.link_radii]
     return hashlib.sha256(json.dumps(canon, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
