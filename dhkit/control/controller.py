@@ -68,6 +68,7 @@ class Command:
     guard: str = ""  # position mode: whose joints were wanted: solver, local or branch_change (see branch.py)
     event: str | None = None  # branch_change / branch_changed: to be announced as a status event
     event_message: str = ""
+    keepout: str | None = None  # the keep-out zone this command was stopped at (None: not stopped)
 
 
 def _readonly(arr: np.ndarray | None) -> np.ndarray | None:
@@ -142,6 +143,7 @@ class Controller:
         self._t = 0.0
         self.solver.reset()
         self.branch_guard.reset()
+        self._keep_out_zone = self._keep_out_pending = self._keep_out_sent = None
 
     def warm_up(self) -> None:
         """Solve a few targets (easy, far, unreachable) so that lazily built solver caches (sample
@@ -155,6 +157,7 @@ class Controller:
         """Resume from the robot's actual state (a view (re)connected): the next command starts there."""
         self._q = self.robot.clamp(self.robot.check_q(theta_a))
         self.branch_guard.reset()
+        self._keep_out_sent = None
         if self.sub is not None:
             self._q_sub = self._sub_state(theta_sub_a)
 
@@ -204,6 +207,7 @@ class Controller:
         self._anti_sway_rope(q_sub_actual)
         if self.sub is not None and self._q_sub is None:
             self._q_sub = q_sub_a.copy()
+        keep_out_from = self._keep_out_reference(theta_a, q_sub_actual)
 
         if self.chain != "arm" or self.mode != "position":
             self.branch_guard.reset()  # a change of branch never resumes after the arm was driven otherwise
@@ -214,7 +218,7 @@ class Controller:
         else:
             arm = self._hold_arm(theta_a, dt, "chain is end_effector")
         q_sub, qdot_sub = self._sub_step(s, q_sub_a, dt)
-        return self._at_sea(self._emit(dt, arm, q_sub, qdot_sub), q_sub_actual, theta_a)
+        return self._keep_out(self._at_sea(self._emit(dt, arm, q_sub, qdot_sub), q_sub_actual, theta_a), keep_out_from)
 
     def hold(self, theta_a, dt: float, reason: str = "dead man", *, theta_sub_a=None) -> Command:
         """The robot stays where it is: the last command (or ``theta_a``), velocity zero (the dead man)."""
@@ -228,7 +232,7 @@ class Controller:
         arm = {"q": self._q.copy(), "qdot": np.zeros(self.robot.n), "hold": True, "reason": reason}
         q_sub = self._q_sub.copy() if self.sub is not None else None
         qdot_sub = np.zeros(self.sub.n) if self.sub is not None else None
-        return self._emit(dt, arm, q_sub, qdot_sub)
+        return self._keep_out(self._emit(dt, arm, q_sub, qdot_sub), self._keep_out_reference(None, None, hold=True))
 
     # ---- the arm ----------------------------------------------------------------------------------
     def _budget(self, dt: float) -> float:
@@ -521,6 +525,67 @@ class Controller:
 
     def _anti_sway_velocity(self, xdot, dt):
         return xdot if self.anti_sway is None else self.anti_sway.velocity(xdot, self._t, dt)
+
+    # ---- keep-out zones: the last stage before a command leaves (dhkit.control.keepout) ---------------
+    _keep_out_guard = None  # a KeepOutGuard, built on first use from robot.keepout
+    _keep_out_zone = None  # the zone the previous command was stopped at
+    _keep_out_pending = None  # (event, message) waiting for a tick without another event
+    _keep_out_sent = None  # (q, q_sub) of the last command that left
+
+    @property
+    def keep_out(self):
+        """The :class:`~dhkit.control.keepout.KeepOutGuard` of the robot's zones (falsy without zones)."""
+        if self._keep_out_guard is None:
+            from dhkit.control.keepout import KeepOutGuard
+
+            self._keep_out_guard = KeepOutGuard(self.robot)
+        return self._keep_out_guard
+
+    def _keep_out_reference(self, theta_a, q_sub_actual, hold: bool = False):
+        """Where this tick's step starts: the last command that left (position mode, and a hold), else the
+        measured joints (velocity mode)."""
+        if not self.keep_out:
+            return None
+        if self.mode == "position" or hold:
+            if self._keep_out_sent is not None:
+                return self._keep_out_sent
+            return self._q.copy(), None if self._q_sub is None else self._q_sub.copy()
+        return theta_a.copy(), None if q_sub_actual is None else np.array(q_sub_actual, dtype=float)
+
+    def _keep_out(self, cmd, start):
+        """``cmd`` stopped at the first keep-out zone on the straight joint motion from ``start``; the stop
+        (and the end of one) announced as ``keepout_stop`` / ``keepout_clear`` events."""
+        if start is None:
+            return cmd
+        import dataclasses
+
+        q_ref, sub_ref = start
+        verdict = self.keep_out.check(q_ref, cmd.q, sub_ref, cmd.q_sub)
+        changes = {}
+        if verdict.stopped:
+            q = np.array(verdict.q, dtype=float)
+            changes.update(q=_readonly(q), qdot=_readonly((q - q_ref) / cmd.dt), keepout=verdict.zone,
+                           position=_readonly(self.robot.fk_batch(q[None])[0]))
+            changes["reason"] = f"{cmd.reason}; {verdict.message}" if cmd.reason else verdict.message
+            self._q = q
+            if verdict.q_sub is not None and cmd.q_sub is not None:
+                q_sub = np.array(verdict.q_sub, dtype=float)
+                changes.update(q_sub=_readonly(q_sub), qdot_sub=_readonly((q_sub - sub_ref) / cmd.dt))
+                if self.compensation is not None and self._sea_q_sub is not None:
+                    self.compensation.winch_offset += float(q_sub[0] - cmd.q_sub[0])
+                    self._sea_q_sub = q_sub
+                self._q_sub = q_sub
+            if verdict.zone != self._keep_out_zone:
+                self._keep_out_pending = ("keepout_stop", verdict.message)
+        elif self._keep_out_zone is not None:
+            self._keep_out_pending = ("keepout_clear", f"clear of keep-out zone '{self._keep_out_zone}'; moving again")
+        self._keep_out_zone = verdict.zone
+        if self._keep_out_pending is not None and cmd.event is None:
+            changes["event"], changes["event_message"] = self._keep_out_pending
+            self._keep_out_pending = None
+        cmd = dataclasses.replace(cmd, **changes) if changes else cmd
+        self._keep_out_sent = (np.array(cmd.q), None if cmd.q_sub is None else np.array(cmd.q_sub))
+        return cmd
 
 
 def _scale_to_limits(qdot: np.ndarray, limit: np.ndarray) -> np.ndarray:
