@@ -430,6 +430,8 @@ def command_message(cmd, *, seq: int, input_seq: int | None, state_seq: int | No
     }
     if cmd.q_sub is not None:
         msg["q_sub"], msg["qdot_sub"] = cmd.q_sub, cmd.qdot_sub
+    if getattr(cmd, "keepout", None):  # the keep-out zone this command was stopped at (docs/protocol.md)
+        msg["keepout"] = cmd.keepout
     return msg
 
 
@@ -459,6 +461,7 @@ def command_from_message(msg: dict):
         solve_time_s=float(msg.get("solve_time_s") or 0.0),
         hold=bool(msg.get("hold")),
         reason=msg.get("reason") or "",
+        keepout=msg.get("keepout") if isinstance(msg.get("keepout"), str) else None,
     )
 
 
