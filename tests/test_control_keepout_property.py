@@ -3,8 +3,9 @@ configuration is in a keep-out zone and no commanded step passes through one.
 
 Robots: a 3-joint arm between a wall, a post and a floor (zones it keeps running into), the UR5e on its
 floor (6 joints, orientation on), and the knuckle crane with its deck and bridge plus a sea surface for
-the hook, a container stack on the deck and a mast (the winch driven too). Solvers get a small time budget and a fixed seed; the controller's
-guarantees do not depend on how good their answers are.
+the hook, a container stack on the deck and a mast (the winch driven too). Starts are clear poses a little
+short of a zone; ticks of 20 to 300 ms make short and long steps. Solvers get a small time budget and a fixed
+seed; the controller's guarantees do not depend on how good their answers are.
 """
 
 from __future__ import annotations
