@@ -47,6 +47,9 @@ BOX_COLOR = 0x8C8C8C
 SEA_COLOR = 0x1B6CA8  # at sea: the surface and the deck
 DECK_COLOR = 0x9A8F7A
 HULL_DEPTH = 6.0  # [m] drawn below the centre of motion (the hull's draft, for the picture only)
+ZONE_COLOR = 0xFF7F0E  # keep-out zones, translucent; the one that stopped a command lit red
+ZONE_LIT_COLOR = 0xE0001B
+ZONE_OPACITY, ZONE_LIT_OPACITY = 0.22, 0.6
 
 
 class MeshcatError(DHKitError):
@@ -177,16 +180,19 @@ class SceneSizes:
 
     @classmethod
     def for_reach(cls, reach: float) -> SceneSizes:
-        r = 0.022 * reach
+        from dhkit.model.keepout import HOOK_FRACTION, ROPE_FRACTION, SLIDE_FRACTION, default_link_radius
+
+        # the model's radius rule (dhkit.model.keepout): the capsules the zones are checked against
+        r = default_link_radius(reach)
         return cls(
             reach=reach,
             link_radius=r,
-            slide_radius=0.65 * r,
+            slide_radius=SLIDE_FRACTION * r,
             joint_radius=1.45 * r,
             joint_length=3.2 * r,
-            tool_radius=1.1 * r,
+            tool_radius=HOOK_FRACTION * r,
             target_radius=1.3 * r,
-            rope_radius=0.12 * r,
+            rope_radius=ROPE_FRACTION * r,
             base_radius=4.0 * r,
             base_height=0.8 * r,
             frame_scale=3.5 * r,
@@ -443,8 +449,9 @@ class RobotScene:
         self._target_shown = False
         phong = lambda color, **kw: g.MeshPhongMaterial(color=color, reflectivity=0.3, **kw)  # noqa: E731
 
+        geo = self.robot.link_geometry  # the capsules' radii (the file's <joint radius> overrides included)
         for j, kind in enumerate(self._arm.kinds):
-            radius = s.link_radius if kind == "link" else s.slide_radius
+            radius = float(geo.arm_radii[j])
             color = LINK_COLOR if kind == "link" else SLIDE_COLOR
             vis[self.link_paths[j]].set_object(g.Cylinder(1.0, radius), phong(color))
         for joint in self.robot.joints:
@@ -461,8 +468,8 @@ class RobotScene:
             for k in range(self.robot.n + 2):
                 vis[self.path("robot", f"frame_{k}")].set_object(g.triad(s.frame_scale))
         if self.sub is not None:
-            for j, kind in enumerate(self._sub_skel.kinds):
-                radius = s.rope_radius if kind == "slide" else 0.5 * s.link_radius
+            for j in range(self._sub_skel.n_segments):
+                radius = float(geo.sub_radii[j])
                 vis[self.path(self.sub.name, f"link_{j:02d}")].set_object(g.Cylinder(1.0, radius), phong(ROPE_COLOR))
             hook = vis[self.path(self.sub.name, "hook")]
             hook.set_object(
@@ -478,8 +485,37 @@ class RobotScene:
             vis[self.path("workspace")].set_object(
                 g.LineSegments(g.PointsGeometry(_box_edges(ws.lower, ws.upper)), g.LineBasicMaterial(color=BOX_COLOR))
             )
+        self.build_zones()
         self._setup_stage()
         self.update(self.q, self.q_sub)
+
+    # -- keep-out zones: translucent, the one that stopped a command lit
+    stopped_zone: str | None = None  # set from each command's `keepout`; drawn on the next update
+    _lit_zone: str | None = None
+
+    def build_zones(self) -> None:
+        """Draw the robot file's keep-out zones (base frame) under ``zones/<name>``; none lit."""
+        import meshcat.geometry as g
+
+        self._lit_zone = None
+        for zone in self.robot.keepout.zones:
+            geometry, place = zone_geometry(zone, self.sizes.reach)
+            node = self.vis[self.path("zones", zone.name)]
+            node.set_object(geometry(g), _zone_material(g, lit=False))
+            node.set_transform(place)
+
+    def light_zone(self, name: str | None) -> None:
+        """Light zone ``name`` (the one that stopped the last command); ``None`` puts every zone back."""
+        import meshcat.geometry as g
+
+        if name == self._lit_zone:
+            return
+        zones = {z.name: z for z in self.robot.keepout.zones}
+        for which, lit in ((self._lit_zone, False), (name, True)):
+            if which in zones:
+                geometry, _ = zone_geometry(zones[which], self.sizes.reach)
+                self.vis[self.path("zones", which)].set_object(geometry(g), _zone_material(g, lit=lit))
+        self._lit_zone = name
 
     def _setup_stage(self) -> None:
         """Grid, lights and camera scaled to the robot (Meshcat's defaults suit a 1 m robot)."""
@@ -555,7 +591,7 @@ class RobotScene:
         self._place(self.path("vessel"), vessel)
         self._place(self.path("sea"), self._sea_inv @ trans(z=float(elevation)))
         riding = vessel @ self.robot.mount.placement
-        for part in ("robot", "target") + ((self.sub.name,) if self.sub is not None else ()):
+        for part in ("robot", "target", "zones") + ((self.sub.name,) if self.sub is not None else ()):
             self._place(self.path(part), riding)
         if hook is not None and self.sub is not None:
             skel = self._sub_skeleton(self.q, self.q_sub)
@@ -612,6 +648,7 @@ class RobotScene:
                 trans(*(hook_at - np.array([0.0, 0.0, s.tool_radius]))) @ _z_to_y(np.eye(4)),
             )
             tool_point = hook_at
+        self.light_zone(self.stopped_zone)
         if target is not None:
             self._place(self.path("target"), trans(*np.asarray(target, dtype=float)))
             if not self._target_shown:
@@ -631,6 +668,35 @@ class RobotScene:
         self._trail_sent = now
         pts = np.array(self.trail, dtype=np.float32).T
         self.vis[self.path("trail")].set_object(g.Line(g.PointsGeometry(pts), g.LineBasicMaterial(color=TRAIL_COLOR)))
+
+
+def zone_geometry(zone, reach: float):
+    """``(make, placement (4, 4))`` of a keep-out zone in the base frame: ``make(meshcat.geometry)`` builds
+    the Meshcat geometry. A half-space is drawn as a slab 2.5 reaches square and 1 % of the reach thick,
+    just inside its plane."""
+    place = np.eye(4)
+    place[:3, :3] = zone.axes
+    place[:3, 3] = zone.center
+    if zone.type == "box":
+        return (lambda g: g.Box(zone.size.tolist())), place
+    if zone.type == "cylinder":
+        return (lambda g: g.Cylinder(zone.length, zone.radius)), _z_to_y(place)
+    n = zone.normal
+    z = n / np.linalg.norm(n)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    slab = np.eye(4)
+    slab[:3, 0], slab[:3, 1], slab[:3, 2] = x, np.cross(z, x), z
+    thick = 0.01 * reach
+    slab[:3, 3] = zone.center - z * 0.5 * thick
+    side = 2.5 * reach
+    return (lambda g: g.Box([side, side, thick])), slab
+
+
+def _zone_material(g, lit: bool):
+    color, opacity = (ZONE_LIT_COLOR, ZONE_LIT_OPACITY) if lit else (ZONE_COLOR, ZONE_OPACITY)
+    return g.MeshLambertMaterial(color=color, opacity=opacity, transparent=True, depthWrite=False)
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -788,6 +854,7 @@ async def run_view_async(
             waves = getattr(motion, "waves", None)
             sea = (mru.pose, float(waves.elevation(plant.t)) if waves is not None else 0.0, plant.hook_position())
         if drawer is not None:
+            drawer.scene.stopped_zone = getattr(command, "keepout", None)  # lit on the next drawing
             drawer.submit(theta, view.actuators.theta_sub, command.target, sea)
 
     server = None if zmq_url else MeshcatServer(host=meshcat_host, port=meshcat_port)
