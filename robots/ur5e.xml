@@ -23,7 +23,8 @@
     <joint name="wrist_3" type="revolute" theta="0" d="0.0996" a="0" alpha="0"
            min="-360" max="360" velocity="180"/>
   </kinematics>
-  <!-- Keep-out (docs/robot-format.md): the floor or table the arm stands on, the plane z = 0 of frame 0 (the
-       base flange), free space above. -->
-  <keepout name="floor" type="halfspace" xyz="0 0 0" normal="0 0 1"/>
+  <!-- Keep-out (docs/robot-format.md): the floor, 0.5 m below the base flange (the arm on a 0.5 m pedestal,
+       as UR arms commonly stand; its dexterous working posture reaches 0.18 m below the flange), free
+       space above. -->
+  <keepout name="floor" type="halfspace" xyz="0 0 -0.5" normal="0 0 1"/>
 </robot>

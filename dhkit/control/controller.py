@@ -13,6 +13,8 @@ Guarantees of every :class:`Command` (the property the tests check over every so
 - ``lower <= q <= upper`` and ``|qdot| <= velocity_limit`` (the same for the sub-chain);
 - ``|q - q_ref| <= velocity_limit * dt``, where ``q_ref`` is the previous command in position mode
   and ``theta_a`` in velocity mode, so a command is always reachable within one tick.
+- with ``<keepout>`` zones in the robot file: no command inside a zone, no step through one from a clear
+  start (the last stage, :mod:`dhkit.control.keepout`, cuts it and names the zone in ``Command.keepout``).
 """
 
 from __future__ import annotations
