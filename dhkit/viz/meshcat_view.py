@@ -47,7 +47,7 @@ BOX_COLOR = 0x8C8C8C
 SEA_COLOR = 0x1B6CA8  # at sea: the surface and the deck
 DECK_COLOR = 0x9A8F7A
 HULL_DEPTH = 6.0  # [m] drawn below the centre of motion (the hull's draft, for the picture only)
-ZONE_COLOR = 0xFF7F0E  # keep-out zones, translucent; the one that stopped a command lit red
+ZONE_COLOR = 0x9B59D0  # keep-out zones, translucent violet (no link yellow); the one that stopped a command lit red
 ZONE_LIT_COLOR = 0xE0001B
 ZONE_OPACITY, ZONE_LIT_OPACITY = 0.22, 0.6
 
