@@ -18,9 +18,9 @@ def test_a_tolerance_must_be_finite_and_positive(bad):
 
 
 def test_importing_a_dhkit_robot_file_as_urdf_says_what_it_is(tmp_path):
-    from dhkit.model.urdf_import import URDFImportError, import_urdf
-
     from importlib import resources
+
+    from dhkit.model.urdf_import import URDFImportError, import_urdf
 
     path = tmp_path / "youbot.xml"
     path.write_bytes(resources.files("dhkit.robots").joinpath("youbot.xml").read_bytes())
