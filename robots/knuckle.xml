@@ -20,22 +20,25 @@
          1.5 m out. alpha = 90 turns z1 horizontal, the luffing axis. -->
     <joint name="slew" type="revolute" theta="0" d="8" a="1.5" alpha="90"
            min="-170" max="170" velocity="6" acceleration="2.4"/>
+    <!-- home: the crane rests boom up (35 deg), jib folded down (-72 deg), telescope 6 m out, the hook on 5 m
+         of rope 3.6 m above the deck: a knuckle crane's working posture, on the branch of its working point
+         (the tip at home is 0.5 m from it), so start-up needs no branch change. -->
     <!-- main boom: q = 0 is horizontal, positive luffs up. -->
     <joint name="main_boom" type="revolute" theta="0" d="0" a="20" alpha="0"
-           min="-20" max="80" velocity="4" acceleration="2"/>
+           min="-20" max="80" velocity="4" acceleration="2" home="35"/>
     <!-- knuckle: alpha = -90 turns z3 along the jib so that the telescope can slide on it; the
          -90 offset makes q = 0 the jib in line with the boom, negative folds it down. -->
     <joint name="knuckle" type="revolute" theta="-90" d="0" a="0" alpha="-90"
-           min="-150" max="15" velocity="5" acceleration="2.5"/>
+           min="-150" max="15" velocity="5" acceleration="2.5" home="-72"/>
     <!-- telescopic jib: slides along z3; the jib's fixed 12 m length is the offset d. -->
     <joint name="telescope" type="prismatic" theta="0" d="12" a="0" alpha="0"
-           min="0" max="8" velocity="0.5" acceleration="0.25"/>
+           min="0" max="8" velocity="0.5" acceleration="0.25" home="6"/>
   </kinematics>
   <!-- The winch sub-chain: the hook hangs with gravity from the jib tip (orientation="world");
        its frame is turned over (roll 180) so that the rope length pays out along -z. -->
   <end_effector name="winch" attach="tool" orientation="world">
     <base xyz="0 0 0" rpy="180 0 0"/>
     <joint name="rope" type="prismatic" theta="0" d="0" a="0" alpha="0"
-           min="1" max="40" velocity="1" acceleration="1"/>
+           min="1" max="40" velocity="1" acceleration="1" home="5"/>
   </end_effector>
 </robot>

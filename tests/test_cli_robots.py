@@ -113,7 +113,7 @@ def test_every_command_has_help():
 def test_tour_shows_every_robot_with_its_home_fk():
     out = run("tour").output
     assert all(name in out for name in ("knuckle", "scara", "youbot"))
-    assert "[33.500, 0.000, 8.000]" in out  # the crane's home tool point, see test_model_golden
+    assert "[32.258, 0.000, 8.639]" in out  # the crane's home tool point (boom 35, knuckle -72, telescope 6)
 
 
 @pytest.mark.parametrize("argv, code, words", [

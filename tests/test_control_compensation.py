@@ -54,7 +54,7 @@ def test_stale_mru_stops_compensating_and_says_so(knuckle):
     ctrl.receive_vessel(VesselState(0.0, np.array([0, 0, 1.0, 0, 0, 0]), np.array([0, 0, 0.5, 0, 0, 0])))
     neutral = ControlInput(axes=np.zeros(3))
     first = ctrl.step(neutral, None, 0.05)
-    assert comp.status(ctrl._t).state == "active" and first.reason == ""
+    assert comp.status(ctrl._t).state == "active" and "MRU" not in first.reason
     targets, cmd = [], first
     for _ in range(10):  # 0.5 s without a vessel pose
         cmd = ctrl.step(neutral, cmd.q, 0.05)
@@ -66,7 +66,7 @@ def test_stale_mru_stops_compensating_and_says_so(knuckle):
     assert comp.stale_ticks > 0
     # a fresh pose resumes it
     ctrl.receive_vessel(VesselState(0.5, np.zeros(6), np.zeros(6)))
-    assert ctrl.step(neutral, cmd.q, 0.05).reason == ""
+    assert "MRU" not in ctrl.step(neutral, cmd.q, 0.05).reason
 
 
 def test_bad_modes_are_refused(knuckle):

@@ -178,8 +178,8 @@ def test_sub_chain_position_mode_spans_its_range(knuckle):
     sub = knuckle.end_effector
     c = Controller(knuckle, "dls")
     act = SimulatedActuators(knuckle)
-    dt = 0.1  # [s] coarse ticks: the rope pays out 1 m/s over ~20 m
-    for _ in range(250):
+    dt = 0.1  # [s] coarse ticks: the rope pays out 1 m/s from its home (5 m) to 40 m
+    for _ in range(400):
         act.step(
             c.step(ControlInput(axes=[0, 0, 0], sub=[1.0]), act.theta, dt, theta_sub_a=act.theta_sub), dt
         )

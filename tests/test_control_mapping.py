@@ -36,8 +36,10 @@ def test_defaults_span_the_workspace_from_a_reachable_point(robot):
     assert m.k_v[0] == pytest.approx(default_tool_speed(robot))
     if robot.end_effector is not None:
         sub = robot.end_effector
-        np.testing.assert_allclose(m.sub_center - m.sub_span, sub.lower)
-        np.testing.assert_allclose(m.sub_center + m.sub_span, sub.upper)
+        np.testing.assert_allclose(m.sub_center, sub.home)  # the axis at rest holds the sub-chain's home
+        low, high = m.sub_center - m.sub_span, m.sub_center + m.sub_span  # full stroke reaches both limits
+        assert np.all(low <= sub.lower + 1e-12) and np.all(high >= sub.upper - 1e-12)
+        assert np.all(np.isclose(low, sub.lower) | np.isclose(high, sub.upper))  # and no farther than needed
     else:
         assert m.sub_center.shape == (0,)
 

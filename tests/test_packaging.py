@@ -38,7 +38,7 @@ def test_installed_wheel_runs_from_another_directory(wheel, tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(target),
                     str(wheel)], check=True)
     code = ("import dhkit, dhkit_cli.main as m; r = dhkit.load_robot('knuckle'); "
-            "print(dhkit.__file__); print(round(float(r.position(r.home)[0]), 3))")
+            "print(dhkit.__file__); print(round(float(r.position([0, 0, 0, 0])[0]), 3))")
     env = {**os.environ, "PYTHONPATH": str(target)}
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                          check=True).stdout

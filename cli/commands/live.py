@@ -158,9 +158,27 @@ class DemoSource:
     """The scripted demo: a path for the arm and, on a robot with a sub-chain, a slow swing of it
     (the crane's hook going up and down) so that every part of the view moves."""
 
-    def __init__(self, path, sub_joints: int, period: float):
+    def __init__(self, path, sub_joints: int, period: float, sub_swing=None):
         self.path, self.sub_joints, self.period = path, sub_joints, period
+        # (rest, amplitude) of the position-mode swing in stick units: around the sub-chain's home, by half
+        # the room to its nearer limit (at most a tenth of its range), so a crane's hook stays near where
+        # the robot file parks it (above the deck) instead of sweeping the whole rope.
+        self.sub_swing = sub_swing if sub_swing is not None else (-0.55, 0.3)
         self.description = getattr(path, "description", "a scripted path")
+
+    @staticmethod
+    def swing_for(sub: dict, mapping: dict):
+        """``(rest, amplitude)`` in stick units for a welcome's ``robot.sub`` and ``mapping``."""
+        import numpy as np
+
+        if "lower" not in sub or "upper" not in sub:  # a welcome without the sub-chain's limits: the old swing
+            return -0.55, 0.3
+        home = np.asarray(sub.get("home", mapping["sub_center"]), dtype=float)
+        lower, upper = np.asarray(sub["lower"], dtype=float), np.asarray(sub["upper"], dtype=float)
+        center = np.asarray(mapping["sub_center"], dtype=float)
+        span = np.maximum(np.asarray(mapping["sub_span"], dtype=float), 1e-12)
+        room = 0.5 * np.minimum(np.minimum(home - lower, upper - home), 0.2 * (upper - lower))
+        return (home - center) / span, room / span
 
     def __call__(self, t: float):
         from dataclasses import replace
@@ -169,11 +187,12 @@ class DemoSource:
 
         s = self.path(t)
         if self.sub_joints:
-            # Position mode: the lower part of the sub-chain's range (the crane's rope 4..16 m, the hook
-            # in view); velocity mode: the swing's derivative, so the hook oscillates rather than drifts.
+            # Position mode: a swing about the sub-chain's home (the crane's rope 3..7 m, the hook above
+            # the deck); velocity mode: a cosine of its speed, so the hook oscillates rather than drifts.
             phase = 2 * np.pi * t / (1.5 * self.period)
-            v = 0.3 * np.cos(phase) if s.mode == "velocity" else -0.55 + 0.3 * np.sin(phase)
-            s = replace(s, sub=np.full(self.sub_joints, v))
+            rest, amplitude = self.sub_swing
+            v = 0.3 * np.cos(phase) if s.mode == "velocity" else rest + amplitude * np.sin(phase)
+            s = replace(s, sub=np.clip(np.broadcast_to(v, (self.sub_joints,)), -1.0, 1.0))
         return s
 
     def finished(self, t: float) -> bool:
@@ -191,7 +210,8 @@ def _scripted_source(
     p = period if period is not None else default_period(radius, m["k_p"], m["k_v"], mode, kind)
     sub = welcome["robot"].get("sub")
     source = DemoSource(
-        make_path(path, mode=mode, radius=radius, period=p, duration=duration), int(sub["m"]) if sub else 0, p
+        make_path(path, mode=mode, radius=radius, period=p, duration=duration), int(sub["m"]) if sub else 0, p,
+        DemoSource.swing_for(sub, m) if sub else None,
     )
     source.description = (
         f"the scripted {path} ({mode} mode, radius {radius:g}, period {p:.1f} s" + (", hook swinging)" if sub else ")")

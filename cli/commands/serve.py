@@ -133,7 +133,7 @@ def anti_sway_option(robot, method: str, *, swing_measured: bool):
     if method == "feedback" and not swing_measured:
         raise InvalidParameterError("--anti-sway feedback needs the hook's measured swing: use dhkit run --plant "
                                     "mujoco (the protocol has no swing message yet)")
-    return AntiSway(method, default_length=float(0.5 * (sub.lower[0] + sub.upper[0])))
+    return AntiSway(method, default_length=float(sub.home[0]))
 
 
 def _compensator(robot, compensation: str, frame: str):

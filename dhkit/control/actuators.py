@@ -48,7 +48,7 @@ class SimulatedActuators:
         sub = robot.end_effector
         self._sub = None
         if sub is not None:
-            q_sub0 = 0.5 * (sub.lower + sub.upper) if q_sub0 is None else q_sub0
+            q_sub0 = sub.home if q_sub0 is None else q_sub0
             self._sub = _Joints(sub.lower, sub.upper, sub.velocity_limit, q_sub0)
 
     @property

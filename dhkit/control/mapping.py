@@ -187,7 +187,8 @@ class Mapping:
         - ``k_p``: half the box extent, so the unit stick spans a box the size of the workspace;
         - ``k_v``: half the median tool speed the joints reach along the slowest axis
           (:func:`default_tool_speed`), the same on every axis so a circle stays a circle;
-        - sub-chain: centre and half range of its joints, and its joint velocity limits.
+        - sub-chain: centred on its home (the file's ``home``, else mid-range) with a span that reaches the
+          farther limit (the nearer one is clamped), and its joint velocity limits.
         """
         ws = robot.workspace
         if origin == "dexterous":
@@ -203,8 +204,8 @@ class Mapping:
         sub = robot.end_effector
         if sub is not None:
             values.update(
-                sub_center=0.5 * (sub.lower + sub.upper),
-                sub_span=0.5 * (sub.upper - sub.lower),
+                sub_center=sub.home,
+                sub_span=np.maximum(sub.home - sub.lower, sub.upper - sub.home),
                 sub_speed=sub.velocity_limit,
             )
         values.update(overrides)

@@ -55,6 +55,15 @@ class Chain:
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joints)
 
+    @property
+    def home(self) -> np.ndarray:
+        """Where the chain rests at start-up ``(n,)``: each joint's ``home`` from the file where it gives
+        one, else zero where the limits allow it, else the mid-range."""
+        mid = 0.5 * (self.lower + self.upper)
+        neutral = np.where((self.lower <= 0) & (self.upper >= 0), 0.0, mid)
+        given = np.array([np.nan if j.home is None else j.home for j in self.joints])
+        return np.where(np.isnan(given), neutral, given)
+
     @cached_property
     def _link_terms(self) -> np.ndarray:
         """``(n, 3, 16)``: ``J_i(q) C_i = u·M0 + v·M1 + M2`` with ``(u, v) = (cos q, sin q)`` or ``(q, 0)``.
@@ -167,6 +176,13 @@ class SubChain(Chain):
         super().__init__(spec.joints, convention, spec.base, spec.tool)
         self.name, self.attach, self.orientation = spec.name, spec.attach, spec.orientation
 
+    @property
+    def home(self) -> np.ndarray:
+        """Where the sub-chain rests at start-up ``(m,)``: each joint's ``home`` from the file where it gives
+        one, else the middle of its range (a rope half paid out, a gripper half open)."""
+        given = np.array([np.nan if j.home is None else j.home for j in self.joints])
+        return np.where(np.isnan(given), 0.5 * (self.lower + self.upper), given)
+
     def attachment(self, robot: Robot, q_arm: np.ndarray) -> np.ndarray:
         """World placement ``(4, 4)`` the sub-chain hangs from, for arm joints ``q_arm``."""
         frames = robot.dh_frames(q_arm)
@@ -223,12 +239,6 @@ class Robot(Chain):
 
     def to_file_units(self, q) -> np.ndarray:
         return np.asarray(q, dtype=float) / self.file_scale()
-
-    @property
-    def home(self) -> np.ndarray:
-        """A neutral configuration: zero where the limits allow it, else the mid-range."""
-        mid = 0.5 * (self.lower + self.upper)
-        return np.where((self.lower <= 0) & (self.upper >= 0), 0.0, mid)
 
     # ---- kinematics via Pinocchio -----------------------------------------------------------
     @cached_property

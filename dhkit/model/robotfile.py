@@ -215,7 +215,7 @@ def _placement(node: _Node, path: str, units: _Units) -> np.ndarray:
     return pose(xyz, rpy)
 
 
-_JOINT_ATTRS = {"name", "type", "theta", "d", "a", "alpha", "min", "max", "velocity", "acceleration"}
+_JOINT_ATTRS = {"name", "type", "theta", "d", "a", "alpha", "min", "max", "velocity", "acceleration", "home"}
 
 
 def _joint(node: _Node, path: str, units: _Units) -> DHJoint:
@@ -252,11 +252,17 @@ def _joint(node: _Node, path: str, units: _Units) -> DHJoint:
         acceleration = r.number("acceleration") * var_scale
         if acceleration <= 0:
             r.fail("acceleration limit must be positive", "acceleration")
+    home = None
+    if "home" in node.attrs:
+        home = r.number("home") * var_scale
+        if not lower - 1e-12 <= home <= upper + 1e-12:
+            r.fail(f"home {node.attrs['home']} is outside the joint's limits [{node.attrs.get('min')}, "
+                   f"{node.attrs.get('max')}]", "home")
     return DHJoint(name=name, type=jtype, theta=r.number("theta") * units.angle,
                    d=_check_length(r, "d", r.number("d") * units.length),
                    a=_check_length(r, "a", r.number("a") * units.length),
                    alpha=r.number("alpha") * units.angle, lower=lower, upper=upper, velocity=velocity,
-                   acceleration=acceleration)
+                   acceleration=acceleration, home=home)
 
 
 def _mount(node: _Node, path: str, units: _Units) -> MountSpec:

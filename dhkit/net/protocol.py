@@ -497,6 +497,7 @@ def robot_info(robot) -> dict:
         "lower": robot.lower,
         "upper": robot.upper,
         "velocity_limit": robot.velocity_limit,
+        "home": robot.home,
         "sub": None
         if sub is None
         else {
@@ -506,5 +507,6 @@ def robot_info(robot) -> dict:
             "lower": sub.lower,
             "upper": sub.upper,
             "velocity_limit": sub.velocity_limit,
+            "home": sub.home,
         },
     }

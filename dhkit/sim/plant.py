@@ -159,7 +159,7 @@ class MujocoPlant:
         self._arm = ServoReference(q0, robot.lower, robot.upper, robot.velocity_limit, robot.acceleration_limit)
         self._sub = None
         if sub is not None:
-            q_sub0 = 0.5 * (sub.lower + sub.upper) if q_sub0 is None else np.asarray(q_sub0, dtype=float)
+            q_sub0 = sub.home if q_sub0 is None else np.asarray(q_sub0, dtype=float)
             self._sub = ServoReference(q_sub0, sub.lower, sub.upper, sub.velocity_limit, sub.acceleration_limit)
         self._hang_ref = np.zeros(3)
         self._hang_vel = np.zeros(3)

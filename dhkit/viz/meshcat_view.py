@@ -411,13 +411,7 @@ class RobotScene:
 
     # -- layout
     def _sub_home(self) -> np.ndarray:
-        sub = self.sub
-        mid = 0.5 * (sub.lower + sub.upper)
-        return np.where(
-            (sub.lower <= 0) & (sub.upper >= 0),
-            0.0,
-            np.minimum(mid, sub.lower + 0.25 * (sub.upper - sub.lower)),
-        )
+        return self.sub.home.copy()
 
     def _sub_skeleton(self, q, q_sub) -> Skeleton:
         attach = self.sub.attachment(self.robot, q)
