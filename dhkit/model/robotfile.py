@@ -219,7 +219,8 @@ def _placement(node: _Node, path: str, units: _Units) -> np.ndarray:
     return pose(xyz, rpy)
 
 
-_JOINT_ATTRS = {"name", "type", "theta", "d", "a", "alpha", "min", "max", "velocity", "acceleration", "radius"}
+_JOINT_ATTRS = {"name", "type", "theta", "d", "a", "alpha", "min", "max", "velocity", "acceleration", "radius",
+                "home"}
 
 
 def _joint(node: _Node, path: str, units: _Units) -> DHJoint:
@@ -256,11 +257,17 @@ def _joint(node: _Node, path: str, units: _Units) -> DHJoint:
         acceleration = r.number("acceleration") * var_scale
         if acceleration <= 0:
             r.fail("acceleration limit must be positive", "acceleration")
+    home = None
+    if "home" in node.attrs:
+        home = r.number("home") * var_scale
+        if not lower - 1e-12 <= home <= upper + 1e-12:
+            r.fail(f"home {node.attrs['home']} is outside the joint's limits [{node.attrs.get('min')}, "
+                   f"{node.attrs.get('max')}]", "home")
     return DHJoint(name=name, type=jtype, theta=r.number("theta") * units.angle,
                    d=_check_length(r, "d", r.number("d") * units.length),
                    a=_check_length(r, "a", r.number("a") * units.length),
                    alpha=r.number("alpha") * units.angle, lower=lower, upper=upper, velocity=velocity,
-                   acceleration=acceleration)
+                   acceleration=acceleration, home=home)
 
 
 def _mount(node: _Node, path: str, units: _Units) -> MountSpec:
@@ -496,7 +503,7 @@ def fingerprint(spec: RobotSpec) -> str:
     """The robot's one fingerprint (16 hex digits): a hash of what makes two robot files the same robot.
 
     The D-H convention and table, the joint names, types, limits, speeds and accelerations, base and tool,
-    the sub-chain's, the ``<mount>``, the ``<keepout>`` zones and the link radii; not the name, description
+    the sub-chain's, the ``<mount>``, the ``<keepout>`` zones, the link radii and the joints' ``home``; not the name, description
     or units. The same value as the protocol's
     ``robot.fingerprint`` (docs/protocol.md), report summaries and recording headers.
     """
@@ -538,4 +545,6 @@ def fingerprint(spec: RobotSpec) -> str:
         ]
     if spec.link_radii:
         canon["link_radii"] = [[name, round(float(r), 9)] for name, r in spec.link_radii]
+    if any(j.home is not None for j in every):  # where the robot starts: a view and a server must agree on it
+        canon["home"] = [None if j.home is None else round(float(j.home), 9) for j in every]
     return hashlib.sha256(json.dumps(canon, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
