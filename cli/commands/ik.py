@@ -12,6 +12,7 @@ import typer
 from rich.table import Table
 
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
+from dhkit_cli.commands.serve import WeightsOpt, weights_option
 from dhkit_cli.common import console, errors_to_exit, fail, fmt, load, print_json
 
 RobotArg = Annotated[
@@ -363,6 +364,7 @@ def register(app: typer.Typer) -> None:
                 "itself, so its times are comparable).",
             ),
         ] = 1,
+        weights: WeightsOpt = None,
     ) -> None:
         """The IK grid benchmark: every solver (and peer) on every robot, cold and warm, vs the best achievable."""
         import dhkit
@@ -389,6 +391,11 @@ def register(app: typer.Typer) -> None:
         if bad:
             fail(f"--mode must be cold or warm; got {', '.join(bad)}")
         specs = solver or default_bench_solvers()
+        weight_params = weights_option(weights)
+        if weight_params:  # every solver's label then records them ("dls:weights=1;1;4")
+            from dhkit.reports.bench import spec_with_weights
+
+            specs = [spec_with_weights(spec, weight_params["weights"]) for spec in specs]
         loaded = [load(name) for name in robots]
         for spec in specs:  # every solver and parameter checked before the first solve
             name, params = solver_spec(spec)

@@ -15,7 +15,16 @@ from rich.live import Live
 from rich.table import Table
 
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
-from dhkit_cli.commands.serve import _run, anti_sway_option, check_input_rate, check_options, console, err_console
+from dhkit_cli.commands.serve import (
+    WeightsOpt,
+    _run,
+    anti_sway_option,
+    check_input_rate,
+    check_options,
+    console,
+    err_console,
+    weights_option,
+)
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, print_json, solver_from_spec
 
 DEVICES = ("auto", "joystick", "keyboard", "script")
@@ -467,6 +476,7 @@ def register(app: typer.Typer) -> None:
         anti_sway: Annotated[
             str, typer.Option("--anti-sway", help="Hook anti-sway: off, zv, zvd, ei (shaping) or feedback (plant).")
         ] = "off",
+        weights: WeightsOpt = None,
     ) -> None:
         """Live teleoperation on one machine: control server, Meshcat view and input together."""
         from dhkit.control.mapping import MODES
@@ -490,8 +500,9 @@ def register(app: typer.Typer) -> None:
             period=period,
         )
         check_input_rate(rate)  # the input client sends at --rate too
+        weight_params = weights_option(weights)
         r = load(robot)
-        the_solver = solver_from_spec(solver, r)  # NAME[:KEY=VALUE,...], as ik and bench take it
+        the_solver = solver_from_spec(solver, r, **weight_params)  # NAME[:KEY=VALUE,...], as ik and bench take it
         at_sea = _at_sea_options(r, plant, sea, compensation, frame)
         if anti_sway == "feedback" and at_sea is None:
             at_sea = _at_sea_options(r, "mujoco", sea, compensation, frame)  # feedback measures the plant's hook

@@ -15,6 +15,7 @@ from dhkit.reports.grid import GRID_MAX, GRID_MIN  # in the help texts (numpy on
 from dhkit.reports.tracking import MAX_STEPS
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
 from dhkit_cli.commands.ik import print_table
+from dhkit_cli.commands.serve import WeightsOpt
 from dhkit_cli.common import console, err_console, errors_to_exit, fail, load, print_json
 
 SolverOpt = Annotated[
@@ -47,11 +48,14 @@ OutOpt = Annotated[
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the summary as JSON (SI units) instead of a table.")]
 
 
-def _solver_params(spec: str, params, time_limit, tolerance) -> tuple[str, dict[str, Any]]:
-    """``--solver NAME:K=V,...`` plus ``--param``, ``--time-limit``, ``--tolerance`` -> ``(name, params)``."""
+def _solver_params(spec: str, params, time_limit, tolerance, weights=None) -> tuple[str, dict[str, Any]]:
+    """``--solver NAME:K=V,...`` plus ``--param``, ``--time-limit``, ``--tolerance``, ``--weights`` ->
+    ``(name, params)``."""
     from dhkit_cli.commands.ik import solver_from_options
+    from dhkit_cli.commands.serve import weights_option
 
     name, out = solver_from_options(spec, params)
+    out.update(weights_option(weights))
     if time_limit is not None:
         out["time_limit"] = time_limit
     if tolerance is not None:
@@ -218,6 +222,7 @@ def register(app: typer.Typer) -> None:
         params: ParamOpt = None,
         time_limit: TimeLimitOpt = None,
         tolerance: ToleranceOpt = None,
+        weights: WeightsOpt = None,
         view: Annotated[
             bool, typer.Option("--view", help="Also show the error cloud in the Meshcat view (if available).")
         ] = False,
@@ -244,7 +249,7 @@ def register(app: typer.Typer) -> None:
             fail("--warm follows the snake path in one process: drop --jobs or use --jobs 1")
         names = [name for r in robot for name in (shipped_robots() if r == "all" else [r])]
         robots = [load(name) for name in dict.fromkeys(names)]
-        specs = [_solver_params(spec, params, time_limit, tolerance)
+        specs = [_solver_params(spec, params, time_limit, tolerance, weights)
                  for spec in dict.fromkeys(solver or [DEFAULT_SOLVER])]
         folders = []
         for r in robots:
@@ -348,6 +353,7 @@ def register(app: typer.Typer) -> None:
         params: ParamOpt = None,
         time_limit: TimeLimitOpt = None,
         tolerance: ToleranceOpt = None,
+        weights: WeightsOpt = None,
         out: OutOpt = Path("reports/track"),
         json_out: JsonOpt = False,
         anti_sway: Annotated[
@@ -365,7 +371,7 @@ def register(app: typer.Typer) -> None:
             fail("--anti-sway feedback needs a measured hook swing; track-report's simulated joints have none "
                  "(dhkit sway-report runs it on the plant)")
         anti_sway_option(r, anti_sway, swing_measured=False)  # a clear error for a bad name or a robot without hook
-        name, solver_params = _solver_params(solver, params, time_limit, tolerance)
+        name, solver_params = _solver_params(solver, params, time_limit, tolerance, weights)
         _check_out(out)
         plan = plan_tracking(
             r,

@@ -117,6 +117,25 @@ def check_input_rate(rate: float, option: str = "--rate") -> None:
         )
 
 
+WEIGHTS_HELP = ("Task-oriented cost: per-axis weights of the position error w_x,w_y,w_z (positive; e.g. 1,1,4: "
+                "the vertical counts 4 times, success means z within the tolerance, x and y within 4 times it). "
+                "Default 1,1,1. See docs/solvers.md.")
+WeightsOpt = Annotated[str | None, typer.Option("--weights", help=WEIGHTS_HELP, show_default=False)]
+
+
+def weights_option(text: str | None, option: str = "--weights") -> dict:
+    """``--weights W_X,W_Y,W_Z`` -> ``{"weights": "w_x;w_y;w_z"}`` for the solver (``{}`` when not given):
+    the form ``--solver NAME:weights=1;1;4`` takes, so that report labels and folders name the weights.
+
+    Raises :class:`InvalidParameterError` (one red line, exit 1) for anything but 3 positive finite numbers.
+    """
+    if text is None:
+        return {}
+    from dhkit.solvers.base import parse_weights
+
+    return {"weights": ";".join(f"{w:g}" for w in parse_weights(text, option))}
+
+
 def anti_sway_option(robot, method: str, *, swing_measured: bool):
     """``--anti-sway`` checked and turned into an :class:`~dhkit.control.shaping.AntiSway` (None for off).
 
@@ -184,6 +203,7 @@ def register(app: typer.Typer) -> None:
         anti_sway: Annotated[
             str, typer.Option("--anti-sway", help="Hook anti-sway: off, zv, zvd or ei (input shaping of the tip).")
         ] = "off",
+        weights: WeightsOpt = None,
         compensation: Annotated[
             str, typer.Option("--compensation", help="At sea (a robot with <mount>): off, tip or tip+winch, from "
                               "the 'vessel' messages of the plant's view or an MRU client.")
@@ -197,6 +217,7 @@ def register(app: typer.Typer) -> None:
 
         _logging(verbose)
         check_options(rate=rate, port=port, port_zero=True)
+        weight_params = weights_option(weights)
         config = ServerConfig(
             host=host,
             port=port,
@@ -212,7 +233,7 @@ def register(app: typer.Typer) -> None:
         )
         config.ssl_context()  # a bad certificate is refused before the robot loads
         r = load(robot)
-        the_solver = solver_from_spec(solver, r)  # NAME[:KEY=VALUE,...], as ik and bench take it
+        the_solver = solver_from_spec(solver, r, **weight_params)  # NAME[:KEY=VALUE,...], as ik and bench take it
         sway = anti_sway_option(r, anti_sway, swing_measured=False)
         compensator = _compensator(r, compensation, frame)
 
@@ -235,6 +256,9 @@ def register(app: typer.Typer) -> None:
                 f"  mapping: x_w {fmt(m.x_w, 3)} \\[m], k_p {fmt(m.k_p, 3)} \\[m], "
                 f"k_v {fmt(m.k_v, 3)} \\[m/s]; mode {server.controller.mode}"
             )
+            if weight_params:
+                console.print(f"  weights w_x,w_y,w_z {fmt(the_solver.weights, 3)} (task-oriented cost)",
+                              highlight=False)
             if sway is not None:
                 console.print(f"  {sway.describe()} (retuned from the winch each tick)", highlight=False)
             if compensator is not None:

@@ -184,6 +184,13 @@ def _convert(value, kinds: set[type]):
     return value if str in kinds else _INVALID
 
 
+def spec_with_weights(spec: str, weights) -> str:
+    """``spec`` with ``weights=W_X;W_Y;W_Z`` added (the per-axis weights of the task-oriented cost), so
+    that the run's label records them: ``spec_with_weights("dls", (1, 1, 4))`` -> ``"dls:weights=1;1;4"``."""
+    text = weights if isinstance(weights, str) else ";".join(f"{float(w):g}" for w in weights)
+    return f"{spec}{',' if ':' in spec else ':'}weights={text}"
+
+
 def solver_spec(spec: str) -> tuple[str, dict]:
     """:func:`parse_solver_spec` then :func:`coerce_params`: ``"ga:population_size=60"`` -> ``("ga", {...})``."""
     name, params = parse_solver_spec(spec)

@@ -207,6 +207,7 @@ def _solver_settings(solver, params: dict[str, Any]) -> dict[str, Any]:
         "tolerance": solver.tolerance,
         "time_limit": solver.time_limit,
         "params": {k: v for k, v in params.items() if k not in ("tolerance", "time_limit")},
+        "weights": [float(w) for w in getattr(solver, "weights", (1.0, 1.0, 1.0))],  # w_x, w_y, w_z
     }
 
 

@@ -491,6 +491,7 @@ def run_tracking(
         "radius_auto": plan.radius_auto,
         "period": plan.period,
         "params": {k: v for k, v in params.items() if k not in ("tolerance", "time_limit")},
+        "weights": [float(w) for w in getattr(solver_obj, "weights", (1.0, 1.0, 1.0))],  # w_x, w_y, w_z
     }
     if anti_sway != "off":
         settings["anti_sway"] = controller.anti_sway.describe()

@@ -20,6 +20,7 @@ from dhkit.errors import InvalidParameterError, UnknownSolverError
 from dhkit.model.dh import matrix_rpy, rpy_matrix
 
 DEFAULT_TOLERANCE = 1e-3  # [m] a target counts as reached within 1 mm
+DEFAULT_WEIGHTS = (1.0, 1.0, 1.0)  # (w_x, w_y, w_z): the position error counts alike along every axis
 # Every IKResult.reason is one of these words, optionally followed by ": details".
 REASONS = ("converged", "stationary", "time_limit", "max_iterations", "max_generations", "diverged")
 ENTRY_POINT_GROUP = "dhkit.solvers"
@@ -46,6 +47,9 @@ class IKResult:
     tolerance: float
     qdot: np.ndarray | None = None
     orientation_error: float | None = None  # [rad], when an orientation target was given
+    # [m] |W (target - FK(q))| with W = diag(weights) / max(weights), when the solver has non-default
+    # weights; then ``success`` is ``weighted_error <= tolerance`` (see docs/solvers.md, Weights)
+    weighted_error: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The stable JSON form (SI units) used by ``dhkit ik --json``."""
@@ -55,6 +59,7 @@ class IKResult:
             "reason": self.reason, "iterations": self.iterations,
             **({"qdot": self.qdot.tolist()} if self.qdot is not None else {}),
             **({"orientation_error": self.orientation_error} if self.orientation_error is not None else {}),
+            **({"weighted_error": self.weighted_error} if self.weighted_error is not None else {}),
         }
 
 
@@ -68,6 +73,9 @@ class SolveRequest:
     rotation: np.ndarray | None = None  # (3, 3) desired tool orientation in the world frame
     orientation_weight: float = 0.0  # [m/rad]: how much 1 rad of orientation error counts
     extras: dict = field(default_factory=dict)
+    # (3,) per-axis weights of the position error, normalised to a largest weight of 1, or None for
+    # the default (1, 1, 1): solvers minimise |weights * (target - p)| (see :func:`weigh`)
+    weights: np.ndarray | None = None
 
 
 class Solver(ABC):
@@ -75,13 +83,19 @@ class Solver(ABC):
 
     Arguments common to all solvers: ``tolerance`` [m] (what ``success`` means; ``orientation_tolerance``
     [rad], if given, is asked of an orientation target too), ``time_limit`` [s]
-    (a per-call cap, overridable per call), ``seed`` (solvers with randomness own a seeded RNG).
+    (a per-call cap, overridable per call), ``seed`` (solvers with randomness own a seeded RNG),
+    ``weights`` ``(w_x, w_y, w_z)`` (the task-oriented cost: per-axis weights of the position error,
+    positive and finite, default ``(1, 1, 1)``; a string ``"1,1,4"`` is accepted too). Only their ratios
+    count: the solver minimises ``|W e|`` with ``W = diag(weights) / max(weights)``, and ``success``
+    means ``|W e| <= tolerance``: the most heavily weighted axis within ``tolerance``, an axis weighted
+    ``k`` times less within ``k tolerance``.
     """
 
     name: ClassVar[str] = "base"
 
     def __init__(self, robot, *, tolerance: float = DEFAULT_TOLERANCE, time_limit: float = 0.1,
-                 seed: int | None = 0, orientation_weight: float = 0.0, orientation_tolerance: float | None = None):
+                 seed: int | None = 0, orientation_weight: float = 0.0, orientation_tolerance: float | None = None,
+                 weights: tuple[float, float, float] | str = DEFAULT_WEIGHTS):
         if not tolerance > 0:
             raise InvalidParameterError(f"tolerance must be > 0 m, got {tolerance}")
         if not time_limit > 0:
@@ -90,6 +104,9 @@ class Solver(ABC):
             raise InvalidParameterError(f"orientation_weight must be >= 0 m/rad, got {orientation_weight}")
         if orientation_tolerance is not None and not orientation_tolerance > 0:
             raise InvalidParameterError(f"orientation_tolerance must be > 0 rad, got {orientation_tolerance}")
+        self.weights = parse_weights(weights, f"{self.name}: weights")  # (3,) as given, read-only
+        # normalised to a largest weight of 1; None when all are equal (the unweighted paths, bit for bit)
+        self._weights = None if np.all(self.weights == self.weights[0]) else self.weights / self.weights.max()
         self.robot = robot
         self.tolerance = float(tolerance)
         self.time_limit = float(time_limit)
@@ -133,7 +150,7 @@ class Solver(ABC):
         if rotation is not None and weight == 0.0:
             weight = 0.1 * self.robot.workspace.reach  # 1 rad counts like 10 % of the reach
         limit = self.time_limit if time_limit is None else float(time_limit)
-        request = SolveRequest(target, q_seed, start + limit, rotation, weight)
+        request = SolveRequest(target, q_seed, start + limit, rotation, weight, weights=self._weights)
         q, iterations, reason = self._solve(request)
         return self._result(request, q, iterations, reason, start)
 
@@ -168,6 +185,9 @@ class Solver(ABC):
         placement = self.robot.fk(q)  # Pinocchio: ~3 µs, a tenth of the numpy batch path for one q
         position = placement[:3, 3]
         error = float(np.linalg.norm(request.target - position))
+        weighted_error = None
+        if request.weights is not None:
+            weighted_error = float(np.linalg.norm(request.weights * (request.target - position)))
         orientation_error = None
         if request.rotation is not None:
             delta = request.rotation.T @ placement[:3, :3]
@@ -175,9 +195,11 @@ class Solver(ABC):
         self._last_q = q
         q.setflags(write=False)
         return IKResult(q=q, position=position, target=request.target, error=error,
-                        success=self._succeeded(error, orientation_error), iterations=int(iterations),
+                        success=self._succeeded(error if weighted_error is None else weighted_error,
+                                                orientation_error), iterations=int(iterations),
                         time_s=self.clock() - start, reason=reason, solver=self.name,
-                        tolerance=self.tolerance, orientation_error=orientation_error)
+                        tolerance=self.tolerance, orientation_error=orientation_error,
+                        weighted_error=weighted_error)
 
 
 MAX_ROWS = 100_000  # the most configurations a solver may hold or evaluate at once (population, samples)
@@ -208,6 +230,33 @@ def bounded(name: str, value, low: int, high: int, *, none_ok: bool = False, why
     shown = f"{value:g}" if isinstance(value, (float, np.floating)) else repr(value)
     bound = f"a whole number in [{low}, {high}]" + (" or None" if none_ok else "")
     return ok, f"{name} must be {bound}{f' ({why})' if why else ''}, got {shown}"
+
+
+def parse_weights(value, what: str = "weights") -> np.ndarray:
+    """Per-axis weights ``(w_x, w_y, w_z)`` from a sequence or a string ``"1,1,4"``: a read-only ``(3,)``.
+
+    Raises :class:`InvalidParameterError` ``"<what> must be 3 positive finite numbers w_x,w_y,w_z, got ..."``.
+    """
+    message = f"{what} must be 3 positive finite numbers w_x,w_y,w_z (e.g. 1,1,4), got {value!r}"
+    if isinstance(value, str):
+        parts = [p for p in value.replace(";", ",").replace(" ", ",").split(",") if p]
+        try:
+            value = [float(p) for p in parts]
+        except ValueError:
+            raise InvalidParameterError(message) from None
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(message) from None
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)) or not np.all(arr > 0):
+        raise InvalidParameterError(message)
+    arr.setflags(write=False)
+    return arr
+
+
+def weigh(request: SolveRequest, error: np.ndarray) -> np.ndarray:
+    """Position errors ``(..., 3)`` times the request's normalised weights (unchanged when unweighted)."""
+    return error if request.weights is None else error * request.weights
 
 
 def _vector(value, n: int, what: str) -> np.ndarray:

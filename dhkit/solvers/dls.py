@@ -107,19 +107,26 @@ class DLSSolver(Solver):
 
     # ---- one start: Pinocchio's compiled Jacobian, small dense algebra -------------------------
     def _residual_one(self, q: np.ndarray, request: SolveRequest):
-        """Normalised error ``(m,)``, Jacobian ``(m, n)`` (columns times joint ranges), position error [m]."""
+        """Normalised error ``(m,)``, Jacobian ``(m, n)`` (columns times joint ranges), position error [m].
+
+        With per-axis ``weights`` the position rows are weighted (``W e``, ``W J``) and the position error
+        is the weighted one, ``|W e|``: every threshold below (``accuracy``, ``stall``, the tolerance)
+        then applies to it."""
         import pinocchio as pin
 
         jac = pin.computeFrameJacobian(self._model, self._data, q, self._tool, pin.LOCAL_WORLD_ALIGNED)
         placement = self._data.oMf[self._tool]  # updated by computeFrameJacobian's own FK pass
         ep = request.target - placement.translation
+        jp = jac[:3]
+        if request.weights is not None:  # the task-oriented cost: a weighted least squares
+            ep, jp = ep * request.weights, jp * request.weights[:, None]
         err = math.sqrt(float(ep @ ep))
         if request.rotation is None:
-            return ep / self._scale, jac[:3] * self._cols, err
+            return ep / self._scale, jp * self._cols, err
         w = request.orientation_weight
         er = pin.log3(request.rotation @ placement.rotation.T)  # world-frame rotation error [rad]
         e = np.concatenate([ep, w * er]) / self._scale
-        j = np.concatenate([jac[:3], w * jac[3:]]) * self._cols
+        j = np.concatenate([jp, w * jac[3:]]) * self._cols
         return e, j, err
 
     def _lm_one(self, q: np.ndarray, request: SolveRequest) -> tuple[np.ndarray, float, float, int]:
@@ -182,6 +189,8 @@ class DLSSolver(Solver):
         rev = self.robot.revolute[None, :, None]
         jv = np.where(rev, np.cross(z, p[:, None, :] - o), z).transpose(0, 2, 1)
         ep = request.target - p
+        if request.weights is not None:
+            ep, jv = ep * request.weights, jv * request.weights[:, None]
         pos_err = np.linalg.norm(ep, axis=1)
         if request.rotation is None:
             return ep / self._scale, jv * self._cols, pos_err

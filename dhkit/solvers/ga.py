@@ -46,6 +46,7 @@ from dhkit.solvers.base import (
     _vector,
     bounded,
     check_parameters,
+    weigh,
 )
 
 FITNESS_EPS = 1e-6  # keeps 1 / cost finite at cost 0; far below the 0.01 stop
@@ -193,14 +194,15 @@ class GASolver(Solver):
     # ---- cost -----------------------------------------------------------------------------------------
     def cost(self, pop: np.ndarray, request: SolveRequest) -> np.ndarray:
         """Cost ``(N,)`` of rows ``pop`` ``(N, n)``: eq. (5) on normalised positions (+ orientation,
-        + penalty)."""
+        + penalty); with per-axis ``weights`` the position term is the weighted norm ``|W (x_t - x_a)|``."""
         ws = self.robot.workspace
         if request.rotation is None:
             x_a = self.robot.fk_batch(pop)
-            cost = np.linalg.norm(ws.normalize(x_a) - ws.normalize(request.target), axis=1)
+            cost = np.linalg.norm(weigh(request, ws.normalize(x_a) - ws.normalize(request.target)), axis=1)
         else:
             placements = self.robot.fk_batch_transforms(pop)
-            cost = np.linalg.norm(ws.normalize(placements[:, :3, 3]) - ws.normalize(request.target), axis=1)
+            cost = np.linalg.norm(weigh(request, ws.normalize(placements[:, :3, 3]) - ws.normalize(request.target)),
+                                  axis=1)
             # orientation_weight is in m/rad: dividing by the same diagonal keeps both terms in one unit
             angle = rotation_angle_batch(request.rotation, placements[:, :3, :3])
             cost = cost + request.orientation_weight * angle / ws.scale

@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from dhkit.errors import InvalidParameterError, MissingDependencyError
-from dhkit.solvers.base import MAX_COUNT, Solver, SolveRequest, bounded, check_parameters
+from dhkit.solvers.base import MAX_COUNT, Solver, SolveRequest, bounded, check_parameters, weigh
 
 MU_MIN = 1e-6  # lower bound of the adaptive regularisation weight: keeps each QP strictly convex
 MU_MAX = 1e4  # above this no step lowers the error: the iterate is stationary
@@ -84,7 +84,16 @@ class PlacoSolver(Solver):
         self._ik.mask_fbase(True)
         self._ik.enable_joint_limits(True)
         self._position = self._ik.add_position_task("tool", np.zeros(3))
-        self._position.configure("tool_position", "soft", 1.0 / self._scale**2)
+        self._axes = []  # with per-axis weights: one position task per axis, weighted w_i^2 (a weighted LSQ)
+        if self._weights is None:
+            self._position.configure("tool_position", "soft", 1.0 / self._scale**2)
+        else:
+            self._position.configure("tool_position", "soft", 0.0)
+            for axis, w in zip("xyz", self._weights, strict=True):
+                task = self._ik.add_position_task("tool", np.zeros(3))
+                task.mask.set_axises(axis)  # the world axis (the position task's frame)
+                task.configure(f"tool_position_{axis}", "soft", float(w) ** 2 / self._scale**2)
+                self._axes.append(task)
         self._orientation = self._ik.add_orientation_task("tool", np.eye(3))
         self._orientation.configure("tool_orientation", "soft", 0.0)
         # In Placo 0.10 the argument (and set_weight) is the penalty's magnitude; the task's own
@@ -100,9 +109,10 @@ class PlacoSolver(Solver):
         self._wrapper.update_kinematics()
 
     def _objective(self, request: SolveRequest) -> tuple[float, float]:
-        """``(objective [m], position error [m])`` at Placo's current state."""
+        """``(objective [m], position error [m])`` at Placo's current state; with per-axis weights the
+        position error is the weighted one, ``|W e|``, which every stop rule then uses."""
         placement = self._wrapper.get_T_world_frame("tool")
-        err = float(np.linalg.norm(request.target - placement[:3, 3]))
+        err = float(np.linalg.norm(weigh(request, request.target - placement[:3, 3])))
         if request.rotation is None:
             return err, err
         delta = request.rotation.T @ placement[:3, :3]
@@ -151,6 +161,8 @@ class PlacoSolver(Solver):
 
     def _configure(self, request: SolveRequest) -> None:
         self._position.target_world = request.target
+        for task in self._axes:
+            task.target_world = request.target
         if request.rotation is not None:
             self._orientation.R_world_frame = request.rotation
             self._orientation.configure("tool_orientation", "soft",

@@ -85,12 +85,13 @@ def _log3(r):
 
 
 @njit(cache=True)
-def _residual(consts, revolute, q, target, rot, weight, pose, r, jac6, jac):
-    """Fills residual ``r`` ``(m,)`` and ``J = -dr/dq`` ``(m, n)`` (m = 6 for a pose, else 3)."""
+def _residual(consts, revolute, q, target, rot, weight, pose, wts, r, jac6, jac):
+    """Fills residual ``r`` ``(m,)`` and ``J = -dr/dq`` ``(m, n)`` (m = 6 for a pose, else 3); the
+    position rows times the per-axis weights ``wts`` ``(3,)`` (ones: unweighted, bit for bit)."""
     t = _kinematics(consts, revolute, q, jac6)
     for k in range(3):
-        r[k] = target[k] - t[k, 3]
-        jac[k, :] = jac6[k, :]
+        r[k] = wts[k] * (target[k] - t[k, 3])
+        jac[k, :] = wts[k] * jac6[k, :]
     if pose:
         err_rot = np.empty((3, 3))  # R_t R^T
         for a in range(3):
@@ -112,7 +113,7 @@ def _reached(r, pose, weight, goal, orientation_goal):
 
 
 @njit(cache=True)
-def refine(consts, revolute, lower, upper, span, q0, target, rot, weight, pose, steps, damping, goal,
+def refine(consts, revolute, lower, upper, span, q0, target, rot, weight, pose, wts, steps, damping, goal,
            orientation_goal, ftol):
     """Bounded LM from ``q0``: ``(q, error [m], stationary, iterations, reached)``."""
     n = q0.shape[0]
@@ -122,7 +123,7 @@ def refine(consts, revolute, lower, upper, span, q0, target, rot, weight, pose, 
     r_t, jac_t = np.empty(m), np.empty((m, n))
     jac6 = np.empty((6, n))
     jac6_t = np.empty((6, n))
-    _residual(consts, revolute, q, target, rot, weight, pose, r, jac6, jac)
+    _residual(consts, revolute, q, target, rot, weight, pose, wts, r, jac6, jac)
     err = math.sqrt(np.sum(r * r))
     mu, newton, stationary, it = damping, False, False, 0
     while it < steps and not _reached(r, pose, weight, goal, orientation_goal):
@@ -139,14 +140,15 @@ def refine(consts, revolute, lower, upper, span, q0, target, rot, weight, pose, 
             break
         hess = ju.T @ ju
         use_newton = newton and not pose
-        if use_newton:  # minus sum_k r_k d2p_k: (r x w_a) . J_b for a <= b, w the joint axes
+        if use_newton:  # minus sum_k (W r)_k d2p_k: ((W r) x w_a) . J_b for a <= b, w the joint axes
+            v0, v1, v2 = wts[0] * r[0], wts[1] * r[1], wts[2] * r[2]
             for a in range(n):
                 if not revolute[a]:
                     continue
                 wx, wy, wz = jac6[3, a], jac6[4, a], jac6[5, a]
-                cx, cy, cz = r[1] * wz - r[2] * wy, r[2] * wx - r[0] * wz, r[0] * wy - r[1] * wx
-                for b in range(a, n):
-                    v = (cx * jac[0, b] + cy * jac[1, b] + cz * jac[2, b]) * span[a] * span[b]
+                cx, cy, cz = v1 * wz - v2 * wy, v2 * wx - v0 * wz, v0 * wy - v1 * wx
+                for b in range(a, n):  # J_b unweighted: jac6's position rows
+                    v = (cx * jac6[0, b] + cy * jac6[1, b] + cz * jac6[2, b]) * span[a] * span[b]
                     hess[a, b] -= v
                     if b != a:
                         hess[b, a] -= v
@@ -168,7 +170,7 @@ def refine(consts, revolute, lower, upper, span, q0, target, rot, weight, pose, 
                 hess[a, a] += mu * size + 1e-9 * size
             d = np.linalg.solve(hess, g)
         trial = np.minimum(np.maximum(q + d * span, lower), upper)
-        _residual(consts, revolute, trial, target, rot, weight, pose, r_t, jac6_t, jac_t)
+        _residual(consts, revolute, trial, target, rot, weight, pose, wts, r_t, jac6_t, jac_t)
         err_t = math.sqrt(np.sum(r_t * r_t))
         if err_t < err:
             gain = err - err_t
@@ -192,8 +194,8 @@ def refine(consts, revolute, lower, upper, span, q0, target, rot, weight, pose, 
 
 
 @njit(cache=True)
-def refine_many(consts, revolute, lower, upper, span, starts, target, rot, weight, pose, steps, damping, goal,
-                orientation_goal, ftol, stop_at_first):
+def refine_many(consts, revolute, lower, upper, span, starts, target, rot, weight, pose, wts, steps, damping,
+                goal, orientation_goal, ftol, stop_at_first):
     """:func:`refine` from each row of ``starts`` ``(B, n)``: ``(qs, errors, stationary, iterations,
     reached, rows done)``; with ``stop_at_first`` it stops after the first row that reaches the goal."""
     count, n = starts.shape
@@ -205,7 +207,7 @@ def refine_many(consts, revolute, lower, upper, span, starts, target, rot, weigh
     done = 0
     for b in range(count):
         q, e, s, it, ok = refine(consts, revolute, lower, upper, span, starts[b], target, rot, weight, pose,
-                                 steps, damping, goal, orientation_goal, ftol)
+                                 wts, steps, damping, goal, orientation_goal, ftol)
         qs[b], errors[b], stat[b], hit[b] = q, e, s, ok
         total += it
         done = b + 1
@@ -217,6 +219,7 @@ def refine_many(consts, revolute, lower, upper, span, starts, target, rot, weigh
 # numba compiles one version per array type, and a read-only array (the archive's rows, a previous
 # answer) is another type: every argument is made a writable C array, so one version serves all.
 _WRITABLE = ("C", "W")
+_ONES = np.ones(3)  # the weights of an unweighted request (w * x == x exactly: the same answers bit for bit)
 
 
 class Compiled:
@@ -235,19 +238,20 @@ class Compiled:
         pose = request.rotation is not None
         rot = np.require(request.rotation if pose else np.eye(3), np.float64, _WRITABLE)
         goal_r = self.kin.orientation_goal if (pose and self.kin.orientation_goal is not None) else -1.0
+        wts = _ONES if request.weights is None else np.require(request.weights, np.float64, _WRITABLE)
         return (np.require(request.target, np.float64, _WRITABLE), rot, float(request.orientation_weight),
-                pose, goal_r)
+                pose, wts, goal_r)
 
     def refine(self, q0, request, steps: int, damping: float):
         """``(q, error, stationary, iterations, reached)`` from ``q0``."""
-        target, rot, weight, pose, goal_r = self._args(request)
+        target, rot, weight, pose, wts, goal_r = self._args(request)
         return refine(self.consts, self.revolute, self.lower, self.upper, self.span,
-                      np.require(q0, np.float64, _WRITABLE), target, rot, weight, pose, int(steps),
+                      np.require(q0, np.float64, _WRITABLE), target, rot, weight, pose, wts, int(steps),
                       float(damping), self.kin.goal, goal_r, self.kin.ftol)
 
     def refine_many(self, starts, request, steps: int, damping: float, stop_at_first: bool):
         """``(qs, errors, stationary, iterations, reached, rows done)`` from each row of ``starts``."""
-        target, rot, weight, pose, goal_r = self._args(request)
+        target, rot, weight, pose, wts, goal_r = self._args(request)
         return refine_many(self.consts, self.revolute, self.lower, self.upper, self.span,
-                           np.require(starts, np.float64, _WRITABLE), target, rot, weight, pose, int(steps),
+                           np.require(starts, np.float64, _WRITABLE), target, rot, weight, pose, wts, int(steps),
                            float(damping), self.kin.goal, goal_r, self.kin.ftol, bool(stop_at_first))

@@ -34,7 +34,11 @@ def candidates(kin: Kinematics, request: SolveRequest, cell, elites: np.ndarray 
     position_only = request.rotation is None
     qs = cell[0]
     if position_only:
-        kin_rows = [(request.target - cell[1], cell[2], cell[3])]
+        w = request.weights
+        if w is None:
+            kin_rows = [(request.target - cell[1], cell[2], cell[3])]
+        else:  # the archive stores unweighted points and Jacobians
+            kin_rows = [((request.target - cell[1]) * w, cell[2] * w[:, None], cell[3])]
     else:
         kin_rows = [kin.rows(qs, request, False)]
     if elites is not None and len(elites):
@@ -55,7 +59,7 @@ def evidence(kin: Kinematics, request: SolveRequest, stalled: Stalled, pool: np.
     r, _, _ = pool_rows
     cost = np.sqrt(np.einsum("bi,bi->b", r, r))
     order = np.argsort(cost, kind="stable")
-    points = request.target - r[order, :3]
+    points = request.target - _unweigh(request, r[order, :3])
     scale = kin.robot.workspace.scale
     # equal cost and equal point sort next to each other: comparing neighbours is enough
     keep = np.ones(len(order), dtype=bool)
@@ -78,12 +82,17 @@ def evidence(kin: Kinematics, request: SolveRequest, stalled: Stalled, pool: np.
         pool, pool_cost, _, _, residual = newton_rows(kin, pool, request, steps, deadline, damping, pool_rows, bar)
     else:
         residual = pool_rows[0]
-    reached = request.target - residual[:, :3]
+    reached = request.target - _unweigh(request, residual[:, :3])
     apart = kin.apart(pool, stalled.q, jac_fast)
-    moved = np.linalg.norm(reached - (request.target - r_fast[:3]), axis=1)
+    moved = np.linalg.norm(reached - (request.target - _unweigh(request, r_fast[:3])), axis=1)
     near = (pool_cost < bar) & apart & (moved > 1e-4 * scale)
     found = (pool_cost < stalled.error - kin.ftol) | near
     if not found.any():
         return pool[:0], pool_cost[:0]
     order = np.lexsort((pool_cost, ~found))  # the evidence first, best first: generation 0 refines these
     return pool[order], pool_cost[order]
+
+
+def _unweigh(request: SolveRequest, r: np.ndarray) -> np.ndarray:
+    """Position residuals ``(..., 3)`` without the request's per-axis weights (tool points from them)."""
+    return r if request.weights is None else r / request.weights

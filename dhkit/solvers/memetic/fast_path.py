@@ -48,7 +48,7 @@ def refine(kin: Kinematics, q: np.ndarray, request: SolveRequest, steps: int, de
             break
         hess = ju.T @ ju
         if newton and position_only:
-            hess -= kin.curvature_one(r, jac, omega) * kin.outer
+            hess -= kin.curvature_one(r, jac, omega, request.weights) * kin.outer
         if any_blocked:
             free = ~blocked
             hess *= free[:, None] & free[None, :]

@@ -12,7 +12,7 @@ from functools import cached_property
 
 import numpy as np
 
-from dhkit.solvers.base import SolveRequest
+from dhkit.solvers.base import SolveRequest, weigh
 
 _LEVI_CIVITA = np.zeros((3, 3, 3))  # eps[i, j, k]: (a x b)_i = eps[i, j, k] a_j b_k; read-only
 for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
@@ -90,10 +90,10 @@ class Kinematics:
         if len(qs) < PIN_BATCH:  # Pinocchio per configuration beats the numpy batch on a few rows
             placements = np.stack([robot.fk(q) for q in qs]) if len(qs) else np.empty((0, 4, 4))
         elif rot is None:
-            return request.target[None, :] - robot.fk_batch(qs)
+            return weigh(request, request.target[None, :] - robot.fk_batch(qs))
         else:
             placements = robot.fk_batch_transforms(qs)
-        r = request.target[None, :] - placements[:, :3, 3]
+        r = weigh(request, request.target[None, :] - placements[:, :3, 3])
         if rot is None:
             return r
         rotation_error = rot[None] @ np.transpose(placements[:, :3, :3], (0, 2, 1))
@@ -121,12 +121,15 @@ class Kinematics:
             if rot is not None:
                 rotations[b] = placement.rotation
         r = request.target - points
+        jp = j6[:, :3]
+        if request.weights is not None:
+            r, jp = r * request.weights, jp * request.weights[:, None]
         omega = np.transpose(j6[:, 3:] * self.revolute_mask, (0, 2, 1)) if axes else None
         if rot is None:
-            return r, j6[:, :3], omega
+            return r, jp, omega
         w = request.orientation_weight
         log = log3_batch(rot[None] @ np.transpose(rotations, (0, 2, 1)))
-        return np.concatenate([r, w * log], axis=1), np.concatenate([j6[:, :3], w * j6[:, 3:]], axis=1), omega
+        return np.concatenate([r, w * log], axis=1), np.concatenate([jp, w * j6[:, 3:]], axis=1), omega
 
     def one(self, q: np.ndarray, request: SolveRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Residual ``(m,)``, ``J = -dr/dq`` ``(m, n)``, angular Jacobian ``(3, n)`` of one configuration."""
@@ -134,26 +137,35 @@ class Kinematics:
         j6 = pin.computeFrameJacobian(model, data, q, tool, pin.LOCAL_WORLD_ALIGNED)
         placement = data.oMf[tool]
         r = request.target - placement.translation
+        jp = j6[:3]
+        if request.weights is not None:
+            r, jp = r * request.weights, jp * request.weights[:, None]
         omega = j6[3:]  # the joint axes are its revolute columns: see curvature_one
         if request.rotation is None:
-            return r, j6[:3], omega
+            return r, jp, omega
         w = request.orientation_weight
         return np.concatenate([r, w * pin.log3(request.rotation @ placement.rotation.T)]), \
-            np.concatenate([j6[:3], w * j6[3:]]), omega
+            np.concatenate([jp, w * j6[3:]]), omega
 
     # ---- second order (position targets) ----------------------------------------------------------------
-    def curvature(self, r: np.ndarray, jac: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    def curvature(self, r: np.ndarray, jac: np.ndarray, omega: np.ndarray, weights=None) -> np.ndarray:
         """``sum_k r_k d2p_k/dq2`` ``(B, n, n)`` for residuals ``r`` ``(B, >=3)``.
 
         ``d2p/dqi dqj = w_a x J_b`` with ``a = min(i, j)``, ``b = max(i, j)`` (``w`` = the joint's rotation
         axis, zero for a slide), so ``r . d2p/dqi dqj = (r x w_a) . J_b``: one cross and one product.
+        With per-axis ``weights`` W (``r = W e``, ``J = W J_p``) the term of ``|W e|^2 / 2`` is
+        ``(W r) . d2p = ((W r) x w_a) . (J_b / W)``.
         """
+        if weights is not None:
+            r, jac = r[:, :3] * weights, jac[:, :3] / weights[:, None]
         c = np.einsum("ijk,bj,bak->bai", _LEVI_CIVITA, r[:, :3], omega)  # c[b, a] = r_b x w_a
         m = c @ jac[:, :3, :]  # m[a, b] = (r x w_a) . J_b
         return np.where(self.upper_mask, m, np.transpose(m, (0, 2, 1)))
 
-    def curvature_one(self, r: np.ndarray, jac: np.ndarray, angular: np.ndarray) -> np.ndarray:
+    def curvature_one(self, r: np.ndarray, jac: np.ndarray, angular: np.ndarray, weights=None) -> np.ndarray:
         """:meth:`curvature` of one configuration ``(n, n)``, from its angular Jacobian ``(3, n)``."""
+        if weights is not None:
+            r, jac = r[:3] * weights, jac[:3] / weights[:, None]
         skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])  # skew @ w = r x w
         m = (skew @ (angular * self.revolute_mask)).T @ jac[:3]  # m[a, b] = (r x w_a) . J_b
         return np.where(self.upper_mask, m, m.T)

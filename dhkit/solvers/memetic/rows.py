@@ -54,7 +54,7 @@ def newton_rows(kin: Kinematics, qs: np.ndarray, request: SolveRequest, steps: i
         hess = np.einsum("bmi,bmj->bij", ju, ju)
         any_newton = position_only and bool(newton[live].any())
         if any_newton:
-            hess -= kin.curvature(r, jac, omega) * (outer * newton[:, None, None])
+            hess -= kin.curvature(r, jac, omega, request.weights) * (outer * newton[:, None, None])
         kkt = np.einsum("bi,bi->b", g, g) <= (1e-9 * (err * np.sqrt(np.einsum("bmn,bmn->b", ju, ju))
                                                        + 1e-15)) ** 2
         if any_blocked:
