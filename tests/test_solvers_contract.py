@@ -58,6 +58,9 @@ def _make(name: str, robot):
 def _reachable(robot, count: int = 3, seed: int = 3) -> np.ndarray:
     rng = np.random.default_rng(seed)
     qs = rng.uniform(robot.lower, robot.upper, size=(count, robot.n))
+    if robot.keepout:  # reachable means clear of the keep-out zones too (tests/test_solvers_zones.py)
+        qs = rng.uniform(robot.lower, robot.upper, size=(40 * count, robot.n))
+        qs = qs[robot.keepout.penetration_batch(qs) == 0.0][:count]
     return np.array([robot.position(q) for q in qs])  # Pinocchio FK: independent of the solvers' numpy FK
 
 

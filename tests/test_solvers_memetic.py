@@ -17,8 +17,10 @@ ROBOTS = ["knuckle", "scara", "youbot"]
 
 @pytest.fixture(scope="module")
 def solvers():
-    # one instance per robot: the archive is built once (deterministic, independent of the RNG)
-    return {name: make_solver("memetic", dhkit.load_robot(name), seed=0, time_limit=5.0) for name in ROBOTS}
+    # one instance per robot: the archive is built once (deterministic, independent of the RNG); the
+    # unconstrained solver (the knuckle's keep-out zones: tests/test_solvers_zones.py)
+    return {name: make_solver("memetic", dhkit.load_robot(name), seed=0, time_limit=5.0, zones=False)
+            for name in ROBOTS}
 
 
 def _dense_best(robot, target, samples=200_000, seed=11):

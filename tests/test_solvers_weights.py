@@ -59,8 +59,11 @@ def test_default_weights_give_the_same_answers_bit_for_bit(weights):
     if weights is not None and weights != (1, 1, 1):  # one robot is enough for the equal-weights spelling
         golden_mod.ROBOTS = ("puma560",)
         golden = {k: v for k, v in golden.items() if k.startswith("puma560/")}
+    # zones=False: the knuckle now ships with keep-out zones, which rightly change its answers (the golden
+    # answers predate them); the youBot and the PUMA have none, so there zones=True is the same code path
     answers = golden_mod.answers(lambda key, robot: make_solver(key.replace("-numpy", ""), robot, seed=3,
-                                                                **golden_mod.SETTINGS[key], **extra))
+                                                                **golden_mod.SETTINGS[key], **extra,
+                                                                zones=False))
     assert answers.keys() == golden.keys()
     for key, qs in golden.items():
         assert answers[key] == qs, f"{key}: an answer changed with weights={weights!r}"

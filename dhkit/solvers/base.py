@@ -18,6 +18,7 @@ import numpy as np
 
 from dhkit.errors import InvalidParameterError, UnknownSolverError
 from dhkit.model.dh import matrix_rpy, rpy_matrix
+from dhkit.solvers.zones import ZoneCheck
 
 DEFAULT_TOLERANCE = 1e-3  # [m] a target counts as reached within 1 mm
 DEFAULT_WEIGHTS = (1.0, 1.0, 1.0)  # (w_x, w_y, w_z): the position error counts alike along every axis
@@ -50,6 +51,11 @@ class IKResult:
     # [m] |W (target - FK(q))| with W = diag(weights) / max(weights), when the solver has non-default
     # weights; then ``success`` is ``weighted_error <= tolerance`` (see docs/solvers.md, Weights)
     weighted_error: float | None = None
+    # the keep-out zones (``<keepout>``) that ``q`` penetrates: empty when clear. A solver answers inside a
+    # zone only when it found no clear configuration; then ``success`` is False. ``penetration`` [m]: the
+    # summed depth (KeepOut.penetration_batch), 0 when clear.
+    zones_hit: tuple[str, ...] = ()
+    penetration: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
         """The stable JSON form (SI units) used by ``dhkit ik --json``."""
@@ -60,6 +66,7 @@ class IKResult:
             **({"qdot": self.qdot.tolist()} if self.qdot is not None else {}),
             **({"orientation_error": self.orientation_error} if self.orientation_error is not None else {}),
             **({"weighted_error": self.weighted_error} if self.weighted_error is not None else {}),
+            **({"zones_hit": list(self.zones_hit), "penetration": self.penetration} if self.zones_hit else {}),
         }
 
 
@@ -88,14 +95,15 @@ class Solver(ABC):
     positive and finite, default ``(1, 1, 1)``; a string ``"1,1,4"`` is accepted too). Only their ratios
     count: the solver minimises ``|W e|`` with ``W = diag(weights) / max(weights)``, and ``success``
     means ``|W e| <= tolerance``: the most heavily weighted axis within ``tolerance``, an axis weighted
-    ``k`` times less within ``k tolerance``.
+    ``k`` times less within ``k tolerance``. ``zones`` (default True): keep the answers out of the
+    robot's keep-out zones (:mod:`dhkit.solvers.zones`); False ignores them.
     """
 
     name: ClassVar[str] = "base"
 
     def __init__(self, robot, *, tolerance: float = DEFAULT_TOLERANCE, time_limit: float = 0.1,
                  seed: int | None = 0, orientation_weight: float = 0.0, orientation_tolerance: float | None = None,
-                 weights: tuple[float, float, float] | str = DEFAULT_WEIGHTS):
+                 weights: tuple[float, float, float] | str = DEFAULT_WEIGHTS, zones: bool = True):
         if not tolerance > 0:
             raise InvalidParameterError(f"tolerance must be > 0 m, got {tolerance}")
         if not time_limit > 0:
@@ -108,6 +116,7 @@ class Solver(ABC):
         # normalised to a largest weight of 1; None when all are equal (the unweighted paths, bit for bit)
         self._weights = None if np.all(self.weights == self.weights[0]) else self.weights / self.weights.max()
         self.robot = robot
+        self.zone_check = ZoneCheck(robot, bool(zones))  # falsy when the robot has no zones (or zones=False)
         self.tolerance = float(tolerance)
         self.time_limit = float(time_limit)
         self.seed = seed
@@ -192,14 +201,18 @@ class Solver(ABC):
         if request.rotation is not None:
             delta = request.rotation.T @ placement[:3, :3]
             orientation_error = float(np.arccos(np.clip((np.trace(delta) - 1) / 2, -1.0, 1.0)))
+        zones_hit, penetration = (), 0.0
+        if self.zone_check:
+            zones_hit = self.zone_check.hits(q)
+            penetration = self.zone_check.depth(q) if zones_hit else 0.0
         self._last_q = q
         q.setflags(write=False)
         return IKResult(q=q, position=position, target=request.target, error=error,
                         success=self._succeeded(error if weighted_error is None else weighted_error,
-                                                orientation_error), iterations=int(iterations),
+                                                orientation_error) and not zones_hit, iterations=int(iterations),
                         time_s=self.clock() - start, reason=reason, solver=self.name,
                         tolerance=self.tolerance, orientation_error=orientation_error,
-                        weighted_error=weighted_error)
+                        weighted_error=weighted_error, zones_hit=zones_hit, penetration=penetration)
 
 
 MAX_ROWS = 100_000  # the most configurations a solver may hold or evaluate at once (population, samples)

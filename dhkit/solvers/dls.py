@@ -139,6 +139,8 @@ class DLSSolver(Solver):
         span_safe = np.where(span > 0, span, 1.0)
         mu, nu, slow, it = 1.0, 2.0, 0, 0
         position_only = request.rotation is None
+        zones = self.zone_check
+        clear = not zones or zones.depth(q) == 0.0  # once clear, every step is projected to stay clear
         while it < self.max_iterations and not (position_only and err <= self.accuracy):
             if time.perf_counter() > request.deadline:
                 break
@@ -160,6 +162,13 @@ class DLSSolver(Solver):
                 if not free.any():
                     break
             trial = np.clip(q + du * span, lower, upper)
+            if zones and clear:  # the projection step: back along the step to a clear point, or refuse it
+                trial = zones.back_off(q, trial)
+                if trial is None:
+                    mu, nu = mu * nu, nu * 2.0
+                    if mu > 1e10:
+                        break
+                    continue
             e_t, jac_t, err_t = self._residual_one(trial, request)
             cost_t = float(e_t @ e_t)
             if cost_t < cost:
@@ -172,6 +181,8 @@ class DLSSolver(Solver):
                 gain = (math.sqrt(cost) - math.sqrt(cost_t)) * self._scale
                 slow = slow + 1 if gain <= self.stall else 0
                 q, e, jac, err, cost = trial, e_t, jac_t, err_t, cost_t
+                if zones and not clear:
+                    clear = zones.depth(q) == 0.0
                 if slow >= 2:
                     break
             else:
@@ -225,6 +236,8 @@ class DLSSolver(Solver):
         mu = np.ones(q.shape[0])
         slow = np.zeros(q.shape[0], dtype=int)
         active = pos_err > self.accuracy
+        zones = self.zone_check
+        clear = zones.penetration(q) == 0.0 if zones else None  # clear rows stay clear: a step in is refused
         iterations = 0
         for _ in range(max_iterations):
             if not active.any() or time.perf_counter() > request.deadline:
@@ -237,6 +250,10 @@ class DLSSolver(Solver):
             e_t, jac_t, err_t = self._residual(trial, request)
             cost_t = np.einsum("km,km->k", e_t, e_t)
             better = cost_t < cost[idx]
+            if zones:
+                clear_t = zones.penetration(trial) == 0.0
+                better &= clear_t | ~clear[idx]
+                clear[idx] |= better & clear_t
             gain = cost[idx] - cost_t
             acc = idx[better]
             q[acc], e[acc], jac[acc], pos_err[acc] = trial[better], e_t[better], jac_t[better], err_t[better]
@@ -258,16 +275,27 @@ class DLSSolver(Solver):
             self._table = (qs, self.robot.fk_batch(qs))
         return self._table
 
+    def _clear_table(self) -> np.ndarray:
+        """Which stored samples are clear of the keep-out zones ``(S,)`` (checked once)."""
+        if getattr(self, "_table_clear", None) is None:
+            self._table_clear = self.zone_check.penetration(self._sample_table()[0]) == 0.0
+        return self._table_clear
+
     def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
         best_q, best_cost, best_err, iterations = self._lm_one(request.q_seed, request)
-        if best_err <= self.tolerance:  # with an orientation target: as good as this start allows
+        zones = self.zone_check
+        best_in = zones.depth(best_q) > 0.0 if zones else False  # a penetrating answer loses to any clear one
+        if best_err <= self.tolerance and not best_in:  # with an orientation target: as good as this start allows
             return best_q, iterations, "converged"
         table_q, table_p = self._sample_table()
+        if zones:  # restarts from clear samples only
+            keep = self._clear_table()
+            table_q, table_p = table_q[keep], table_p[keep]
         dist = np.linalg.norm(table_p - request.target, axis=1)
         pool = min(self.pool, len(dist))
-        order = np.argpartition(dist, pool - 1)[:pool]
+        order = np.argpartition(dist, pool - 1)[:pool] if pool else np.empty(0, dtype=int)
         order = order[np.argsort(dist[order])]  # the nearest stored samples, nearest first
-        finals = [math.sqrt(best_cost) * self._scale]  # cost in metres: the position error
+        finals = [] if best_in else [math.sqrt(best_cost) * self._scale]  # cost in metres: the position error
         started, near_used, rounds = 0, 0, 0
         while time.perf_counter() < request.deadline:
             if self.restarts is not None and started >= self.restarts:
@@ -277,9 +305,12 @@ class DLSSolver(Solver):
             # a few cheap steps, batched, and refines only the best of it: nearby samples often share
             # a basin (a redundant wrist repeats each point), so refining them all would be wasted.
             n_near = min(self.pool // 2 if rounds else self.pool, len(order) - near_used)
-            seeds = np.concatenate([table_q[order[near_used:near_used + n_near]],
-                                    self.rng.uniform(self.robot.lower, self.robot.upper,
-                                                     size=(self.pool - n_near, self.robot.n))])
+            uniform = (zones.clear_samples(self.rng, self.pool - n_near, self.robot.lower, self.robot.upper)
+                       if zones else self.rng.uniform(self.robot.lower, self.robot.upper,
+                                                      size=(self.pool - n_near, self.robot.n)))
+            seeds = np.concatenate([table_q[order[near_used:near_used + n_near]], uniform])
+            if len(seeds) == 0:  # the zones fill the joint box: no clear start to try
+                return best_q, iterations, "stationary: no clear start"
             near_used += n_near
             rounds += 1
             q, cost, _, its = self._lm(seeds, request, self.screen_iterations)
@@ -291,16 +322,18 @@ class DLSSolver(Solver):
             for start in q[pick]:
                 q_r, cost_r, err_r, its = self._lm_one(start, request)
                 iterations += its
-                finals.append(math.sqrt(cost_r) * self._scale)
-                if cost_r < best_cost:
-                    best_q, best_cost, best_err = q_r, cost_r, err_r
-                if best_err <= self.tolerance:
+                r_in = zones.depth(q_r) > 0.0 if zones else False
+                if not r_in:
+                    finals.append(math.sqrt(cost_r) * self._scale)
+                if (r_in, cost_r) < (best_in, best_cost):
+                    best_q, best_cost, best_err, best_in = q_r, cost_r, err_r, r_in
+                if best_err <= self.tolerance and not best_in:
                     break
-            if best_err <= self.tolerance:
+            if best_err <= self.tolerance and not best_in:
                 return best_q, iterations, f"converged: after {started} restarts"
             best = math.sqrt(best_cost) * self._scale
             agreeing = int(np.sum(np.abs(np.asarray(finals) - best) <= self.agree))
-            if agreeing >= self.confirm:
+            if agreeing >= self.confirm and not best_in:
                 return best_q, iterations, (f"stationary: closest point confirmed by {agreeing} of "
                                             f"{len(finals)} starts")
         return best_q, iterations, f"time_limit: after {started} restarts"

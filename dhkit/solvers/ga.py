@@ -48,6 +48,7 @@ from dhkit.solvers.base import (
     check_parameters,
     weigh,
 )
+from dhkit.solvers.zones import penalise
 
 FITNESS_EPS = 1e-6  # keeps 1 / cost finite at cost 0; far below the 0.01 stop
 CHUNK_ROWS = 1024  # costs are evaluated this many rows at a time, the clock read between chunks (~1 ms each)
@@ -194,7 +195,8 @@ class GASolver(Solver):
     # ---- cost -----------------------------------------------------------------------------------------
     def cost(self, pop: np.ndarray, request: SolveRequest) -> np.ndarray:
         """Cost ``(N,)`` of rows ``pop`` ``(N, n)``: eq. (5) on normalised positions (+ orientation,
-        + penalty); with per-axis ``weights`` the position term is the weighted norm ``|W (x_t - x_a)|``."""
+        + penalty); with per-axis ``weights`` the position term is the weighted norm ``|W (x_t - x_a)|``;
+        with keep-out zones a penetrating row gets ``penalty * (1 + depth / s)`` added, like a limit."""
         ws = self.robot.workspace
         if request.rotation is None:
             x_a = self.robot.fk_batch(pop)
@@ -207,7 +209,10 @@ class GASolver(Solver):
             angle = rotation_angle_batch(request.rotation, placements[:, :3, :3])
             cost = cost + request.orientation_weight * angle / ws.scale
         violation = limit_violation(pop, self.robot.lower, self.robot.upper)
-        return np.where(violation > 0, cost + self.penalty * (1.0 + violation), cost)
+        cost = np.where(violation > 0, cost + self.penalty * (1.0 + violation), cost)
+        if self.zone_check:  # keep-out zones: the same penalty, the depth in units of the box diagonal
+            cost = penalise(cost, self.zone_check.penetration(pop) / ws.scale, self.penalty)
+        return cost
 
     # ---- population -----------------------------------------------------------------------------------
     def _random(self, k: int) -> np.ndarray:
@@ -279,7 +284,9 @@ class GASolver(Solver):
         self.population = pop
         self.last_generations = generation
         inside = np.all((pop >= lower) & (pop <= upper), axis=1)
-        # the fittest within-limit individual; the base class clamps as a last resort
+        if self.zone_check:  # validity: a penetrating individual never wins over a clear one
+            inside &= self.zone_check.penetration(pop) == 0.0
+        # the fittest within-limit (and clear) individual; the base class clamps as a last resort
         q = pop[int(np.argmax(inside))] if inside.any() else pop[0]
         return q.copy(), generation, reason
 

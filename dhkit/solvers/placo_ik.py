@@ -128,6 +128,8 @@ class PlacoSolver(Solver):
         self._set_q(q0)  # the warm start: Placo's state is the seed, not whatever the last call left
         best_q, (best, best_err) = q0.copy(), self._objective(request)
         mu, slow, steps = self.regularization, 0, 0
+        zones = self.zone_check
+        clear = not zones or zones.depth(q0) == 0.0  # once clear, every step is projected to stay clear
         while True:
             if request.rotation is None and best_err <= self.tolerance / 100.0:
                 return best_q, best, best_err, steps, "converged"
@@ -142,6 +144,20 @@ class PlacoSolver(Solver):
                 return best_q, best, best_err, steps, "stationary"
             self._wrapper.update_kinematics()
             steps += 1
+            if zones:
+                q_new = self._wrapper.state.q[self._offsets]
+                if clear:  # the projection step: back along the QP step to a clear point (or refuse it)
+                    q_back = zones.back_off(best_q, q_new)
+                    if q_back is None:
+                        self._set_q(best_q)
+                        mu *= MU_UP
+                        if mu > MU_MAX:
+                            return best_q, best, best_err, steps, "stationary"
+                        continue
+                    if q_back is not q_new:
+                        self._set_q(q_back)
+                else:
+                    clear = zones.depth(q_new) == 0.0
             value, err = self._objective(request)
             kept = math.isfinite(value) and value < best
             if trace is not None:
@@ -159,6 +175,13 @@ class PlacoSolver(Solver):
                 if mu > MU_MAX:
                     return best_q, best, best_err, steps, "stationary"
 
+    def _random_start(self) -> np.ndarray | None:
+        """A uniform random start from the seeded RNG; with keep-out zones a clear one (None if none is found)."""
+        if not self.zone_check:
+            return self.rng.uniform(self.robot.lower, self.robot.upper)
+        found = self.zone_check.clear_samples(self.rng, 1, self.robot.lower, self.robot.upper)
+        return found[0] if len(found) else None
+
     def _configure(self, request: SolveRequest) -> None:
         self._position.target_world = request.target
         for task in self._axes:
@@ -173,21 +196,27 @@ class PlacoSolver(Solver):
     def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
         self._configure(request)
         q, best, err, steps, reason = self._run(request.q_seed, request)
-        if reason == "converged" or err <= self.tolerance:
+        zones = self.zone_check
+        inside = zones.depth(q) > 0.0 if zones else False  # a penetrating answer loses to any clear one
+        if (reason == "converged" or err <= self.tolerance) and not inside:
             reason = "converged"
         # the first restart is the robot's home (what a cold start would do), unless that was the
         # seed; the others are uniform random
         home_first = not np.array_equal(request.q_seed, self.robot.clamp(self.robot.home))
         for k in range(self.restarts):
-            if err <= self.tolerance or time.perf_counter() >= request.deadline:
+            if (err <= self.tolerance and not inside) or time.perf_counter() >= request.deadline:
                 break
             start = (self.robot.clamp(self.robot.home) if home_first and k == 0
-                     else self.rng.uniform(self.robot.lower, self.robot.upper))
+                     else self._random_start())
+            if start is None:  # the zones fill the joint box: no clear start to try
+                break
             q_r, best_r, err_r, steps_r, _ = self._run(start, request)
             steps += steps_r
-            if best_r < best:
-                q, best, err = q_r, best_r, err_r
-            reason = f"{'converged' if err <= self.tolerance else 'stationary'}: after {k + 1} restarts"
+            r_in = zones.depth(q_r) > 0.0 if zones else False
+            if (r_in, best_r) < (inside, best):
+                q, best, err, inside = q_r, best_r, err_r, r_in
+            reason = (f"{'converged' if err <= self.tolerance and not inside else 'stationary'}: "
+                      f"after {k + 1} restarts")
         if time.perf_counter() >= request.deadline and err > self.tolerance:
             reason = "time_limit"
         return q, steps, reason

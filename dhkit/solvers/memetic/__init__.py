@@ -32,10 +32,12 @@ import numpy as np
 
 from dhkit.solvers.base import IKResult, Solver, SolveRequest, bounded, check_parameters
 from dhkit.solvers.memetic import archive as _archive_mod
+from dhkit.solvers.memetic import keepout as _zones
 from dhkit.solvers.memetic.evidence import Stalled, candidates, evidence
 from dhkit.solvers.memetic.evolution import Breeding, evolve
 from dhkit.solvers.memetic.fast_path import refine, restarts
 from dhkit.solvers.memetic.kinematics import Kinematics
+from dhkit.solvers.memetic.rows import newton_rows
 
 # Upper bounds of the size parameters: beyond them a solve or the archive would not fit a control
 # loop's time or the memory of a small computer. Each error names its bound.
@@ -243,14 +245,28 @@ class MemeticSolver(Solver):
                 q, err, stat = qs[i], float(errors[i]), bool(stats[i])
         return q, err, stat, spent, False
 
-    def _rows_refiner(self, request: SolveRequest, with_hits: bool):
+    def _rows_refiner(self, request: SolveRequest, with_hits: bool, zoned=None):
         """``refine_rows(qs, steps)`` on the compiled path for the evidence check and the evolution, or
-        None (then they use the vectorised numpy step)."""
-        if self._compiled is None:
+        None (then they use the vectorised numpy step). With keep-out zones (``zoned``) always a refiner
+        (compiled or numpy) whose costs are penalised and whose penetrating rows are no hits."""
+        if self._compiled is None and zoned is None:
             return None
 
         def refine_rows(qs, steps):
-            out, errors, _, _, hits, _ = self._compiled.refine_many(qs, request, steps, self.candidate_damping, False)
+            if self._compiled is not None:
+                out, errors, _, _, hits, _ = self._compiled.refine_many(qs, request, steps, self.candidate_damping,
+                                                                        False)
+            else:
+                out, errors, _, _, r = newton_rows(self.kin, qs, request, steps, request.deadline,
+                                                   self.candidate_damping)
+                hits = self.kin.reached_rows(r, request)
+            if zoned is not None:  # clear starts take the projected step instead: they end clear
+                start_clear = self.zone_check.penetration(qs) == 0.0
+                for i in np.flatnonzero(start_clear):
+                    out[i], errors[i], _, _ = refine(self.kin, qs[i], request, steps, request.deadline,
+                                                     self.candidate_damping, zones=self.zone_check)
+                    hits[i] = self.kin.reached(self.kin.one(out[i], request)[0], request)
+                errors, hits = zoned.judge(out, errors, hits)
             return (out, errors, hits) if with_hits else (out, errors)
 
         return refine_rows
@@ -268,27 +284,43 @@ class MemeticSolver(Solver):
         if not hit and request.rotation is not None:
             q, err, stat, spent, hit = self._restarts(request, q, err, stat)
             iterations += spent
-        if hit:
+        zoned = _zones.Zoned(kin, self.zone_check) if self.zone_check else None
+        depth = zoned.depth(q) if zoned else 0.0  # keep-out zones: a penetrating answer is no answer
+        zone_stage = bool(depth)  # the fast path ran into a zone: the later stages keep out of them
+        if depth and zoned.depth(request.q_seed) == 0.0:  # the projected fast path from the (clear) seed
+            q, err, stat, it_z = refine(kin, request.q_seed, request, self.fast_iterations, deadline, self.damping,
+                                        zones=self.zone_check)
+            iterations += it_z
+            hit, depth = kin.reached(kin.one(q, request)[0], request), 0.0
+        if hit and depth == 0.0:
             self._carry(q[None], np.array([err]))
             return q, iterations, "converged"
         if time.perf_counter() >= deadline:
             self._carry(q[None], np.array([err]))
-            return q, iterations, "time_limit"
+            return (zoned.fallback(q, request) if depth else q), iterations, "time_limit"
         # 2. evidence of a better basin: the archive's optima around the target and the carried elites
-        stalled = Stalled(q, err, stat)
+        stalled = Stalled(q, err if not depth else zoned.penalised(err, depth), stat)
         elites = None if self.population is None else self.population[: self.elite_count]
         pool, pool_rows = candidates(kin, request, self._cell(request.target), elites)
         pool, pool_cost = evidence(kin, request, stalled, pool, pool_rows, rows=self.evidence_rows,
                                    steps=self.evidence_steps, margin=self.evidence_margin,
                                    damping=self.candidate_damping, deadline=deadline,
-                                   refine_rows=self._rows_refiner(request, with_hits=False))
-        if len(pool) == 0 and stat:
+                                   refine_rows=self._rows_refiner(request, with_hits=False, zoned=zoned))
+        if len(pool) == 0 and stat and not zone_stage:
             self._carry(q[None], np.array([err]))
             return q, iterations, "stationary"
-        # 3. evolution
-        q, generations, reason, population, cost = evolve(kin, request, stalled, pool, pool_cost, self._breeding,
-                                                          self.rng, self._rows_refiner(request, with_hits=True))
+        # 3. evolution (with zones: the penalised cost, and a penetrating row never wins over a clear one)
+        q, generations, reason, population, cost = evolve(zoned or kin, request, stalled, pool, pool_cost,
+                                                          self._breeding, self.rng,
+                                                          self._rows_refiner(request, with_hits=True, zoned=zoned))
         self._carry(population, cost)
+        if zoned:
+            if zoned.depth(q) > 0.0:
+                q = zoned.fallback(q, request, population)
+            if zone_stage and reason != "converged" and zoned.depth(q) == 0.0:  # polish the clear best, projected
+                q, _, _, it_p = refine(kin, q, request, self.fast_iterations, deadline, self.damping,
+                                       zones=self.zone_check)
+                iterations += it_p
         return q, iterations + generations, reason
 
     def _carry(self, pop: np.ndarray, cost: np.ndarray) -> None:

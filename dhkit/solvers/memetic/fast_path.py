@@ -18,7 +18,7 @@ from dhkit.solvers.memetic.kinematics import Kinematics
 
 
 def refine(kin: Kinematics, q: np.ndarray, request: SolveRequest, steps: int, deadline: float,
-           damping: float) -> tuple[np.ndarray, float, bool, int]:
+           damping: float, zones=None) -> tuple[np.ndarray, float, bool, int]:
     """Bounded LM from ``q``: ``(q, error [m], stationary, iterations)``; ``stationary`` at a KKT point.
 
     In scaled joints ``u = (q - lower) / span``; a joint on a limit whose descent direction points
@@ -26,6 +26,10 @@ def refine(kin: Kinematics, q: np.ndarray, request: SolveRequest, steps: int, de
     ``damping``, x4 on a rejected step, /3 on an accepted one. After a rejected or weak (< 30 % gain)
     step a position target uses the exact Hessian ``J^T J - sum r_k d2p_k`` (unreachable targets:
     Gauss-Newton alone crawls), shifted to be positive definite.
+
+    ``zones`` (a :class:`~dhkit.solvers.zones.ZoneCheck`), if given, projects each step from a clear
+    point back along itself to a clear one (:meth:`ZoneCheck.back_off`) or refuses it like a step that
+    does not descend: from a clear start the iteration stays clear.
     """
     robot = kin.robot
     lower, upper, span = robot.lower, robot.upper, kin.span
@@ -62,6 +66,15 @@ def refine(kin: Kinematics, q: np.ndarray, request: SolveRequest, steps: int, de
         else:  # J^T J is positive semi-definite: the damping alone makes it definite
             d = np.linalg.solve(hess + (mu * size + 1e-9 * size) * eye, g)
         trial = np.minimum(np.maximum(q + d * span, lower), upper)
+        if zones:
+            trial = zones.back_off(q, trial)
+            if trial is None:  # every point of the step is inside a zone: refused
+                newton = True
+                mu *= 4.0
+                if mu > 1e8:
+                    stationary = True
+                    break
+                continue
         r_t, jac_t, omega_t = kin.one(trial, request)
         err_t = float(np.sqrt(r_t @ r_t))
         if err_t < err:

@@ -1,0 +1,98 @@
+"""Keep-out zones on the solvers' side: what every solver shares to keep its answers out of the zones.
+
+The zones are the robot file's ``<keepout>`` elements (:attr:`Robot.keepout`,
+:mod:`dhkit.model.keepout`); a configuration *penetrates* when a capsule of the arm's D-H stick figure
+enters a zone (:meth:`KeepOut.penetration_batch`, the summed depth [m]). The solvers see the arm's joints
+only, so a zone that applies to the hook alone (``applies="hook"``) is the controller's to keep, not theirs.
+
+How each solver uses this (see docs/solvers.md, Keep-out zones):
+
+* ``ga``: the penetration is added to the cost like the limit penalty (``penalty * (1 + depth / s)``) and
+  a penetrating individual is never returned while a clear one exists (validity);
+* ``memetic``: when the fast path's answer penetrates, the evidence and the evolution run with the same
+  penalised cost and validity rule (:func:`penalise`, :func:`best_clear`);
+* ``dls``, ``placo``: a projection step: a step that enters a zone is searched back along itself to a
+  clear point (:meth:`ZoneCheck.back_off`), otherwise refused like a step that does not descend; restarts
+  start from clear configurations only (:meth:`ZoneCheck.clear_samples`).
+
+A solver's answer is inside a zone only when it found no clear configuration; the result says so
+(``IKResult.zones_hit``, ``penetration``, ``success`` False), it never raises.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BACK_OFF_STEPS = 5  # a step into a zone is halved this many times at most to find a clear point
+SAMPLE_TRIES = 64  # rejection sampling of clear configurations: at most this many draws per one wanted
+
+
+class ZoneCheck:
+    """The zones a solver keeps out of: falsy (and every check free) when the robot has none or
+    ``enabled`` is False."""
+
+    def __init__(self, robot, enabled: bool = True):
+        keepout = getattr(robot, "keepout", None)
+        self.keepout = keepout if (enabled and keepout) else None
+        self.robot = robot
+        self.scale = float(robot.workspace.scale)
+        self.checks = 0  # configurations checked since construction (for the benchmarks)
+
+    def __bool__(self) -> bool:
+        return self.keepout is not None
+
+    def penetration(self, qs) -> np.ndarray:
+        """``(N,)`` [m] >= 0 for rows ``qs`` ``(N, n)`` (or ``(n,)``): 0 where clear, zeros without zones."""
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        if self.keepout is None or len(qs) == 0:
+            return np.zeros(len(qs))
+        self.checks += len(qs)
+        return self.keepout.penetration_batch(qs)
+
+    def depth(self, q) -> float:
+        """The penetration [m] of one configuration ``(n,)``."""
+        return float(self.penetration(q)[0])
+
+    def hits(self, q) -> tuple[str, ...]:
+        """The names of the zones configuration ``q`` penetrates."""
+        return () if self.keepout is None else self.keepout.hits(q)
+
+    def back_off(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray | None:
+        """The projection step: ``q_to`` if clear, else the first clear point of ``q_from + 2^-k (q_to -
+        q_from)``, ``k = 1 ..`` :data:`BACK_OFF_STEPS`, or None (then the step is refused)."""
+        if self.depth(q_to) == 0.0:
+            return q_to
+        step = q_to - q_from
+        for k in range(1, BACK_OFF_STEPS + 1):
+            trial = q_from + step * 0.5 ** k
+            if self.depth(trial) == 0.0:
+                return trial
+        return None
+
+    def clear_samples(self, rng: np.random.Generator, count: int, lower, upper) -> np.ndarray:
+        """Up to ``count`` uniform configurations ``(k, n)`` that are clear (fewer if the zones fill most of
+        the joint box), drawn from ``rng``."""
+        n = len(lower)
+        if count <= 0:
+            return np.empty((0, n))
+        out = []
+        for _ in range(SAMPLE_TRIES):
+            qs = rng.uniform(lower, upper, size=(max(count, 8), n))
+            out.append(qs[self.penetration(qs) == 0.0])
+            if sum(len(o) for o in out) >= count:
+                break
+        return np.concatenate(out)[:count]
+
+
+def penalise(cost: np.ndarray, depth: np.ndarray, penalty: float) -> np.ndarray:
+    """``cost`` where clear, ``cost + penalty * (1 + depth)`` where penetrating (``depth`` in the cost's unit)."""
+    return np.where(depth > 0.0, cost + penalty * (1.0 + depth), cost)
+
+
+def best_clear(qs: np.ndarray, cost: np.ndarray, depth: np.ndarray) -> int:
+    """Index of the lowest-cost clear row, or of the least penetrating row when none is clear: a penetrating
+    row never wins over a clear one."""
+    clear = depth == 0.0
+    if clear.any():
+        return int(np.flatnonzero(clear)[np.argmin(cost[clear])])
+    return int(np.argmin(depth))
