@@ -28,6 +28,7 @@ import time
 import numpy as np
 
 from dhkit.solvers.base import MAX_COUNT, MAX_ROWS, Solver, SolveRequest, bounded, check_parameters
+from dhkit.solvers.zones import clear_first
 
 # The batched screening steps call a start stalled after accepted steps gaining less than this
 # fraction of the cost; the single-start refinement uses the ``stall`` distance instead.
@@ -282,6 +283,10 @@ class DLSSolver(Solver):
         return self._table_clear
 
     def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
+        """The plain solve; with keep-out zones, again with the projection step if its answer penetrates."""
+        return clear_first(self, request, self._solve_once)
+
+    def _solve_once(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
         best_q, best_cost, best_err, iterations = self._lm_one(request.q_seed, request)
         zones = self.zone_check
         best_in = zones.depth(best_q) > 0.0 if zones else False  # a penetrating answer loses to any clear one

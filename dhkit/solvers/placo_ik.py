@@ -31,6 +31,7 @@ import numpy as np
 
 from dhkit.errors import InvalidParameterError, MissingDependencyError
 from dhkit.solvers.base import MAX_COUNT, Solver, SolveRequest, bounded, check_parameters, weigh
+from dhkit.solvers.zones import clear_first
 
 MU_MIN = 1e-6  # lower bound of the adaptive regularisation weight: keeps each QP strictly convex
 MU_MAX = 1e4  # above this no step lowers the error: the iterate is stationary
@@ -194,6 +195,10 @@ class PlacoSolver(Solver):
             self._orientation.configure("tool_orientation", "soft", 0.0)
 
     def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
+        """The plain solve; with keep-out zones, again with the projection step if its answer penetrates."""
+        return clear_first(self, request, self._solve_once)
+
+    def _solve_once(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
         self._configure(request)
         q, best, err, steps, reason = self._run(request.q_seed, request)
         zones = self.zone_check

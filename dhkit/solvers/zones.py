@@ -11,9 +11,10 @@ How each solver uses this (see docs/solvers.md, Keep-out zones):
   a penetrating individual is never returned while a clear one exists (validity);
 * ``memetic``: when the fast path's answer penetrates, the evidence and the evolution run with the same
   penalised cost and validity rule (:func:`penalise`, :func:`best_clear`);
-* ``dls``, ``placo``: a projection step: a step that enters a zone is searched back along itself to a
-  clear point (:meth:`ZoneCheck.back_off`), otherwise refused like a step that does not descend; restarts
-  start from clear configurations only (:meth:`ZoneCheck.clear_samples`).
+* ``dls``, ``placo``: first the plain solve, whose answer is kept if clear (:func:`clear_first`); else
+  again with a projection step: a step that enters a zone is searched back along itself to a clear point
+  (:meth:`ZoneCheck.back_off`), otherwise refused like a step that does not descend; restarts start from
+  clear configurations only (:meth:`ZoneCheck.clear_samples`).
 
 A solver's answer is inside a zone only when it found no clear configuration; the result says so
 (``IKResult.zones_hit``, ``penetration``, ``success`` False), it never raises.
@@ -82,6 +83,24 @@ class ZoneCheck:
             if sum(len(o) for o in out) >= count:
                 break
         return np.concatenate(out)[:count]
+
+
+def clear_first(solver, request, solve):
+    """Run ``solve(request) -> (q, iterations, reason)`` without the zones first: a clear answer is
+    returned as it is (the same answer as without zones, for one check); a penetrating one is solved
+    again with the zones (the projection step, clear restarts) in the time left."""
+    zones = solver.zone_check
+    if not zones:
+        return solve(request)
+    solver.zone_check = ZoneCheck(solver.robot, enabled=False)
+    try:
+        q, iterations, reason = solve(request)
+    finally:
+        solver.zone_check = zones
+    if zones.depth(solver.robot.clamp(np.asarray(q, dtype=float))) == 0.0:
+        return q, iterations, reason
+    q_z, iterations_z, reason_z = solve(request)
+    return q_z, iterations + iterations_z, reason_z
 
 
 def penalise(cost: np.ndarray, depth: np.ndarray, penalty: float) -> np.ndarray:
