@@ -503,9 +503,9 @@ def fingerprint(spec: RobotSpec) -> str:
     """The robot's one fingerprint (16 hex digits): a hash of what makes two robot files the same robot.
 
     The D-H convention and table, the joint names, types, limits, speeds and accelerations, base and tool,
-    the sub-chain's, the ``<mount>``, the ``<keepout>`` zones, the link radii and the joints' ``home``; not the name, description
-    or units. The same value as the protocol's
-    ``robot.fingerprint`` (docs/protocol.md), report summaries and recording headers.
+    the sub-chain's, the ``<mount>``, the ``<keepout>`` zones, the link radii and the joints' ``home``; not
+    the name, description or units. The same value as the protocol's ``robot.fingerprint``
+    (docs/protocol.md), report summaries and recording headers.
     """
     import hashlib
     import json

@@ -65,7 +65,9 @@ from dhkit.solvers.base import (
     _vector,
     bounded,
     check_parameters,
+    weigh,
 )
+from dhkit.solvers.zones import penalise
 
 LOCAL_MUTATION = 0.1  # velocity mode with step_stop: mutation size, a fraction of the step's reach box
 FITNESS_EPS = 1e-6  # keeps 1 / cost finite at cost 0; far below the 0.01 stop
@@ -222,19 +224,24 @@ class GASolver(Solver):
     # ---- cost -----------------------------------------------------------------------------------------
     def cost(self, pop: np.ndarray, request: SolveRequest) -> np.ndarray:
         """Cost ``(N,)`` of rows ``pop`` ``(N, n)``: eq. (5) on normalised positions (+ orientation,
-        + penalty)."""
+        + penalty); with per-axis ``weights`` the position term is the weighted norm ``|W (x_t - x_a)|``;
+        with keep-out zones a penetrating row gets ``penalty * (1 + depth / s)`` added, like a limit."""
         ws = self.robot.workspace
         if request.rotation is None:
             x_a = self.robot.fk_batch(pop)
-            cost = np.linalg.norm(ws.normalize(x_a) - ws.normalize(request.target), axis=1)
+            cost = np.linalg.norm(weigh(request, ws.normalize(x_a) - ws.normalize(request.target)), axis=1)
         else:
             placements = self.robot.fk_batch_transforms(pop)
-            cost = np.linalg.norm(ws.normalize(placements[:, :3, 3]) - ws.normalize(request.target), axis=1)
+            cost = np.linalg.norm(weigh(request, ws.normalize(placements[:, :3, 3]) - ws.normalize(request.target)),
+                                  axis=1)
             # orientation_weight is in m/rad: dividing by the same diagonal keeps both terms in one unit
             angle = rotation_angle_batch(request.rotation, placements[:, :3, :3])
             cost = cost + request.orientation_weight * angle / ws.scale
         violation = limit_violation(pop, self.robot.lower, self.robot.upper)
-        return np.where(violation > 0, cost + self.penalty * (1.0 + violation), cost)
+        cost = np.where(violation > 0, cost + self.penalty * (1.0 + violation), cost)
+        if self.zone_check:  # keep-out zones: the same penalty, the depth in units of the box diagonal
+            cost = penalise(cost, self.zone_check.penetration(pop) / ws.scale, self.penalty)
+        return cost
 
     # ---- population -----------------------------------------------------------------------------------
     def _random(self, k: int) -> np.ndarray:
@@ -351,11 +358,13 @@ class GASolver(Solver):
         self.population = pop
         self.last_generations = generation
         inside = np.all((pop >= lower) & (pop <= upper), axis=1)
+        if self.zone_check:  # validity: a penetrating individual never wins over a clear one
+            inside &= self.zone_check.penetration(pop) == 0.0
         if self._reach is not None:  # velocity mode with step_stop: only what the joints reach this step
             inside &= self._within_reach(pop)
             if not inside.any():
                 return request.q_seed.copy(), generation, reason  # nothing reachable found: no motion
-        # the fittest within-limit individual; the base class clamps as a last resort
+        # the fittest within-limit (and clear) individual; the base class clamps as a last resort
         q = pop[int(np.argmax(inside))] if inside.any() else pop[0]
         return q.copy(), generation, reason
 

@@ -30,7 +30,8 @@ import time
 import numpy as np
 
 from dhkit.errors import InvalidParameterError, MissingDependencyError
-from dhkit.solvers.base import MAX_COUNT, Solver, SolveRequest, bounded, check_parameters
+from dhkit.solvers.base import MAX_COUNT, Solver, SolveRequest, bounded, check_parameters, weigh
+from dhkit.solvers.zones import clear_first
 
 MU_MIN = 1e-6  # lower bound of the adaptive regularisation weight: keeps each QP strictly convex
 MU_MAX = 1e4  # above this no step lowers the error: the iterate is stationary
@@ -84,7 +85,16 @@ class PlacoSolver(Solver):
         self._ik.mask_fbase(True)
         self._ik.enable_joint_limits(True)
         self._position = self._ik.add_position_task("tool", np.zeros(3))
-        self._position.configure("tool_position", "soft", 1.0 / self._scale**2)
+        self._axes = []  # with per-axis weights: one position task per axis, weighted w_i^2 (a weighted LSQ)
+        if self._weights is None:
+            self._position.configure("tool_position", "soft", 1.0 / self._scale**2)
+        else:
+            self._position.configure("tool_position", "soft", 0.0)
+            for axis, w in zip("xyz", self._weights, strict=True):
+                task = self._ik.add_position_task("tool", np.zeros(3))
+                task.mask.set_axises(axis)  # the world axis (the position task's frame)
+                task.configure(f"tool_position_{axis}", "soft", float(w) ** 2 / self._scale**2)
+                self._axes.append(task)
         self._orientation = self._ik.add_orientation_task("tool", np.eye(3))
         self._orientation.configure("tool_orientation", "soft", 0.0)
         # In Placo 0.10 the argument (and set_weight) is the penalty's magnitude; the task's own
@@ -100,9 +110,10 @@ class PlacoSolver(Solver):
         self._wrapper.update_kinematics()
 
     def _objective(self, request: SolveRequest) -> tuple[float, float]:
-        """``(objective [m], position error [m])`` at Placo's current state."""
+        """``(objective [m], position error [m])`` at Placo's current state; with per-axis weights the
+        position error is the weighted one, ``|W e|``, which every stop rule then uses."""
         placement = self._wrapper.get_T_world_frame("tool")
-        err = float(np.linalg.norm(request.target - placement[:3, 3]))
+        err = float(np.linalg.norm(weigh(request, request.target - placement[:3, 3])))
         if request.rotation is None:
             return err, err
         delta = request.rotation.T @ placement[:3, :3]
@@ -118,6 +129,8 @@ class PlacoSolver(Solver):
         self._set_q(q0)  # the warm start: Placo's state is the seed, not whatever the last call left
         best_q, (best, best_err) = q0.copy(), self._objective(request)
         mu, slow, steps = self.regularization, 0, 0
+        zones = self.zone_check
+        clear = not zones or zones.depth(q0) == 0.0  # once clear, every step is projected to stay clear
         while True:
             if request.rotation is None and best_err <= self.tolerance / 100.0:
                 return best_q, best, best_err, steps, "converged"
@@ -132,6 +145,20 @@ class PlacoSolver(Solver):
                 return best_q, best, best_err, steps, "stationary"
             self._wrapper.update_kinematics()
             steps += 1
+            if zones:
+                q_new = self._wrapper.state.q[self._offsets]
+                if clear:  # the projection step: back along the QP step to a clear point (or refuse it)
+                    q_back = zones.back_off(best_q, q_new)
+                    if q_back is None:
+                        self._set_q(best_q)
+                        mu *= MU_UP
+                        if mu > MU_MAX:
+                            return best_q, best, best_err, steps, "stationary"
+                        continue
+                    if q_back is not q_new:
+                        self._set_q(q_back)
+                else:
+                    clear = zones.depth(q_new) == 0.0
             value, err = self._objective(request)
             kept = math.isfinite(value) and value < best
             if trace is not None:
@@ -149,8 +176,17 @@ class PlacoSolver(Solver):
                 if mu > MU_MAX:
                     return best_q, best, best_err, steps, "stationary"
 
+    def _random_start(self) -> np.ndarray | None:
+        """A uniform random start from the seeded RNG; with keep-out zones a clear one (None if none is found)."""
+        if not self.zone_check:
+            return self.rng.uniform(self.robot.lower, self.robot.upper)
+        found = self.zone_check.clear_samples(self.rng, 1, self.robot.lower, self.robot.upper)
+        return found[0] if len(found) else None
+
     def _configure(self, request: SolveRequest) -> None:
         self._position.target_world = request.target
+        for task in self._axes:
+            task.target_world = request.target
         if request.rotation is not None:
             self._orientation.R_world_frame = request.rotation
             self._orientation.configure("tool_orientation", "soft",
@@ -159,23 +195,33 @@ class PlacoSolver(Solver):
             self._orientation.configure("tool_orientation", "soft", 0.0)
 
     def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
+        """The plain solve; with keep-out zones, again with the projection step if its answer penetrates."""
+        return clear_first(self, request, self._solve_once)
+
+    def _solve_once(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
         self._configure(request)
         q, best, err, steps, reason = self._run(request.q_seed, request)
-        if reason == "converged" or err <= self.tolerance:
+        zones = self.zone_check
+        inside = zones.depth(q) > 0.0 if zones else False  # a penetrating answer loses to any clear one
+        if (reason == "converged" or err <= self.tolerance) and not inside:
             reason = "converged"
         # the first restart is the robot's home (what a cold start would do), unless that was the
         # seed; the others are uniform random
         home_first = not np.array_equal(request.q_seed, self.robot.clamp(self.robot.home))
         for k in range(self.restarts):
-            if err <= self.tolerance or time.perf_counter() >= request.deadline:
+            if (err <= self.tolerance and not inside) or time.perf_counter() >= request.deadline:
                 break
             start = (self.robot.clamp(self.robot.home) if home_first and k == 0
-                     else self.rng.uniform(self.robot.lower, self.robot.upper))
+                     else self._random_start())
+            if start is None:  # the zones fill the joint box: no clear start to try
+                break
             q_r, best_r, err_r, steps_r, _ = self._run(start, request)
             steps += steps_r
-            if best_r < best:
-                q, best, err = q_r, best_r, err_r
-            reason = f"{'converged' if err <= self.tolerance else 'stationary'}: after {k + 1} restarts"
+            r_in = zones.depth(q_r) > 0.0 if zones else False
+            if (r_in, best_r) < (inside, best):
+                q, best, err, inside = q_r, best_r, err_r, r_in
+            reason = (f"{'converged' if err <= self.tolerance and not inside else 'stationary'}: "
+                      f"after {k + 1} restarts")
         if time.perf_counter() >= request.deadline and err > self.tolerance:
             reason = "time_limit"
         return q, steps, reason
