@@ -273,7 +273,7 @@ def test_the_rope_and_hook_count_with_q_sub():
     xml = open(knuckle_file()).read().replace(
         "</robot>", '<keepout name="sea" type="halfspace" xyz="0 0 -10" normal="0 0 1" applies="hook"/></robot>')
     sea = robot_from_string(xml).keepout
-    home = knuckle.home  # the tip 8 m above the deck
+    home = np.zeros(knuckle.n)  # boom and jib level: the tip 8 m above the deck
     assert sea.hits(home, q_sub=[5.0]) == () and sea.hits(home, q_sub=[30.0]) == ("sea",)
     hit = sea.segment_hit(home, home, [5.0], [30.0])
     # the hook sphere's bottom (2 hook radii below the rope's end) reaches z = -10 at rope 18 - 2 r_hook

@@ -48,7 +48,7 @@ def test_every_registered_solver_is_covered():
 # ---- defaults: bit-identical to the answers before the weights ------------------------------------------
 @pytest.mark.slow
 @pytest.mark.parametrize("weights", [None, (1, 1, 1), "2,2,2"])
-def test_default_weights_give_the_same_answers_bit_for_bit(weights):
+def test_default_weights_give_the_same_answers_as_before(weights):
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("make_solver_golden", DATA / "make_solver_golden.py")
@@ -65,8 +65,12 @@ def test_default_weights_give_the_same_answers_bit_for_bit(weights):
                                                                 **golden_mod.SETTINGS[key], **extra,
                                                                 zones=False))
     assert answers.keys() == golden.keys()
-    for key, qs in golden.items():
-        assert answers[key] == qs, f"{key}: an answer changed with weights={weights!r}"
+    for key, qs in golden.items():  # recorded on this machine's numpy/numba: 1e-9 rad absorbs another CPU's last bit
+        def floats(values):  # the recording keeps exact floats as hex strings
+            return np.array([float.fromhex(v) if isinstance(v, str) else float(v) for v in np.ravel(values)])
+
+        np.testing.assert_allclose(floats(answers[key]), floats(qs), rtol=0, atol=1e-9,
+                                   err_msg=f"{key}: an answer changed with weights={weights!r}")
 
 
 # ---- weights change the answer where the target is out of reach ------------------------------------------

@@ -48,7 +48,9 @@ def walled():
 
 @pytest.fixture(scope="module")
 def ur5e():
-    return dhkit.load_robot("ur5e")  # ships with its floor
+    """The UR5e with a table at the flange's height (the shipped floor is 0.5 m below it, docs/robot-format.md):
+    targets just below it are reachable, so the zone is what keeps the answers out."""
+    return _with_zone("ur5e", '<keepout name="table" type="halfspace" xyz="0 0 0" normal="0 0 1"/>')
 
 
 def _floor_targets(count: int = 4) -> np.ndarray:

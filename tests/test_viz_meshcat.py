@@ -48,14 +48,15 @@ def test_skeleton_ends_at_the_tool_and_keeps_its_shape(robot):
 
 def test_knuckle_skeleton_is_the_crane_of_the_file():
     knuckle = dhkit.load_robot("knuckle")
-    skel = skeleton(knuckle, knuckle.home)
+    level = np.zeros(knuckle.n)  # boom and jib level (not the file's home, which parks the boom up)
+    skel = skeleton(knuckle, level)
     # The pedestal: 8 m up the slew axis, then 1.5 m out to the boom hinge, the 20 m boom, the 12 m jib.
     assert np.allclose(skel.points[:3], [[0, 0, 0], [0, 0, 8], [1.5, 0, 8]])
     assert np.allclose(skel.points[3], [21.5, 0, 8])
     assert skel.kinds[-1] == "slide" and slide_offset(knuckle, 3) == pytest.approx(12.0)
     sub = knuckle.end_effector
-    hook = skeleton(sub, [10.0], placement=sub.attachment(knuckle, knuckle.home))
-    assert np.allclose(hook.points[-1], sub.pose(knuckle, knuckle.home, [10.0]).tool_position)
+    hook = skeleton(sub, [10.0], placement=sub.attachment(knuckle, level))
+    assert np.allclose(hook.points[-1], sub.pose(knuckle, level, [10.0]).tool_position)
     assert np.allclose(hook.points[-1] - hook.points[0], [0, 0, -10.0])  # the rope hangs straight down
 
 

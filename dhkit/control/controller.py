@@ -513,8 +513,8 @@ class Controller:
             changes.update(q_sub=_readonly(q_sub), qdot_sub=_readonly(qdot_sub))
         self._sea_theta = np.array(theta_a, dtype=float)
         status = comp.status(now)
-        if status.state in ("stale", "waiting") and not cmd.reason:
-            changes["reason"] = status.message
+        if status.state in ("stale", "waiting"):  # the operator must hear it, whatever else the tick says
+            changes["reason"] = f"{cmd.reason}; {status.message}" if cmd.reason else status.message
         cmd = dataclasses.replace(cmd, **changes) if changes else cmd
         comp.count(cmd, self.robot.velocity_limit, None if self.sub is None else self.sub.velocity_limit, now,
                    getattr(self.robot, "acceleration_limit", None))

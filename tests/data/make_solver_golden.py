@@ -37,11 +37,16 @@ def targets(robot) -> np.ndarray:
 def answers(make) -> dict:
     """``make(solver_key, robot)`` -> solver; the q of each solve (warm along the targets, then two
     velocity steps), as hex floats."""
-    from dhkit import load_robot
+    import re
+    from importlib.resources import files
+
+    from dhkit.model.robot import robot_from_string
 
     out = {}
     for robot_name in ROBOTS:
-        robot = load_robot(robot_name)
+        # without the file's home="..." (added later: the knuckle parks elsewhere), the robot these were recorded on
+        text = re.sub(r'\s+home="[^"]*"', "", (files("dhkit.robots") / f"{robot_name}.xml").read_text())
+        robot = robot_from_string(text, f"{robot_name}.xml")
         for key in SETTINGS:
             solver = make(key, robot)
             qs = [solver.position(t).q for t in targets(robot)]
