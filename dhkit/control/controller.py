@@ -577,9 +577,9 @@ class Controller:
         import dataclasses
 
         q_ref, sub_ref = start
-        verdict = self.keep_out.check(q_ref, cmd.q, sub_ref, cmd.q_sub)
+        verdict = self.keep_out.check(q_ref, cmd.q, sub_ref, cmd.q_sub, dt=cmd.dt)
         changes = {}
-        if verdict.stopped:
+        if verdict.stopped or verdict.slowed:  # cut at a zone, or slowed to brake before one in time
             q = np.array(verdict.q, dtype=float)
             changes.update(q=_readonly(q), qdot=_readonly((q - q_ref) / cmd.dt), keepout=verdict.zone,
                            position=_readonly(self.robot.fk_batch(q[None])[0]))
@@ -592,6 +592,7 @@ class Controller:
                     self.compensation.winch_offset += float(q_sub[0] - cmd.q_sub[0])
                     self._sea_q_sub = q_sub
                 self._q_sub = q_sub
+        if verdict.stopped:
             if verdict.zone != self._keep_out_zone:
                 self._keep_out_pending = ("keepout_stop", verdict.message)
         elif self._keep_out_zone is not None:

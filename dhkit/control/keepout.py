@@ -17,6 +17,15 @@ penetration (capsules inflated by ``margin``) grows above the least it has been 
 ``margin`` defaults to half the sampling step, so that between two clear samples (where a capsule can
 penetrate at most half a step) the real capsules never touch a zone. Values crossing the layer are frozen
 dataclasses; no sockets, no printing.
+
+A cut step is a stop within one tick; joints with acceleration limits (the file's ``acceleration``) cannot
+follow it: the real crane (and the MuJoCo plant, whose servos honour them) would run on by its braking
+distance, ``v^2 / 2a`` per joint (4 degrees of main boom, over a metre at the crane's tip). So on such
+a robot a step towards a zone is also slowed to a *braking envelope*, as a crane's slow-down zones do:
+its speed is scaled so that the Cartesian distance the robot needs to brake (each joint's braking distance
+times its lever, the farthest robot point from its axis, plus the rope's own) fits into the clearance left
+to every zone it approaches, ``BRAKING_SHARE`` of the acceleration limits. Moving away from a zone, or
+along it, is never slowed.
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 DEEPER_TOL = 1e-6  # [m] of summed penetration: what counts as going deeper (the search's own noise is below)
+BRAKING_SHARE = 0.8  # of the acceleration limits the braking envelope counts on (the plant's servos need some)
 
 
 @dataclass(frozen=True)
@@ -40,6 +50,7 @@ class KeepOutVerdict:
     zone: str | None
     inside: tuple[str, ...]
     message: str
+    slowed: str | None = None  # the zone whose braking envelope slowed the step (not stopped: ``zone`` None)
 
     @property
     def stopped(self) -> bool:
@@ -63,13 +74,88 @@ class KeepOutGuard:
     def __bool__(self) -> bool:
         return bool(self.keepout)
 
-    def check(self, q_ref, q_new, q_sub_ref=None, q_sub_new=None) -> KeepOutVerdict:
+    # ---- the braking envelope --------------------------------------------------------------------------
+    def braking_distance(self, q, qdot, q_sub=None, qdot_sub=None) -> float:
+        """An upper bound [m] of how far any point of the robot moves while its joints brake from ``qdot``
+        (and ``qdot_sub``) to rest at ``BRAKING_SHARE`` of their acceleration limits (0 without limits)."""
+        robot = self.robot
+
+        def travel(chain, v):
+            a = BRAKING_SHARE * np.asarray(chain.acceleration_limit, dtype=float)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return np.where(np.isfinite(a) & (a > 0), v * v / (2.0 * a), 0.0)
+
+        d = travel(robot, np.asarray(qdot, dtype=float))
+        total = 0.0
+        if np.any(d > 0):
+            frames, tool = robot.joint_frames_batch(np.asarray(q, dtype=float)[None])
+            points = [frames[0, :, :3, 3], tool[0, None, :3, 3]]
+            sub = robot.end_effector
+            if sub is not None and q_sub is not None:
+                points.append(sub.pose(robot, q, q_sub).frames[:, :3, 3])
+            pts = np.concatenate(points)
+            pad = 2.0 * max(self.keepout.geometry.arm_radii.max(initial=0.0), self.keepout.geometry.hook_radius)
+            for i in np.flatnonzero(d > 0):
+                if robot.revolute[i]:
+                    o, z = frames[0, i, :3, 3], frames[0, i, :3, 2]
+                    rel = pts - o
+                    lever = float(np.linalg.norm(rel - np.outer(rel @ z, z), axis=1).max()) + pad
+                    # the braking turn itself may swing the farthest point out: a chord is at most its arc
+                    total += float(d[i]) * lever
+                else:
+                    total += float(d[i])
+        if q_sub is not None and qdot_sub is not None and robot.end_effector is not None:
+            total += float(np.sum(travel(robot.end_effector, np.asarray(qdot_sub, dtype=float))))
+        return total
+
+    def envelope(self, q_ref, q, dt, q_sub_ref=None, q_sub=None) -> tuple[float, str | None]:
+        """``(f, zone)``: the share ``f`` in [0, 1] of the step ``q_ref -> q`` (in ``dt``) that keeps the robot
+        able to brake before every zone it approaches, and the zone that set it (None: ``f`` is 1)."""
+        if not self.keepout or not dt > 0:
+            return 1.0, None
+        q_ref, q = np.asarray(q_ref, dtype=float), np.asarray(q, dtype=float)
+        with_sub = q_sub_ref is not None and q_sub is not None
+        qdot = (q - q_ref) / dt
+        qdot_sub = (np.asarray(q_sub, dtype=float) - np.asarray(q_sub_ref, dtype=float)) / dt if with_sub else None
+        need = self.braking_distance(q, qdot, q_sub if with_sub else None, qdot_sub)
+        if need <= 0.0:
+            return 1.0, None
+        now = self.keepout.clearances(q_ref, q_sub_ref if with_sub else None)
+        then = self.keepout.clearances(q, q_sub if with_sub else None)
+        approaching = {name: c - self.margin for name, c in then.items() if c < now[name] - 1e-12}
+        if not approaching:
+            return 1.0, None
+        zone = min(approaching, key=approaching.get)
+        room = max(approaching[zone], 0.0)
+        if room >= need:
+            return 1.0, None
+        return float(np.sqrt(room / need)), zone  # the braking distance goes with the speed squared
+
+    def check(self, q_ref, q_new, q_sub_ref=None, q_sub_new=None, dt: float | None = None) -> KeepOutVerdict:
         q_ref, q_new = np.asarray(q_ref, dtype=float), np.asarray(q_new, dtype=float)
         with_sub = q_sub_ref is not None and q_sub_new is not None
         sub_ref = None if q_sub_ref is None else np.asarray(q_sub_ref, dtype=float)
         sub_new = None if q_sub_new is None else np.asarray(q_sub_new, dtype=float)
         if not self.keepout:
             return KeepOutVerdict(q_new, sub_new, 1.0, None, (), "")
+        verdict = self._cut(q_ref, q_new, sub_ref, sub_new, with_sub)
+        if dt is None or verdict.inside:
+            return verdict
+        f, zone = self.envelope(q_ref, verdict.q, dt, sub_ref if with_sub else None,
+                                verdict.q_sub if with_sub else None)
+        if f >= 1.0:
+            return verdict
+        q = q_ref + f * (verdict.q - q_ref)
+        q_sub = verdict.q_sub
+        if with_sub:
+            q_sub = sub_ref + f * (verdict.q_sub - sub_ref)
+        if verdict.stopped:
+            message = verdict.message + f"; slowed to {f:.0%} to brake in time"
+            return KeepOutVerdict(q, q_sub, f * verdict.s, verdict.zone, verdict.inside, message)
+        message = f"slowing for keep-out zone '{zone}' ({f:.0%} of the step: braking distance)"
+        return KeepOutVerdict(q, q_sub, f, None, verdict.inside, message, slowed=zone)
+
+    def _cut(self, q_ref, q_new, sub_ref, sub_new, with_sub) -> KeepOutVerdict:
         s, pen, per_zone = self.keepout.path_penetration(
             q_ref, q_new, sub_ref if with_sub else None, sub_new if with_sub else None, self.margin
         )
