@@ -8,7 +8,6 @@ from importlib.resources import files
 import numpy as np
 import pytest
 
-import dhkit
 from dhkit.model.robot import robot_from_string
 from dhkit.solvers import base, make_solver
 from dhkit.solvers.ga import GASolver
