@@ -163,7 +163,8 @@ def test_at_sea_the_vessel_zones_stay_fixed_in_the_base_frame():
         cmd = ctl.step(ControlInput(np.array([0.0, 0.0, -1.0])), act.theta, DT)
         act.step(cmd, DT)
         cmds.append(cmd)
-    assert any(c.keepout == "deck" for c in cmds)
+    # cut at the deck, or (the crane brakes at its acceleration limits) slowed to brake before it in time
+    assert any(c.keepout == "deck" or "keep-out zone 'deck'" in c.reason for c in cmds)
     assert all(crane.keepout.hits(c.q) == () for c in cmds)
 
 

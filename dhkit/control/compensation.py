@@ -65,6 +65,7 @@ class LimitShaper:
     def reset(self) -> None:
         self.v = np.zeros_like(self.vmax)  # the last command's velocity
         self.q: np.ndarray | None = None  # the last command's position
+        self.q_from: np.ndarray | None = None  # where the last command started (its tick's q_now)
         self._wanted: np.ndarray | None = None  # the last wanted position (track)
         self.limited = False
 
@@ -94,7 +95,14 @@ class LimitShaper:
         qdot = np.asarray(qdot, float)
         return self._limit(np.asarray(q_now, float), qdot, qdot, dt, self.vmax)
 
+    def resync(self, q, v) -> None:
+        """A later stage (keep-out) changed the last command: go on from what was really commanded, position
+        ``q`` and velocity ``v``, rather than from rest (a sudden stop the joints could not make)."""
+        self.q = np.array(q, dtype=float)
+        self.v = np.clip(np.asarray(v, dtype=float), -self.vmax, self.vmax)
+
     def _limit(self, q_now, v, wanted_v, dt, vlim):
+        self.q_from = np.array(q_now, dtype=float)
         v = np.clip(v, -vlim, vlim)
         a = self.amax
         finite = np.isfinite(a)
@@ -249,11 +257,16 @@ class Compensator:
         the joints to reach, and ``speed_limit`` ``(n,)``) within the joints' speed and acceleration limits.
 
         Position mode tracks ``wanted`` from ``q_last`` (the last command); velocity mode takes ``qdot`` from
-        the measured ``theta_a``. ``fresh`` false (a hold or another stage changed the last command): start
-        again from rest, which is what was last commanded."""
+        the measured ``theta_a``. ``fresh`` false (a hold): start again from rest, which is what was last
+        commanded; a later stage (keep-out) that changed the last command: go on from what it commanded."""
         shaper = self.arm_shaper
-        if not fresh or (mode == "position" and (shaper.q is None or not np.allclose(shaper.q, q_last, atol=1e-12))):
+        if not fresh or (mode == "position" and shaper.q is None):
             shaper.reset()
+        elif mode == "position" and not np.allclose(shaper.q, q_last, atol=1e-12):
+            if shaper.q_from is not None and shaper.q_from.shape == np.shape(q_last):
+                shaper.resync(q_last, (np.asarray(q_last, dtype=float) - shaper.q_from) / dt)  # the keep-out stage
+            else:
+                shaper.reset()
         if mode == "position":
             q, qdot = shaper.track(q_last, arm.get("wanted", arm["q"]), dt, vmax=arm.get("speed_limit"))
         else:

@@ -145,7 +145,7 @@ class Controller:
         self._t = 0.0
         self.solver.reset()
         self.branch_guard.reset()
-        self._keep_out_zone = self._keep_out_pending = self._keep_out_sent = None
+        self._keep_out_zone = self._keep_out_pending = self._keep_out_sent = self._keep_out_qdot = None
 
     def warm_up(self) -> None:
         """Solve a few targets (easy, far, unreachable) so that lazily built solver caches (sample
@@ -159,7 +159,7 @@ class Controller:
         """Resume from the robot's actual state (a view (re)connected): the next command starts there."""
         self._q = self.robot.clamp(self.robot.check_q(theta_a))
         self.branch_guard.reset()
-        self._keep_out_sent = None
+        self._keep_out_sent = self._keep_out_qdot = None
         if self.sub is not None:
             self._q_sub = self._sub_state(theta_sub_a)
 
@@ -548,6 +548,7 @@ class Controller:
     _keep_out_zone = None  # the zone the previous command was stopped at
     _keep_out_pending = None  # (event, message) waiting for a tick without another event
     _keep_out_sent = None  # (q, q_sub) of the last command that left
+    _keep_out_qdot = None  # its qdot
 
     @property
     def keep_out(self):
@@ -577,7 +578,7 @@ class Controller:
         import dataclasses
 
         q_ref, sub_ref = start
-        verdict = self.keep_out.check(q_ref, cmd.q, sub_ref, cmd.q_sub, dt=cmd.dt)
+        verdict = self.keep_out.check(q_ref, cmd.q, sub_ref, cmd.q_sub, dt=cmd.dt, qdot_prev=self._keep_out_qdot)
         changes = {}
         if verdict.stopped or verdict.slowed:  # cut at a zone, or slowed to brake before one in time
             q = np.array(verdict.q, dtype=float)
@@ -603,6 +604,7 @@ class Controller:
             self._keep_out_pending = None
         cmd = dataclasses.replace(cmd, **changes) if changes else cmd
         self._keep_out_sent = (np.array(cmd.q), None if cmd.q_sub is None else np.array(cmd.q_sub))
+        self._keep_out_qdot = np.array(cmd.qdot, dtype=float)
         return cmd
 
 

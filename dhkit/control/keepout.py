@@ -131,7 +131,8 @@ class KeepOutGuard:
             return 1.0, None
         return float(np.sqrt(room / need)), zone  # the braking distance goes with the speed squared
 
-    def check(self, q_ref, q_new, q_sub_ref=None, q_sub_new=None, dt: float | None = None) -> KeepOutVerdict:
+    def check(self, q_ref, q_new, q_sub_ref=None, q_sub_new=None, dt: float | None = None,
+              qdot_prev=None) -> KeepOutVerdict:
         q_ref, q_new = np.asarray(q_ref, dtype=float), np.asarray(q_new, dtype=float)
         with_sub = q_sub_ref is not None and q_sub_new is not None
         sub_ref = None if q_sub_ref is None else np.asarray(q_sub_ref, dtype=float)
@@ -145,6 +146,9 @@ class KeepOutGuard:
                                 verdict.q_sub if with_sub else None)
         if f >= 1.0:
             return verdict
+        f = max(f, self._gentlest(q_ref, verdict.q, dt, qdot_prev))
+        if f >= 1.0:
+            return verdict
         q = q_ref + f * (verdict.q - q_ref)
         q_sub = verdict.q_sub
         if with_sub:
@@ -154,6 +158,26 @@ class KeepOutGuard:
             return KeepOutVerdict(q, q_sub, f * verdict.s, verdict.zone, verdict.inside, message)
         message = f"slowing for keep-out zone '{zone}' ({f:.0%} of the step: braking distance)"
         return KeepOutVerdict(q, q_sub, f, None, verdict.inside, message, slowed=zone)
+
+    def _gentlest(self, q_ref, q, dt, qdot_prev) -> float:
+        """The least share of the step that slows no joint from ``qdot_prev`` (the last command's velocity)
+        faster than its acceleration limit: the envelope is kept with ``BRAKING_SHARE``'s headroom, so
+        asking the joints for more would only be a command they cannot follow (0 without ``qdot_prev``)."""
+        if qdot_prev is None:
+            return 0.0
+        v = (np.asarray(q, dtype=float) - q_ref) / dt
+        prev = np.asarray(qdot_prev, dtype=float)
+        a = np.asarray(self.robot.acceleration_limit, dtype=float) * dt
+        lows = []
+        for vi, pi, ai in zip(v, prev, a):
+            if not np.isfinite(ai) or abs(vi) < 1e-15:
+                continue
+            # |f vi - pi| <= ai, the smallest f in [0, 1] on that interval
+            lo, hi = sorted(((pi - ai) / vi, (pi + ai) / vi))
+            if hi < 0.0 or lo > 1.0:
+                continue  # no share meets it: the joint is already off its last speed, take the envelope's
+            lows.append(max(lo, 0.0))
+        return float(min(max(lows), 1.0)) if lows else 0.0
 
     def _cut(self, q_ref, q_new, sub_ref, sub_new, with_sub) -> KeepOutVerdict:
         s, pen, per_zone = self.keepout.path_penetration(
