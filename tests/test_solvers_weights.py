@@ -22,18 +22,11 @@ from dhkit.errors import InvalidParameterError
 from dhkit.solvers import base, make_solver
 from dhkit.solvers.base import Solver, available_solvers, parse_weights
 from dhkit_cli.main import app
+from tests.solverutil import deterministic_settings
 
 DATA = Path(__file__).parent / "data"
 BUILTIN = sorted(base._BUILTIN)
-# deterministic settings: no deadline is ever reached, so the answers do not depend on the machine's speed
-SETTINGS = {
-    "ga": {"max_generations": 150, "time_limit": 1000.0},
-    "memetic": {"time_limit": 1000.0},
-    "memetic-numpy": {"time_limit": 1000.0, "compiled": False},
-    "dls": {"restarts": 3, "time_limit": 1000.0},
-    "placo": {"time_limit": 1000.0},
-    "placo-best": {"restarts": 3, "time_limit": 1000.0},
-}
+SETTINGS = deterministic_settings(ga_generations=150, dls_restarts=3)  # no solve reaches a deadline
 
 
 def _make(key: str, robot, **params) -> Solver:

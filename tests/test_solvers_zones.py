@@ -11,16 +11,9 @@ import pytest
 from dhkit.model.robot import robot_from_string
 from dhkit.solvers import base, make_solver
 from dhkit.solvers.ga import GASolver
+from tests.solverutil import deterministic_settings
 
-# deterministic settings (no deadline is reached): the answers do not depend on the machine's speed
-SETTINGS = {
-    "ga": {"max_generations": 80, "time_limit": 1000.0},
-    "memetic": {"time_limit": 1000.0},
-    "memetic-numpy": {"time_limit": 1000.0, "compiled": False},
-    "dls": {"restarts": 4, "time_limit": 1000.0},
-    "placo": {"time_limit": 1000.0},
-    "placo-best": {"restarts": 3, "time_limit": 1000.0},
-}
+SETTINGS = deterministic_settings(ga_generations=80, dls_restarts=4)  # no solve reaches a deadline
 # how far above the closest clear point [m] an answer may end: the solvers that search beyond the start's
 # basin (measured, not tuned: the memetic zone stage and placo-best are the weaker ones, docs/solvers.md)
 SLACK = {"ga": 0.08, "dls": 0.08, "placo-best": 0.25, "memetic": 0.2, "memetic-numpy": 0.2}

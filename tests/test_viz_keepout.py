@@ -11,31 +11,7 @@ import pytest
 import dhkit
 from dhkit.model.robot import robot_from_string
 from dhkit.viz.meshcat_view import ZONE_COLOR, ZONE_LIT_COLOR, RobotScene, zone_geometry
-
-
-class RecordingVis:
-    """Records objects, materials and transforms by path."""
-
-    def __init__(self, log=None, path=""):
-        self.log = {} if log is None else log
-        self.path = path
-
-    def __getitem__(self, key):
-        return RecordingVis(self.log, key if key.startswith("/") else f"{self.path}/{key}".lstrip("/"))
-
-    def set_object(self, geometry, material=None):
-        entry = self.log.setdefault(self.path, {})
-        entry["object"], entry["material"] = geometry, material
-
-    def set_transform(self, matrix=None):
-        self.log.setdefault(self.path, {})["transform"] = np.eye(4) if matrix is None else np.array(matrix)
-
-    def set_property(self, key, value):
-        self.log.setdefault(self.path, {})[key] = value
-
-    def delete(self):
-        for path in [p for p in self.log if p.startswith(self.path)]:
-            del self.log[path]
+from tests.vizutil import RecordingVis
 
 
 def test_zones_are_drawn_translucent_and_the_stopping_one_lit():

@@ -21,6 +21,7 @@ from dhkit.viz.meshcat_view import (
     skeleton,
     slide_offset,
 )
+from tests.vizutil import RecordingVis
 
 ROBOTS = dhkit.shipped_robots()
 
@@ -79,32 +80,8 @@ def test_sizes_scale_with_the_reach():
     assert 0.005 < small.link_radius / youbot.workspace.reach < 0.05
 
 
-class FakeVis:
-    """Records what a scene sends, by path, like a Meshcat visualizer would receive it."""
-
-    def __init__(self, log=None, path=""):
-        self.log = {} if log is None else log
-        self.path = path
-
-    def __getitem__(self, key):
-        return FakeVis(self.log, key if key.startswith("/") else f"{self.path}/{key}".lstrip("/"))
-
-    def set_object(self, geometry, material=None):
-        self.log.setdefault(self.path, {})["object"] = geometry
-
-    def set_transform(self, matrix=None):
-        self.log.setdefault(self.path, {})["transform"] = np.eye(4) if matrix is None else np.array(matrix)
-
-    def set_property(self, key, value):
-        self.log.setdefault(self.path, {})[key] = value
-
-    def delete(self):
-        for path in [p for p in self.log if p.startswith(self.path)]:
-            del self.log[path]
-
-
 def test_scene_builds_every_part_and_moves_the_links(robot):
-    vis = FakeVis()
+    vis = RecordingVis()
     scene = RobotScene(vis, robot)
     scene.build()
     paths = set(vis.log)

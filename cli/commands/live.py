@@ -172,7 +172,7 @@ class DemoSource:
         # (rest, amplitude) of the position-mode swing in stick units: around the sub-chain's home, by half
         # the room to its nearer limit (at most a tenth of its range), so a crane's hook stays near where
         # the robot file parks it (above the deck) instead of sweeping the whole rope.
-        self.sub_swing = sub_swing if sub_swing is not None else (-0.55, 0.3)
+        self.sub_swing = sub_swing
         self.description = getattr(path, "description", "a scripted path")
 
     @staticmethod
@@ -180,9 +180,7 @@ class DemoSource:
         """``(rest, amplitude)`` in stick units for a welcome's ``robot.sub`` and ``mapping``."""
         import numpy as np
 
-        if "lower" not in sub or "upper" not in sub:  # a welcome without the sub-chain's limits: the old swing
-            return -0.55, 0.3
-        home = np.asarray(sub.get("home", mapping["sub_center"]), dtype=float)
+        home = np.asarray(sub["home"], dtype=float)
         lower, upper = np.asarray(sub["lower"], dtype=float), np.asarray(sub["upper"], dtype=float)
         center = np.asarray(mapping["sub_center"], dtype=float)
         span = np.maximum(np.asarray(mapping["sub_span"], dtype=float), 1e-12)

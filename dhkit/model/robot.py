@@ -58,11 +58,13 @@ class Chain:
     @property
     def home(self) -> np.ndarray:
         """Where the chain rests at start-up ``(n,)``: each joint's ``home`` from the file where it gives
-        one, else zero where the limits allow it, else the mid-range."""
-        mid = 0.5 * (self.lower + self.upper)
-        neutral = np.where((self.lower <= 0) & (self.upper >= 0), 0.0, mid)
+        one, else :meth:`_neutral`."""
         given = np.array([np.nan if j.home is None else j.home for j in self.joints])
-        return np.where(np.isnan(given), neutral, given)
+        return np.where(np.isnan(given), self._neutral(), given)
+
+    def _neutral(self) -> np.ndarray:
+        """The rest of a joint without ``home``: zero where the limits allow it, else the mid-range."""
+        return np.where((self.lower <= 0) & (self.upper >= 0), 0.0, 0.5 * (self.lower + self.upper))
 
     @cached_property
     def _link_terms(self) -> np.ndarray:
@@ -176,12 +178,9 @@ class SubChain(Chain):
         super().__init__(spec.joints, convention, spec.base, spec.tool)
         self.name, self.attach, self.orientation = spec.name, spec.attach, spec.orientation
 
-    @property
-    def home(self) -> np.ndarray:
-        """Where the sub-chain rests at start-up ``(m,)``: each joint's ``home`` from the file where it gives
-        one, else the middle of its range (a rope half paid out, a gripper half open)."""
-        given = np.array([np.nan if j.home is None else j.home for j in self.joints])
-        return np.where(np.isnan(given), 0.5 * (self.lower + self.upper), given)
+    def _neutral(self) -> np.ndarray:
+        """A sub-chain joint without ``home`` rests mid-range (a rope half paid out, a gripper half open)."""
+        return 0.5 * (self.lower + self.upper)
 
     def attachment(self, robot: Robot, q_arm: np.ndarray) -> np.ndarray:
         """World placement ``(4, 4)`` the sub-chain hangs from, for arm joints ``q_arm``."""

@@ -142,8 +142,6 @@ class ServerConfig:
                 raise InvalidParameterError(f"{option}: cannot read {name}: no such file")
         try:
             ctx.load_cert_chain(self.tls_cert, self.tls_key)
-        except FileNotFoundError as exc:
-            raise InvalidParameterError(f"TLS: cannot read {exc.filename or self.tls_cert}: no such file") from None
         except (ssl.SSLError, OSError) as exc:
             raise InvalidParameterError(
                 f"TLS: {self.tls_cert} / {self.tls_key} is not a PEM certificate and its key ({exc})"
