@@ -411,14 +411,11 @@ class RobotScene:
         self._same = 1e-7 * self.sizes.reach  # [m] moves smaller than this are not sent
         self._target_shown = False
         self.q = robot.home.copy()
-        self.q_sub = None if self.sub is None else self._sub_home()
+        self.q_sub = None if self.sub is None else self.sub.home.copy()
         self._arm = skeleton(robot, self.q)
         self._sub_skel = None if self.sub is None else self._sub_skeleton(self.q, self.q_sub)
 
     # -- layout
-    def _sub_home(self) -> np.ndarray:
-        return self.sub.home.copy()
-
     def _sub_skeleton(self, q, q_sub) -> Skeleton:
         attach = self.sub.attachment(self.robot, q)
         return skeleton(self.sub, q_sub, placement=attach)
