@@ -20,7 +20,8 @@ def robot(request):
 
 def test_reachable_targets_give_zero(robot, tmp_path):
     rng = np.random.default_rng(11)
-    q = rng.uniform(robot.lower, robot.upper, size=(25, robot.n))
+    q = rng.uniform(robot.lower, robot.upper, size=(400, robot.n))
+    q = q[robot.keepout.penetration_batch(q) == 0.0][:25]  # reachable by a clear configuration (the crane's deck)
     targets = robot.fk_batch(q)
     ref = reference(robot, targets, directory=tmp_path)
     assert ref.error.shape == (25,)
@@ -119,3 +120,22 @@ def test_bad_targets_are_refused():
         reference(robot, np.zeros((4, 2)), cache=False)
     with pytest.raises(InvalidParameterError, match="non-finite"):
         reference(robot, np.array([[0.0, np.nan, 0.0]]), cache=False)
+
+
+def test_with_keep_out_zones_the_reference_is_the_best_clear_answer(tmp_path):
+    """The solvers keep out of a robot's zones by default, so the yardstick does too: below a table at the
+    UR5e's flange height no clear answer comes nearer than a capsule radius above it."""
+    from importlib.resources import files
+
+    from dhkit.model.robot import robot_from_string
+
+    text = (files("dhkit.robots") / "ur5e.xml").read_text()
+    table = robot_from_string(text.replace(
+        "</robot>", '<keepout name="table" type="halfspace" xyz="0 0 0" normal="0 0 1"/></robot>'), "ur5e+table.xml")
+    rng = np.random.default_rng(21)
+    targets = np.c_[rng.uniform(-0.6, 0.6, (4, 2)), rng.uniform(-0.25, -0.03, 4)]
+    ref = reference(table, targets, samples=20_000, directory=tmp_path)
+    assert np.all(table.keepout.penetration_batch(ref.q) == 0.0)
+    assert np.all(ref.error >= -targets[:, 2] + table.keepout.geometry.arm_radii[-1] - 1e-6)
+    free = reference(dhkit.load_robot("ur5e"), targets, samples=20_000, directory=tmp_path)
+    assert np.all(free.error < 1e-4)  # without the table the same targets are reached: the zone made the difference

@@ -10,6 +10,11 @@ estimates ``min_{lower <= q <= upper} |t - p(q)|`` [m] in two stages:
    ``robot.position_jacobian_batch``; a step is kept only if it lowers the error, so the result is
    never worse than the best sample.
 
+On a robot with keep-out zones (``robot.keepout``) the minimum is over the *clear* configurations, as
+the solvers' answers are (arm only, like theirs): penetrating samples are dropped and an LM step that
+would enter a zone is refused like one that does not lower the error, so every start and every kept
+step is clear. That makes the reference an upper bound of the true clear optimum near a zone's surface.
+
 A target is *reachable* when its best achievable error is below :data:`REACHABLE_TOLERANCE`
 (0.1 mm): a reachable target converges to ~1e-12 m, an unreachable one stays at its distance to the
 nearest reachable point, so the threshold only has to separate those two.
@@ -88,6 +93,11 @@ def _key(robot, targets: np.ndarray, samples: int, starts: int, iterations: int,
     h.update(robot_fingerprint(robot).encode())
     h.update(np.ascontiguousarray(targets, dtype=np.float64).tobytes())
     h.update(repr((ALGORITHM_VERSION, samples, starts, iterations, seed)).encode())
+    if robot.keepout:  # the zones bound the minimum (a key without them is the zone-free one, as before)
+        for z in robot.keepout.zones:
+            h.update(repr((z.type, z.applies, z.radius, z.length)).encode())
+            for arr in (z.center, z.axes, z.size, z.normal):
+                h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
     return h.hexdigest()[:32]
 
 
@@ -206,11 +216,14 @@ def _nearest(points: np.ndarray, targets: np.ndarray, k: int, chunk: int = 64) -
 
 
 def bounded_lm(
-    robot, q0: np.ndarray, targets: np.ndarray, iterations: int = DEFAULT_ITERATIONS, tol: float = 1e-13
+    robot, q0: np.ndarray, targets: np.ndarray, iterations: int = DEFAULT_ITERATIONS, tol: float = 1e-13,
+    clear=None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Projected LM from starts ``q0`` ``(B, n)`` towards ``targets`` ``(B, 3)``: ``(q (B, n), error (B,))``.
 
-    Monotone: each start's error never increases. Starts drop out once converged or stalled.
+    Monotone: each start's error never increases. Starts drop out once converged or stalled. ``clear``
+    (``(B, n) -> (B,)`` bool, e.g. outside every keep-out zone): a step to a configuration it refuses is
+    rejected like a step that does not lower the error.
     """
     lower, upper = robot.lower, robot.upper
     n = robot.n
@@ -245,6 +258,8 @@ def bounded_lm(
         f_t = np.einsum("ij,ij->i", r_t, r_t)
         fa = f[active]
         better = f_t < fa
+        if clear is not None and better.any():
+            better[better] = clear(trial[better])
         gain = np.where(better, (fa - f_t) / np.maximum(fa, 1e-300), 0.0)
         acc = active[better]
         q[acc], jac[acc], r[acc], f[acc] = trial[better], j_t[better], r_t[better], f_t[better]
@@ -269,16 +284,23 @@ def compute_reference(
     targets = np.array(np.atleast_2d(targets), dtype=float)  # a copy: it is frozen below
     n_t = targets.shape[0]
     qs = dense_samples(robot, samples, seed)
+    clear = None
+    if robot.keepout:
+        def clear(q):
+            return robot.keepout.penetration_batch(q) == 0.0
+
+        qs = qs[clear(qs)]
     pts = robot.fk_batch(qs)
     # Many nearby samples lie in the same basin (a redundant wrist repeats each point), so screen a
     # wide pool of the nearest samples with a few cheap LM steps and refine only the best of them.
     pool, sample_error = _nearest(pts, targets, POOL_FACTOR * starts)
     k_pool = pool.shape[1]
-    q_pool, err_pool = bounded_lm(robot, qs[pool.reshape(-1)], np.repeat(targets, k_pool, axis=0), SCREEN_ITERATIONS)
+    q_pool, err_pool = bounded_lm(robot, qs[pool.reshape(-1)], np.repeat(targets, k_pool, axis=0), SCREEN_ITERATIONS,
+                                  clear=clear)
     k = min(starts, k_pool)
     keep = np.argsort(err_pool.reshape(n_t, k_pool), axis=1, kind="stable")[:, :k]
     q0 = q_pool.reshape(n_t, k_pool, robot.n)[np.arange(n_t)[:, None], keep].reshape(-1, robot.n)
-    q, err = bounded_lm(robot, q0, np.repeat(targets, k, axis=0), iterations)
+    q, err = bounded_lm(robot, q0, np.repeat(targets, k, axis=0), iterations, clear=clear)
     err = err.reshape(n_t, k)
     pick = np.argmin(err, axis=1)
     q_best = q.reshape(n_t, k, robot.n)[np.arange(n_t), pick]
