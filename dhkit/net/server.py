@@ -60,6 +60,7 @@ VIEW_QUEUE = 32  # messages a view may fall behind before its oldest are dropped
 INPUT_QUEUE = 64
 READ_CHUNK = 4096
 MAX_ERRORS = 256  # malformed messages in a row before a client is disconnected (docs/protocol.md, Errors)
+STOP_FLUSH_S = 2.0  # [s] at stop, how long connection handlers get to flush their last messages and close
 MAX_UNREAD_ERRORS = 1024  # errors queued, not yet sent, before a client that does not read is disconnected
 MAX_RATE = 1000.0  # [Hz] the loop's bound: above it a tick's own work (solve, encode, send) cannot keep up
 DEFAULT_WATCH_RATE = 10.0  # [Hz] commands to a watching view (any view but the driving one)
@@ -430,8 +431,10 @@ class ControlServer:
             client.close_soon("the server stopped")
         # Every connection handler ends by itself (flush, close): a handler cancelled from outside
         # would make asyncio's stream callback print a CancelledError traceback (Python 3.11/3.12).
+        # They normally end within a tick; on a loaded CPU 0.5 s was too short and the 'stopping'
+        # status was lost (clients said the server closed "without a word"), so wait up to 2 s.
         if self._handlers:
-            await asyncio.wait(set(self._handlers), timeout=0.5)
+            await asyncio.wait(set(self._handlers), timeout=STOP_FLUSH_S)
         if self._server:
             try:
                 await asyncio.wait_for(self._server.wait_closed(), 0.3)
