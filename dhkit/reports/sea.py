@@ -23,7 +23,7 @@ from dhkit.control.mapping import ControlInput
 from dhkit.errors import InvalidParameterError
 from dhkit.jsonable import jsonable
 from dhkit.sea.spectrum import SeaState, wave_components
-from dhkit.sea.vessel import RAOTable, VesselMotion
+from dhkit.sea.vessel import RAOTable, VesselMotion, VesselState
 from dhkit.sim.plant import MujocoPlant
 
 DEFAULT_DT = 0.05  # [s] 20 Hz, the control loop's tick
@@ -69,6 +69,26 @@ def _violations(robot, cmd, previous=None, tol: float = 1e-9) -> int:
     return bad
 
 
+def starting_pose(robot, ctrl, compensation: str, vessel0: VesselState, *, rope: float | None = None):
+    """Where a run starts: ``(q0, q_sub0, compensator)``. The arm at the mapping's centre ``x_w`` (with
+    compensation on, already running: the tip on its earth-fixed point for the vessel's state ``vessel0``
+    at t = 0), the sub-chain at the mapping's centre (``rope`` [m] replaces its first joint). Solved with
+    ``ctrl``'s solver, as the run goes on (the FMUs start the same way: dhkit.fmi)."""
+    x_w = ctrl.mapping.x_w
+    q0 = ctrl.solver.position(x_w, q_seed=robot.home).q
+    q_sub0 = None
+    if robot.end_effector is not None:
+        q_sub0 = np.array(ctrl.mapping.sub_center, dtype=float)
+        if rope is not None:
+            q_sub0[0] = rope
+    comp = Compensator(robot, mode=compensation, frame="vessel" if compensation == "off" else "earth")
+    if comp.enabled:  # compensation is already running when the record starts: the tip on its earth-fixed point
+        comp.update(vessel0, 0.0)
+        q0 = ctrl.solver.position(comp.target(x_w, 0.0, 0.0), q_seed=q0).q
+        comp.reset()
+    return q0, q_sub0, comp
+
+
 def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed: int, dt: float = DEFAULT_DT,
                rao: RAOTable | None = None, motion=None, solver: str = "dls", rope: float | None = None,
                mru_dropout: tuple[float, float] | None = None, mode: str = "position") -> SeaRun:
@@ -84,21 +104,10 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
         raise InvalidParameterError(f"duration must be more than the {SETTLE:g} s settling time, got {duration}")
     motion = motion if motion is not None else VesselMotion(wave_components(sea, seed), rao)
     ctrl = Controller(robot, solver, mode=mode)
-    x_w = ctrl.mapping.x_w
-    q0 = ctrl.solver.position(x_w, q_seed=robot.home).q
     sub = robot.end_effector
-    q_sub0 = None
-    if sub is not None:
-        q_sub0 = np.array(ctrl.mapping.sub_center, dtype=float)
-        if rope is not None:
-            q_sub0[0] = rope
+    pose, velocity, _ = motion.at(0.0)
+    q0, q_sub0, comp = starting_pose(robot, ctrl, compensation, VesselState(0.0, pose, velocity), rope=rope)
     plant = MujocoPlant(robot, vessel=motion, q0=q0, q_sub0=q_sub0)
-    comp = Compensator(robot, mode=compensation, frame="vessel" if compensation == "off" else "earth")
-    if comp.enabled:  # compensation is already running when the record starts: the tip on its earth-fixed point
-        comp.update(plant.mru(), 0.0)
-        q0 = ctrl.solver.position(comp.target(x_w, 0.0, 0.0), q_seed=q0).q
-        plant = MujocoPlant(robot, vessel=motion, q0=q0, q_sub0=q_sub0)
-        comp.reset()
     ctrl.set_compensation(comp)
     ctrl.sync(plant.theta, plant.theta_sub)
     neutral = ControlInput(axes=np.zeros(3))
