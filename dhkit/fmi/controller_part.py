@@ -58,7 +58,10 @@ def controller_variables(robot) -> list[Var]:
             Var("ctrl.keepout", "Boolean", "output", False, None, "the command was stopped at a keep-out zone"),
             Var("ctrl.branch_change", "Boolean", "output", False, None, "a deliberate change of IK branch is under way"),
             real("ctrl.error", "output", 0.0, "m", "the solver's position error |target - FK(q)|"),
-            Var("ctrl.success", "Boolean", "output", False, None, "the solver reached its tolerance")]
+            Var("ctrl.success", "Boolean", "output", False, None, "the solver reached its tolerance"),
+            real("ctrl.saturation", "output", 0.0, "1",
+                 "share of compensated ticks that reached a speed or acceleration limit"),
+            Var("ctrl.stale_ticks", "Integer", "output", 0, None, "ticks compensated from a stale MRU")]
     return out
 
 
@@ -150,3 +153,6 @@ class ControllerModel:
         v["ctrl.branch_change"] = self._branch or cmd.guard == "branch_change"
         v["ctrl.error"] = float(cmd.error) if cmd.error is not None else 0.0
         v["ctrl.success"] = bool(cmd.success)
+        comp = ctrl.compensation
+        if comp is not None:
+            v["ctrl.saturation"], v["ctrl.stale_ticks"] = float(comp.saturation), int(comp.stale_ticks)

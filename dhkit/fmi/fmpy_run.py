@@ -58,7 +58,8 @@ def validation_problems(path: str | Path) -> list[str]:
 class FmuInstance:
     """A co-simulation instance of the FMU at ``path``: ``start`` values by name set before initialisation."""
 
-    def __init__(self, path: str | Path, *, name: str = "instance", start: dict | None = None, t0: float = 0.0):
+    def __init__(self, path: str | Path, *, name: str = "instance", start: dict | None = None, t0: float = 0.0,
+                 initialize: bool = True):
         fmpy = _fmpy()
         from fmpy.fmi2 import (
             FMU2Slave,
@@ -93,6 +94,14 @@ class FmuInstance:
             self.fmu.setupExperiment(startTime=t0)
             self.set(start or {})
             self.fmu.enterInitializationMode()
+        except Exception as exc:
+            raise FmuError(f"initialisation failed: {self._why(exc)}", path=self.path) from None
+        if initialize:
+            self.exit_initialization()
+
+    def exit_initialization(self) -> None:
+        """Leave initialisation mode (after setting inputs there, as a master that iterates does)."""
+        try:
             self.fmu.exitInitializationMode()
         except Exception as exc:
             raise FmuError(f"initialisation failed: {self._why(exc)}", path=self.path) from None

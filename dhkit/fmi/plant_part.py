@@ -107,6 +107,7 @@ class PlantModel:
     """The plant part: ``values`` holds every variable; ``initialize()`` then ``step(t, h)``."""
 
     part = "plant"
+    lazy = True  # the start pose depends on the vessel's pose at t = 0 (an input)
 
     def __init__(self, robot):
         self.robot = robot

@@ -42,28 +42,63 @@ def load_model(resources: str | Path):
     return model_for(config["part"], robot)
 
 
+class Runner:
+    """A part's model as the slave drives it. Until the first step, a part whose outputs at t = 0 depend on
+    its inputs (``model.lazy``: the plant's start pose on the vessel's pose, the vessel's motion on the sea)
+    is (re)started when an output is read after an input or parameter changed, so a master that passes
+    values around in initialisation mode (libcosim does) sees consistent start values."""
+
+    def __init__(self, model):
+        self.model = model
+        self.values = model.values
+        self.lazy = bool(getattr(model, "lazy", False))
+        self.dirty, self.started, self.initialized = True, False, False
+
+    def set(self, name: str, value) -> None:
+        if not self.started and self.values.get(name) != value:
+            self.dirty = True
+        self.values[name] = value
+
+    def get(self, name: str):
+        if self.lazy and self.dirty and not self.started:
+            self._initialize()
+        return self.values[name]
+
+    def _initialize(self) -> None:
+        self.dirty = False
+        self.model.initialize()
+        self.initialized = True
+
+    def exit_initialization(self) -> None:
+        if self.dirty or not self.initialized:
+            self._initialize()
+
+    def step(self, t: float, h: float) -> None:
+        self.started = True
+        self.model.step(t, h)
+
+
 def attach(slave) -> None:
-    """Register the model's variables on ``slave`` (a pythonfmu ``Fmi2Slave``) and keep the model on it."""
+    """Register the model's variables on ``slave`` (a pythonfmu ``Fmi2Slave``) and keep its runner on it."""
     from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real, String
 
     kinds = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
     casts = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
-    model = load_model(slave.resources)
-    values = model.values
-    for var in model.variables:
+    runner = Runner(load_model(slave.resources))
+    for var in runner.model.variables:
         cast = casts[var.kind]
 
         def getter(name=var.name):
-            return values[name]
+            return runner.get(name)
 
         def setter(value, name=var.name, cast=cast):
-            values[name] = cast(value)
+            runner.set(name, cast(value))
 
         slave.register_variable(kinds[var.kind](
             var.name, causality=getattr(Fmi2Causality, var.causality),
             variability=getattr(Fmi2Variability, var.variability), start=var.start, getter=getter,
             setter=setter, description=var.description))
-    slave.dhkit_model = model
+    slave.dhkit_runner = runner
 
 
 SLAVE_SCRIPT = '''"""dhkit's {part} as an FMI 2.0 co-simulation slave, written by `dhkit fmu` with pythonfmu.
@@ -90,9 +125,9 @@ class {cls}(Fmi2Slave):
         attach(self)
 
     def exit_initialization_mode(self):
-        self.dhkit_model.initialize()
+        self.dhkit_runner.exit_initialization()
 
     def do_step(self, current_time, step_size):
-        self.dhkit_model.step(current_time, step_size)
+        self.dhkit_runner.step(current_time, step_size)
         return True
 '''

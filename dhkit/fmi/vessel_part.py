@@ -24,6 +24,7 @@ class VesselModel:
     """The vessel part: outputs the motion at the end of each step (at t = 0 after initialisation)."""
 
     part = "vessel"
+    lazy = True  # the motion at t = 0 depends on the sea parameters
 
     def __init__(self, robot=None):
         self.variables = vessel_variables()

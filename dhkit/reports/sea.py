@@ -156,6 +156,16 @@ def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, 
     runs = {m: run_at_sea(robot, sea, compensation=m, duration=duration, seed=seed, dt=dt, rao=rao, motion=motion,
                           mode=mode)
             for m in modes}
+    source = motion.source if hasattr(motion, "source") else (rao.source if rao is not None else "default RAO table")
+    summary = summarize(robot, sea, runs, seed=seed, duration=duration, dt=dt, mode=mode, vessel_source=source)
+    if out is not None:
+        write_files(Path(out), summary, runs)
+    return summary
+
+
+def summarize(robot, sea: SeaState, runs: dict[str, SeaRun], *, seed: int, duration: float, dt: float, mode: str,
+              vessel_source: str, settle: float = SETTLE) -> dict:
+    """``summary.json``'s content for ``runs`` (efficiency against the ``off`` run, when there is one)."""
     off = runs.get("off")
     summary_runs = []
     for m, r in runs.items():
@@ -176,13 +186,10 @@ def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, 
     summary = {
         "robot": robot.name,
         "sea": {"hs": sea.hs, "tp": sea.tp, "gamma": sea.gamma, "heading_deg": math.degrees(sea.heading)},
-        "seed": seed, "duration_s": duration, "dt_s": dt, "settle_s": SETTLE, "mode": mode,
-        "vessel_source": (motion.source if hasattr(motion, "source")
-                          else (rao.source if rao is not None else "default RAO table")),
+        "seed": seed, "duration_s": duration, "dt_s": dt, "settle_s": settle, "mode": mode,
+        "vessel_source": vessel_source,
         "runs": summary_runs,
     }
-    if out is not None:
-        write_files(Path(out), summary, runs)
     return summary
 
 
