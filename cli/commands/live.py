@@ -479,7 +479,7 @@ def register(app: typer.Typer) -> None:
         sea: Annotated[
             str | None,
             typer.Option(
-                "--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150][,seed=1]."
+                "--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150][,seed=1], or a vessel FMU: fmu=FILE.fmu[,map=DOF:NAME;...]."
             ),
         ] = None,
         compensation: Annotated[
@@ -584,7 +584,14 @@ def _at_sea_options(robot, plant: str, sea: str | None, compensation: str, frame
     from dhkit.sim.plant import MujocoPlant
 
     motion, description = None, "MuJoCo plant on fixed ground"
-    if sea is not None:
+    if sea is not None and sea.strip().lower().startswith("fmu="):  # a vessel FMU (dhkit.fmi.seafmu)
+        from dhkit.fmi.seafmu import motion_from_spec
+
+        if robot.mount is None:
+            raise InvalidParameterError(f"--sea: robot '{robot.name}' has no <mount>; it stands on fixed ground")
+        motion = motion_from_spec(sea)
+        description = f"{motion.source}; compensation {compensation}, {frame} frame"
+    elif sea is not None:
         from dhkit.sea.spectrum import SeaState, wave_components
         from dhkit.sea.vessel import VesselMotion
 

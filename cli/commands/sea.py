@@ -36,6 +36,10 @@ def register(app: typer.Typer) -> None:
         mru_log: Annotated[
             Path | None, typer.Option("--mru-log", help="Replay a recorded MRU log CSV instead of a sea state.")
         ] = None,
+        sea_fmu: Annotated[
+            str | None, typer.Option("--sea", help="A vessel FMU instead of the sea state: fmu=FILE.fmu[,map=DOF:NAME;"
+                                     "...] (docs/fmi.md).")
+        ] = None,
         out: Annotated[Path, typer.Option("--out", "-o", help="Output folder; created if missing.")] = Path(
             "reports/sea"
         ),
@@ -61,6 +65,12 @@ def register(app: typer.Typer) -> None:
         sea = SeaState(hs, tp, gamma=gamma, heading=math.radians(heading))
         table = read_rao_csv(rao) if rao is not None else None
         motion = read_mru_log(mru_log) if mru_log is not None else None
+        if sea_fmu is not None:
+            from dhkit.fmi.seafmu import motion_from_spec
+
+            if mru_log is not None:
+                fail("--sea fmu=... and --mru-log both give the vessel's motion: use one")
+            motion = motion_from_spec(sea_fmu)
         summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out,
                              mode=mode)
         if json_out:
