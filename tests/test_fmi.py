@@ -113,7 +113,8 @@ def _rewrite(src, dst, change):
 def test_unusable_fmus_give_one_line_errors():
     vessel = knuckle_case() / "vessel.fmu"
     model_exchange = workdir() / "me.fmu"
-    _rewrite(vessel, model_exchange, lambda x: re.sub(rb"<CoSimulation [^>]*/>", b'<ModelExchange modelIdentifier="DhkitVessel"/>', x))
+    only_me = b'<ModelExchange modelIdentifier="DhkitVessel"/>'
+    _rewrite(vessel, model_exchange, lambda x: re.sub(rb"<CoSimulation [^>]*/>", only_me, x))
     broken = workdir() / "broken.fmu"
     broken.write_bytes(vessel.read_bytes()[: vessel.stat().st_size // 2])
     text = workdir() / "text.fmu"

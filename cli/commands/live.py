@@ -479,7 +479,8 @@ def register(app: typer.Typer) -> None:
         sea: Annotated[
             str | None,
             typer.Option(
-                "--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150][,seed=1], or a vessel FMU: fmu=FILE.fmu[,map=DOF:NAME;...]."
+                "--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150][,seed=1], "
+                "or a vessel FMU: fmu=FILE.fmu[,map=DOF:NAME;...]."
             ),
         ] = None,
         compensation: Annotated[

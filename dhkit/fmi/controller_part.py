@@ -56,7 +56,7 @@ def controller_variables(robot) -> list[Var]:
     out += [Var("cmd.active", "Boolean", "output", False, None, "true once the commands are valid"),
             Var("ctrl.hold", "Boolean", "output", False, None, "the arm holds (dead man, released stick, ...)"),
             Var("ctrl.keepout", "Boolean", "output", False, None, "the command was stopped at a keep-out zone"),
-            Var("ctrl.branch_change", "Boolean", "output", False, None, "a deliberate change of IK branch is under way"),
+            Var("ctrl.branch_change", "Boolean", "output", False, None, "a change of IK branch is under way"),
             real("ctrl.error", "output", 0.0, "m", "the solver's position error |target - FK(q)|"),
             Var("ctrl.success", "Boolean", "output", False, None, "the solver reached its tolerance"),
             real("ctrl.saturation", "output", 0.0, "1",

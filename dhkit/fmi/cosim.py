@@ -287,7 +287,7 @@ def cosim_report(robot, folder: str | Path, *, duration: float, engine: str = "l
                            progress=step)
     ves = case.simulators.get("vessel")
     iv = ves.initial if ves is not None else {}
-    sea = SeaState(iv.get("sea.hs", 2.5) or 0.0, iv.get("sea.tp", 9.0), heading=iv.get("sea.heading", math.radians(150)))
+    sea = SeaState(iv.get("sea.hs", 2.5), iv.get("sea.tp", 9.0), heading=iv.get("sea.heading", math.radians(150)))
     summary = summarize(robot, sea, runs, seed=int(iv.get("sea.seed", 1)), duration=duration, dt=case.step,
                         mode=case.simulators["controller"].initial.get("mode", "position"),
                         vessel_source=f"co-simulation in {engine} of {case.path}", settle=settle)

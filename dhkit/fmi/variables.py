@@ -95,7 +95,7 @@ def finish_model_description(xml: bytes, variables: list[Var], description: str)
     by_name = {v.name: v for v in variables}
     model_vars = root.find("ModelVariables")
     used = []
-    for i, sv in enumerate(model_vars.findall("ScalarVariable")):
+    for sv in model_vars.findall("ScalarVariable"):
         v = by_name[sv.get("name")]
         sv.set("description", v.description)
         sv.set("variability", v.variability)
