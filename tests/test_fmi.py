@@ -138,3 +138,24 @@ def test_a_python_without_dhkit_is_told_at_instantiation():
             "    print('FAILED', exc, log)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert "FAILED" in out.stdout and "needs a Python with dhkit installed" in out.stdout, out.stdout + out.stderr
+
+
+def test_docs_variable_tables_are_the_generated_ones():
+    from pathlib import Path
+
+    from dhkit.fmi.docs import BEGIN, END, variable_tables
+
+    text = (Path(__file__).parent.parent / "docs" / "fmi.md").read_text()
+    block = text[text.index(BEGIN) + len(BEGIN):text.index(END)].strip()
+    assert block == variable_tables().strip(), "docs/fmi.md is stale: run python -m dhkit.fmi.docs docs/fmi.md"
+
+
+def test_the_shipped_osp_case_is_the_generated_one():
+    """examples/osp/OspSystemStructure.xml is what dhkit.fmi.osp writes for the knuckle (the tests run a copy)."""
+    from pathlib import Path
+
+    from dhkit.fmi.osp import system_structure
+
+    shipped = Path(__file__).parent.parent / "examples" / "osp" / "OspSystemStructure.xml"
+    assert shipped.read_text() == system_structure(load_robot("knuckle"))
+    assert (knuckle_case() / "OspSystemStructure.xml").read_text() == shipped.read_text()
