@@ -132,3 +132,17 @@ def test_run_and_view_take_a_vessel_fmu():
     plant.advance(0.5)
     assert plant.mru().pose == pytest.approx(plant.vessel_motion.at(0.5)[0], abs=1e-4)  # the servoed vessel
     plant.vessel_motion.close()
+
+
+def test_the_osp_case_loads_and_runs_in_libcosim_with_no_warning(capfd):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.WARNING)
+    try:
+        ex = CosimExecution.from_osp_config_file(str(knuckle_case() / "OspSystemStructure.xml"))
+        assert all(ex.step() for _ in range(5))
+    finally:
+        log_output_level(CosimLogLevel.ERROR)
+    captured = capfd.readouterr()
+    assert "warning" not in (captured.err + captured.out).lower()
