@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from dhkit_cli.common import console, errors_to_exit, fail, load, print_json
+from dhkit_cli.common import console, err_console, errors_to_exit, fail, load, print_json
 
 
 def register(app: typer.Typer) -> None:
@@ -81,7 +81,7 @@ def register(app: typer.Typer) -> None:
         if build:
             build_case_fmus(folder, r)
         with Progress(TextColumn("co-simulation"), BarColumn(), TextColumn("{task.percentage:>3.0f} %"),
-                      TimeRemainingColumn(), console=console, transient=True, disable=as_json) as bar:
+                      TimeRemainingColumn(), console=err_console, transient=True, disable=as_json) as bar:
             task = bar.add_task("cosim", total=1.0)
             summary = cosim_report(r, case, duration=duration, engine=engine, out=out,
                                    progress=lambda k, n: bar.update(task, completed=k / n))

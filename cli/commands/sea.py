@@ -71,8 +71,12 @@ def register(app: typer.Typer) -> None:
             if mru_log is not None:
                 fail("--sea fmu=... and --mru-log both give the vessel's motion: use one")
             motion = motion_from_spec(sea_fmu)
-        summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out,
-                             mode=mode)
+        try:
+            summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out,
+                                 mode=mode)
+        finally:
+            if hasattr(motion, "close"):  # a vessel FMU: its instance and unpacked files
+                motion.close()
         if json_out:
             print_json(summary)
             return

@@ -444,7 +444,8 @@ def register(app: typer.Typer) -> None:
         sea: Annotated[
             str | None,
             typer.Option("--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150]"
-                         "[,seed=1] or fmu=FILE.fmu[,map=...]; the plant's MRU pose goes to the server as 'vessel' messages."),
+                         "[,seed=1] or fmu=FILE.fmu[,map=...]; the plant's MRU pose goes to the server as 'vessel' "
+                         "messages."),
         ] = None,
     ) -> None:
         """A view client: simulated joints reporting theta_a to the server (Meshcat unless --headless).

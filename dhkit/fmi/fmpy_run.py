@@ -6,6 +6,8 @@ the FMU's own log messages (e.g. a pythonfmu FMU's Python exception) are kept an
 
 from __future__ import annotations
 
+import shutil
+import weakref
 import zipfile
 from pathlib import Path
 
@@ -84,6 +86,7 @@ class FmuInstance:
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._callbacks = callbacks  # ctypes must keep them alive
         self._unzip = fmpy.extract(self.path)
+        self._cleanup = weakref.finalize(self, shutil.rmtree, self._unzip, True)  # also if never closed
         try:
             self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzip,
                                  modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
@@ -154,14 +157,14 @@ class FmuInstance:
             raise FmuError(f"step at t = {t:g} s failed: {self._why(exc)}", path=self.path) from None
 
     def close(self) -> None:
-        import shutil
-
+        if not self._cleanup.alive:
+            return
         try:
             self.fmu.terminate()
             self.fmu.freeInstance()
         except Exception:  # pragma: no cover - an FMU that cannot terminate: free what we can
             pass
-        shutil.rmtree(self._unzip, ignore_errors=True)
+        self._cleanup()
 
     def __enter__(self):
         return self
