@@ -41,14 +41,27 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds of the long run")
     ap.add_argument("--short", type=float, default=2.0, help="simulated seconds of the short run (set-up)")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--zones-only", action="store_true", help="only the knuckle as shipped (with its zones)")
     args = ap.parse_args()
     console = Console()
-    robot = load_robot("knuckle")
+    sea_module.SETTLE = 0.0  # the in-process loop from t = 0, as the co-simulation records it
+    knuckle = load_robot("knuckle")
+    robots = [("knuckle", knuckle)]
+    if not args.zones_only:
+        # the same crane without its keep-out zones: what the keep-out stage costs in every engine
+        bare = Path(tempfile.mkdtemp(prefix="dhkit_cosim_bench_")) / "knuckle-no-zones.xml"
+        text = Path(knuckle.path).read_text()
+        bare.write_text("\n".join(ln for ln in text.splitlines() if "<keepout " not in ln) + "\n")
+        robots.append(("knuckle, keep-out zones removed", load_robot(str(bare))))
+    for label, robot in robots:
+        table(console, label, robot, args)
+
+
+def table(console, label, robot, args) -> None:
     folder = Path(tempfile.mkdtemp(prefix="dhkit_cosim_bench_"))
     build_case_fmus(folder, robot)
     (folder / "OspSystemStructure.xml").write_text(system_structure(robot, step=STEP, hs=HS, tp=TP, seed=args.seed))
     case = read_case(folder)
-    sea_module.SETTLE = 0.0  # the in-process loop from t = 0, as the co-simulation records it
 
     def in_process(d):
         return lambda: sea_module.run_at_sea(robot, SeaState(HS, TP), compensation="tip+winch", duration=d,
@@ -67,7 +80,7 @@ def main() -> None:
         steps = span / STEP
         rows[name] = (span / wall, span / cpu, 1e3 * wall / steps, 1e3 * cpu / steps)
     base = rows["in-process loop"][3]
-    t = Table(title=f"knuckle at sea, Hs {HS:g} m, Tp {TP:g} s, seed {args.seed}, {STEP * 1e3:g} ms steps, "
+    t = Table(title=f"{label} at sea, Hs {HS:g} m, Tp {TP:g} s, seed {args.seed}, {STEP * 1e3:g} ms steps, "
                     f"{args.duration - args.short:g} s simulated (shared 2-core machine)")
     for col in ("engine", "real-time factor (wall)", "sim s per CPU s", "wall per step", "CPU per step",
                 "CPU overhead per step"):

@@ -146,3 +146,19 @@ def test_the_osp_case_loads_and_runs_in_libcosim_with_no_warning(capfd):
         log_output_level(CosimLogLevel.ERROR)
     captured = capfd.readouterr()
     assert "warning" not in (captured.err + captured.out).lower()
+
+
+def test_a_bad_value_in_the_case_is_one_line_not_an_abort(tmp_path):
+    """libcosim aborts the process when an FMU fails in initialisation; dhkit cosim checks in FMPy first."""
+    import shutil
+
+    case = tmp_path / "case"
+    shutil.copytree(knuckle_case(), case)
+    text = (case / "OspSystemStructure.xml").read_text()
+    text = text.replace('<InitialValue variable="solver">', '<InitialValue variable="mode">\n          '
+                        '<String value="fly" />\n        </InitialValue>\n        <InitialValue variable="solver">')
+    (case / "OspSystemStructure.xml").write_text(text)
+    result = runner.invoke(app, ["cosim", str(case), "--duration", "1", "--out", str(tmp_path / "out")])
+    assert result.exit_code == 1
+    assert "mode 'fly' is not one of position, velocity" in result.output
+    assert len(result.output.strip().splitlines()) == 1

@@ -199,7 +199,12 @@ class LibcosimEngine:
 def open_engine(engine: str, case: Case, overrides: dict | None = None, log_dir: Path | None = None):
     if engine not in ENGINES:
         raise InvalidParameterError(f"--engine '{engine}' is not one of {', '.join(ENGINES)}")
-    return FmpyEngine(case, overrides) if engine == "fmpy" else LibcosimEngine(case, overrides, log_dir)
+    if engine == "fmpy":
+        return FmpyEngine(case, overrides)
+    # libcosim ends the whole process (std::terminate) when an FMU fails in initialisation: initialise the
+    # case in FMPy first, so that a bad value is a one-line error (the FMU's own message) instead
+    FmpyEngine(case, overrides).close()
+    return LibcosimEngine(case, overrides, log_dir)
 
 
 # ---- one run as sea-report's record ------------------------------------------------------------

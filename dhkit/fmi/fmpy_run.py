@@ -76,6 +76,7 @@ class FmuInstance:
         self.md = read_description(path)
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.messages: list[str] = []
+        self._dead = False  # after an error the FMU may take no further call (FMI 2.0: fmi2Error, fmi2Fatal)
 
         def logger(component, instance, status, category, message):
             self.messages.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message))
@@ -90,7 +91,7 @@ class FmuInstance:
         try:
             self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzip,
                                  modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-            self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
+            self.fmu.instantiate(callbacks=callbacks, loggingOn=True)
         except Exception as exc:
             raise FmuError(f"cannot instantiate: {self._why(exc)}", path=self.path) from None
         try:
@@ -98,6 +99,7 @@ class FmuInstance:
             self.set(start or {})
             self.fmu.enterInitializationMode()
         except Exception as exc:
+            self._dead = True
             raise FmuError(f"initialisation failed: {self._why(exc)}", path=self.path) from None
         if initialize:
             self.exit_initialization()
@@ -107,6 +109,7 @@ class FmuInstance:
         try:
             self.fmu.exitInitializationMode()
         except Exception as exc:
+            self._dead = True
             raise FmuError(f"initialisation failed: {self._why(exc)}", path=self.path) from None
 
     def _why(self, exc: Exception) -> str:
@@ -154,10 +157,14 @@ class FmuInstance:
         try:
             self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
         except Exception as exc:
+            self._dead = True
             raise FmuError(f"step at t = {t:g} s failed: {self._why(exc)}", path=self.path) from None
 
     def close(self) -> None:
         if not self._cleanup.alive:
+            return
+        if self._dead:  # no call into a failed FMU (pythonfmu's crashes); its files still go
+            self._cleanup()
             return
         try:
             self.fmu.terminate()
