@@ -12,7 +12,13 @@ from typer.testing import CliRunner
 
 pytest.importorskip("pythonfmu")
 pytest.importorskip("fmpy")
-pytest.importorskip("libcosimpy")
+try:
+    import libcosimpy  # noqa: F401  (a wheel for CPython 3.11 only)
+
+    HAVE_LIBCOSIM = True
+except ImportError:
+    HAVE_LIBCOSIM = False
+needs_libcosim = pytest.mark.skipif(not HAVE_LIBCOSIM, reason="libcosimpy has no wheel for this Python")
 
 import dhkit.reports.sea as sea_module  # noqa: E402
 from dhkit.fmi.cosim import read_case, run_case  # noqa: E402
@@ -43,7 +49,7 @@ def _after(run, t0):
                                                                           "speed_use", "theta")})
 
 
-@pytest.mark.parametrize("engine", ["fmpy", "libcosim"])
+@pytest.mark.parametrize("engine", ["fmpy", pytest.param("libcosim", marks=needs_libcosim)])
 def test_the_cosimulated_crane_equals_the_in_process_one(engine, in_process):
     robot = load_robot("knuckle")
     case = read_case(knuckle_case())
@@ -60,9 +66,10 @@ def test_the_cosimulated_crane_equals_the_in_process_one(engine, in_process):
     assert abs(eff["hook_z"] - eff_ref["hook_z"]) < 0.005  # within half a point
 
 
+@needs_libcosim
 def test_dhkit_cosim_writes_the_observer_csv_and_the_sea_report_files(tmp_path):
     out = tmp_path / "out"
-    result = runner.invoke(app, ["cosim", str(knuckle_case()), "--duration", "2", "--out", str(out), "--json"])
+    result = runner.invoke(app, ["cosim", str(knuckle_case()), "--duration", "1", "--out", str(out), "--json"])
     assert result.exit_code == 0, result.output
     summary = json.loads(result.output)
     assert [r["compensation"] for r in summary["runs"]] == ["off", "tip+winch"]
@@ -134,6 +141,7 @@ def test_run_and_view_take_a_vessel_fmu():
     plant.vessel_motion.close()
 
 
+@needs_libcosim
 def test_the_osp_case_loads_and_runs_in_libcosim_with_no_warning(capfd):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -148,6 +156,7 @@ def test_the_osp_case_loads_and_runs_in_libcosim_with_no_warning(capfd):
     assert "warning" not in (captured.err + captured.out).lower()
 
 
+@needs_libcosim
 def test_a_bad_value_in_the_case_is_one_line_not_an_abort(tmp_path):
     """libcosim aborts the process when an FMU fails in initialisation; dhkit cosim checks in FMPy first."""
     import shutil
