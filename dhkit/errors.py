@@ -20,6 +20,10 @@ class RobotFileError(DHKitError):
         super().__init__(prefix + message)
 
 
+class URDFImportError(RobotFileError):
+    """A URDF cannot become a D-H chain: the message names the file, line, joint or link."""
+
+
 class RobotNotFoundError(DHKitError):
     """A robot name is neither a shipped robot nor an existing file."""
 

@@ -4,6 +4,7 @@ same FK, random axes and origins too, and every refusal names the joint or link.
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -171,3 +172,106 @@ def test_cli_errors_are_one_line(tmp_path):
     result = runner.invoke(app, ["import", str(DATA / "lbr_iiwa_14_r820.urdf"), "--base", "base_link",
                                  "--tip", "tool0", "--convention", "craig", "-o", str(tmp_path / "x.xml")])
     assert result.exit_code == 2 and "standard or modified" in result.output
+
+
+# ---- vendor files as published (issue 19 item 4) --------------------------------------------------------
+def _tilted_gen3_lite(tilt: float) -> str:
+    """Kinova's Gen3 lite with J2's rounded roll (-3.1416) replaced by pi tilted by ``tilt`` [rad]."""
+    text = (DATA / "GEN3-LITE.urdf").read_text()
+    assert text.count('rpy="-3.1416 0 0"') == 1
+    return text.replace('rpy="-3.1416 0 0"', f'rpy="{-np.pi + tilt!r} 0 0"')
+
+
+@pytest.mark.parametrize("convention", ["standard", "modified"])
+def test_kinovas_gen3_lite_with_rounded_rpy_imports_and_says_what_it_costs(convention):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        res = import_urdf(DATA / "GEN3-LITE.urdf", "BASE", "DUMMY", convention)
+    assert res.robot.n == 6 and res.joint_names == ("J0", "J1", "J2", "J3", "J4", "J5")
+    (warning,) = [w for w in res.warnings if "parallel" in w]
+    assert "'J1' and 'J2' (7.3e-06 rad from parallel)" in warning and "rounded rpy?" in warning
+    # 3.1416 is pi + 7.3e-6: the D-H chain (J1 || J2 exactly) is that far off in orientation, and the
+    # ~0.5 m arm about 0.5 m * 7.3e-6 in position; the warning states it
+    assert 7.0e-6 < res.orientation_error < 7.6e-6 and 1e-6 < res.position_error < 5e-6
+    assert f"{res.position_error:.2g} m" in warning
+    assert max(abs(j.d) for j in res.robot.joints) < 0.3  # no 38 km offset
+    # independently: another seed and more samples
+    pos, rot = check_against_urdf(res.robot, (DATA / "GEN3-LITE.urdf").read_bytes(), "BASE", "DUMMY",
+                                  res.joint_names, samples=500, seed=7)
+    assert pos < 5e-6 and rot < 7.6e-6
+
+
+@pytest.mark.parametrize("tilt", [1e-5, 1e-7, 1e-8, 1e-9])
+def test_axes_tilted_within_the_tolerance_are_taken_as_parallel(tilt):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        res = import_urdf(_tilted_gen3_lite(tilt), "BASE", "DUMMY")
+    assert res.orientation_error == pytest.approx(tilt, rel=0.05, abs=1e-11)
+    assert res.position_error < 0.6 * tilt + 1e-11
+    assert any("taken as parallel" in w for w in res.warnings)
+
+
+def test_an_exact_pi_gives_no_warning_and_no_deviation():
+    res = import_urdf(_tilted_gen3_lite(0.0), "BASE", "DUMMY")
+    assert res.position_error < 1e-9 and not any("parallel" in w for w in res.warnings)
+
+
+@pytest.mark.parametrize("tilt, tol, words", [
+    (1e-3, 1e-4, r"joints 'J1' and 'J2': axes 0.001 rad from parallel, so their common normal lies 280 m"),
+    (3e-4, 1e-4, r"rounded rpy \(3.1416 for pi\)\? Axes within --parallel-tol \(0.0001 rad\)"),
+    (5e-3, 1e-2, r"more than the 0.001 m and rad allowed where axes are taken as parallel \(joints 'J1' and "
+                 r"'J2' \(0.005 rad from parallel\): rounded rpy\?\)"),
+])
+def test_refused_near_parallel_axes_say_why(tilt, tol, words):
+    with pytest.raises(URDFImportError, match=words):
+        import_urdf(_tilted_gen3_lite(tilt), "BASE", "DUMMY", parallel_tol=tol)
+
+
+def test_a_larger_tolerance_takes_a_small_tilt_as_parallel():
+    res = import_urdf(_tilted_gen3_lite(3e-4), "BASE", "DUMMY", parallel_tol=1e-3)
+    assert res.orientation_error == pytest.approx(3e-4, rel=0.05)
+
+
+def test_rethinks_sawyer_where_joints_and_links_share_names():
+    # 'right_hand' is a fixed joint and its child link; 'base' the root link
+    res = import_urdf(DATA / "sawyer.urdf", "base", "right_hand", "standard")
+    assert res.joint_names == tuple(f"right_j{i}" for i in range(7))
+    assert res.position_error < 1e-9 and res.orientation_error < 1e-9
+    assert res.robot.upper[6] == pytest.approx(4.7124) and res.robot.velocity_limit[0] == pytest.approx(1.74)
+    # the head_pan joint hangs off right_l0 and is not in the chain
+    pos, rot = check_against_urdf(res.robot, (DATA / "sawyer.urdf").read_bytes(), "base", "right_hand",
+                                  res.joint_names, samples=300, seed=3)
+    assert pos < 1e-9 and rot < 1e-9
+
+
+def test_a_revolute_joint_without_limit_imports_with_a_warning():
+    text = (DATA / "GEN3-LITE.urdf").read_text().replace(
+        '<limit lower="-2.67" upper="2.67" effort="7" velocity="0.35" />', "", 1)
+    res = import_urdf(text, "BASE", "DUMMY")
+    assert "joint 'J3' has no <limit lower upper>: limited to +-180 deg" in res.warnings
+    assert np.degrees(res.robot.upper[3]) == pytest.approx(180) and res.position_error < 5e-6
+
+
+def test_what_pinocchios_parser_refuses_is_one_line():
+    text = CHAIN.format(t="revolute", extra="")
+    with pytest.raises(URDFImportError, match=r"<urdf>:1: link.name: link 'c' is declared twice"):
+        import_urdf(text.replace('<link name="side"/>', '<link name="c"/>'), "a", "c")
+    # a joint off the chain naming a link that does not exist: the chain is fine, urdfdom refuses
+    with pytest.raises(URDFImportError) as info:
+        import_urdf(text.replace('<parent link="a"/><child link="side"/>', '<parent link="a"/><child link="x"/>'),
+                    "a", "c", path="t.urdf")
+    assert str(info.value) == ("t.urdf: Pinocchio's URDF parser (urdfdom) refuses the file: The XML stream "
+                               "does not contain a valid URDF model.")
+
+
+def test_cli_import_and_urdf_create_the_output_folder(tmp_path):
+    out = tmp_path / "new" / "deeper" / "lite.xml"
+    result = runner.invoke(app, ["import", str(DATA / "GEN3-LITE.urdf"), "--base", "BASE", "--tip", "DUMMY",
+                                 "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "taken as parallel" in result.output and dhkit.load_robot(out).n == 6
+    result = runner.invoke(app, ["import", str(DATA / "GEN3-LITE.urdf"), "--base", "BASE", "--tip", "DUMMY",
+                                 "-o", str(out), "--parallel-tol", "0.1"])
+    assert result.exit_code == 1 and "--parallel-tol 0.1: valid is 0 to 0.01 rad" in result.output
+    result = runner.invoke(app, ["urdf", "youbot", "-o", str(tmp_path / "u" / "youbot.urdf")])
+    assert result.exit_code == 0 and (tmp_path / "u" / "youbot.urdf").read_text().startswith("<?xml")

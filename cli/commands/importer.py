@@ -22,16 +22,22 @@ def register(app: typer.Typer) -> None:
         convention: Annotated[str, typer.Option(
             "--convention", help="standard (Rz Tz Tx Rx) or modified (Craig: Tx Rx Rz Tz).")] = "standard",
         name: Annotated[str | None, typer.Option("--name", help="Robot name (default: the URDF's).")] = None,
+        parallel_tol: Annotated[float, typer.Option(
+            "--parallel-tol", help="[rad] consecutive axes this close to parallel are taken as parallel (vendor "
+            "files round pi to 3.1416); the FK deviation it costs is printed. 0 to 0.01.")] = 1e-4,
         json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON (SI units).")] = False,
     ) -> None:
         """Turn the chain BASE -> TIP of a URDF into a D-H robot file; its FK is checked against the URDF first."""
-        from dhkit.model.urdf_import import import_urdf
+        from dhkit.model.urdf_import import MAX_PARALLEL_TOL, import_urdf
 
         if convention not in ("standard", "modified"):
             fail(f"--convention must be standard or modified; got '{convention}'", 2)
+        if not 0.0 <= parallel_tol <= MAX_PARALLEL_TOL:
+            fail(f"--parallel-tol {parallel_tol:g}: valid is 0 to {MAX_PARALLEL_TOL:g} rad")
         if output.is_dir():
             fail(f"-o {output}: is a folder; give a file name")
-        result = import_urdf(urdf, base, tip, convention, name=name)
+        result = import_urdf(urdf, base, tip, convention, name=name, parallel_tol=parallel_tol)
+        output.parent.mkdir(parents=True, exist_ok=True)
         output.write_text(result.xml)
         for warning in result.warnings:
             err_console.print(f"[yellow]warning:[/] {escape(warning)}", highlight=False)

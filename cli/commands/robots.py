@@ -148,6 +148,7 @@ def register(app: typer.Typer) -> None:
         if output is None:
             typer.echo(text, nl=False)
         else:
+            output.parent.mkdir(parents=True, exist_ok=True)
             output.write_text(text)
             console.print(f"wrote {output} ({len(text)} bytes)")
 

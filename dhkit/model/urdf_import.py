@@ -27,18 +27,19 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
-from dhkit.errors import RobotFileError
+from dhkit.errors import URDFImportError
 from dhkit.model.dh import matrix_rpy, pose
+from dhkit.model.urdf_check import CHECK_SAMPLES, check_against_urdf
+
+__all__ = ["ImportResult", "URDFImportError", "check_against_urdf", "dh_frames", "import_urdf"]
 
 MAX_URDF_BYTES = 8 << 20  # real URDFs with inline comments reach a few hundred kB
-PARALLEL_TOL = 1e-8  # |z_i x z_{i+1}| below this: parallel axes
+PARALLEL_TOL = 1e-4  # [rad] axes closer to parallel than this are taken as parallel (rounded rpy: 3.1416)
+MAX_PARALLEL_TOL = 1e-2  # [rad] the largest --parallel-tol accepted
 DISTANCE_TOL = 1e-9  # [m] axes closer than this intersect (or coincide)
-CHECK_SAMPLES = 200
+FAR_NORMAL = 10.0  # a common normal further than this times the chain's length from it: refused
 CHECK_TOL = 1e-6  # [m] and [rad]: the written file must reproduce the URDF's FK this closely
-
-
-class URDFImportError(RobotFileError):
-    """A URDF cannot become a D-H chain: the message names the file, line, joint or link."""
+SNAPPED_CHECK_TOL = 1e-3  # [m] and [rad]: ... or this closely where axes were taken as parallel
 
 
 @dataclass(frozen=True)
@@ -105,7 +106,11 @@ def _parse(data: bytes, path: str):
     joints: list[URDFJoint] = []
     for ctag, cattrs, cline, cchildren in children:
         if ctag == "link":
-            links[cattrs.get("name", "")] = cline
+            lname = cattrs.get("name", "")
+            if lname in links:
+                raise URDFImportError(f"link '{lname}' is declared twice (first on line {links[lname]})",
+                                      path=path, line=cline, field="link.name")
+            links[lname] = cline
         elif ctag == "joint":
             joints.append(_joint(cattrs, cline, cchildren, path))
     if not links:
@@ -209,7 +214,7 @@ def _closest(p1, u1, p2, u2):
     """Closest points ``(c1, c2)`` of two non-parallel lines."""
     w = p1 - p2
     b = u1 @ u2
-    den = 1.0 - b * b
+    den = float(np.cross(u1, u2) @ np.cross(u1, u2))  # 1 - b^2 without its cancellation near parallel
     s = (b * (u2 @ w) - (u1 @ w)) / den
     t = ((u2 @ w) - b * (u1 @ w)) / den
     return p1 + s * u1, p2 + t * u2
@@ -224,14 +229,19 @@ def _frame(origin, z, x) -> np.ndarray:
     return t
 
 
-def _normal(o_prev, x_prev, p1, u1, p2, u2):
+def axis_angle(u1, u2) -> float:
+    """Angle [rad] between two axis lines (directions ``u1``, ``u2``; antiparallel counts as parallel)."""
+    return math.atan2(float(np.linalg.norm(np.cross(u1, u2))), abs(float(u1 @ u2)))
+
+
+def _normal(o_prev, x_prev, p1, u1, p2, u2, parallel_tol=PARALLEL_TOL):
     """``(x, c1, c2)``: the common normal's direction from line 1 to line 2 and its feet on each line.
 
-    ``o_prev`` (a point on line 1) fixes the normal of parallel lines, ``x_prev`` the sign of an
-    intersection's normal and the direction of coincident lines.
+    ``o_prev`` (a point on line 1) fixes the normal of parallel lines (within ``parallel_tol`` [rad]),
+    ``x_prev`` the sign of an intersection's normal and the direction of coincident lines.
     """
     cross = np.cross(u1, u2)
-    if np.linalg.norm(cross) < PARALLEL_TOL:
+    if axis_angle(u1, u2) <= parallel_tol:
         c1 = p1 + u1 * ((o_prev - p1) @ u1)
         c2 = p2 + u2 * ((c1 - p2) @ u2)
         gap = c2 - c1
@@ -270,10 +280,11 @@ def _row_modified(m: np.ndarray):
     return theta, d, a, alpha
 
 
-def dh_frames(axes, tip: np.ndarray, convention: str):
+def dh_frames(axes, tip: np.ndarray, convention: str, parallel_tol: float = PARALLEL_TOL):
     """D-H frames ``(F_0 .. F_n)`` (standard) or ``(F_1 .. F_n)`` (modified) for axis lines at ``q = 0``.
 
-    ``axes`` is a list of ``(point, unit direction)`` in the base frame; ``tip`` the tip placement.
+    ``axes`` is a list of ``(point, unit direction)`` in the base frame; ``tip`` the tip placement;
+    axes within ``parallel_tol`` [rad] of parallel are treated as parallel.
     """
     n = len(axes)
     ps = [np.asarray(p, dtype=float) for p, _ in axes]
@@ -284,8 +295,9 @@ def dh_frames(axes, tip: np.ndarray, convention: str):
         x_hint = _perpendicular(us[0], np.array([1.0, 0, 0]))
         frames_o, frames_x = [o], [x_hint]
         for i in range(n - 1):
-            x, _c1, c2 = _normal(frames_o[-1], frames_x[-1], ps[i], us[i], ps[i + 1], us[i + 1])
-            if i == 0 and np.linalg.norm(x) > DISTANCE_TOL and abs(x @ us[0]) < 1e-9:
+            x, _c1, c2 = _normal(frames_o[-1], frames_x[-1], ps[i], us[i], ps[i + 1], us[i + 1], parallel_tol)
+            size = np.linalg.norm(x)
+            if i == 0 and size > DISTANCE_TOL and abs(x @ us[0]) < size * max(parallel_tol, 1e-9):
                 frames_x[0] = x / np.linalg.norm(x)
             frames_o.append(c2)
             frames_x.append(x / np.linalg.norm(x))
@@ -302,7 +314,7 @@ def dh_frames(axes, tip: np.ndarray, convention: str):
     origins, xs = [], []
     for i in range(n):
         if i < n - 1:
-            x, c1, c2 = _normal(o, x_prev, ps[i], us[i], ps[i + 1], us[i + 1])
+            x, c1, c2 = _normal(o, x_prev, ps[i], us[i], ps[i + 1], us[i + 1], parallel_tol)
             x = x / np.linalg.norm(x)
             origins.append(c1)
             xs.append(x)
@@ -328,16 +340,49 @@ def _placement_xml(tag: str, t: np.ndarray) -> str:
     return f'    <{tag} xyz="{xyz}" rpy="{rpy}"/>'
 
 
+def _near_parallel(axes, moving, parallel_tol: float, path: str) -> list[tuple[str, str, float]]:
+    """Consecutive axes taken as parallel though not exactly: ``(joint, next joint, angle [rad])``.
+
+    Axes a little further from parallel than ``parallel_tol`` have a common normal far from the
+    chain (1e-5 rad off over 0.3 m puts it 30 km away): D-H can write that only with absurd lengths
+    and no precision, so it is refused, naming the joints and the likely cause.
+    """
+    length = max(max(float(np.linalg.norm(p)) for p, _ in axes), 0.01)  # [m] the chain's extent at q = 0
+    snapped = []
+    for (p1, u1), (p2, u2), j1, j2 in zip(axes, axes[1:], moving, moving[1:]):
+        angle = axis_angle(u1, u2)
+        if angle <= parallel_tol:
+            if angle > 1e-10:  # not float noise of an exact rpy
+                snapped.append((j1.name, j2.name, angle))
+            continue
+        c1, c2 = _closest(p1, u1, p2, u2)
+        far = max(float(np.linalg.norm(c1 - p1)), float(np.linalg.norm(c2 - p2)))
+        if far > FAR_NORMAL * length:
+            raise URDFImportError(
+                f"joints '{j1.name}' and '{j2.name}': axes {angle:.2g} rad from parallel, so their common "
+                f"normal lies {far:.3g} m from the chain; rounded rpy (3.1416 for pi)? Axes within "
+                f"--parallel-tol ({parallel_tol:g} rad) are taken as parallel; raise it (at most "
+                f"{MAX_PARALLEL_TOL:g} rad) or write the rpy exactly", path=path, line=j2.line, field="origin.rpy")
+    return snapped
+
+
 def import_urdf(source: str | Path | bytes, base: str, tip: str, convention: str = "standard",
-                name: str | None = None, path: str | None = None) -> ImportResult:
+                name: str | None = None, path: str | None = None,
+                parallel_tol: float = PARALLEL_TOL) -> ImportResult:
     """Turn the chain ``base`` → ``tip`` of a URDF (a path, or its text) into a D-H robot file.
 
-    Raises :class:`URDFImportError` naming the joint or link when the chain cannot be converted, and
-    when the written file's FK deviates from the URDF's by more than ``CHECK_TOL``.
+    Consecutive axes within ``parallel_tol`` [rad] of parallel are taken as parallel (vendor files
+    round pi to 3.1416); the FK deviation that costs is measured and warned of. Raises
+    :class:`URDFImportError` naming the joint or link when the chain cannot be converted, and when the
+    written file's FK deviates from the URDF's by more than ``CHECK_TOL`` (``SNAPPED_CHECK_TOL`` where
+    axes were taken as parallel).
     """
     if convention not in ("standard", "modified"):
         raise URDFImportError(f"convention '{convention}' is not valid; valid: standard, modified",
                               field="convention")
+    if not 0.0 <= parallel_tol <= MAX_PARALLEL_TOL:
+        raise URDFImportError(f"{parallel_tol:g} rad is not valid; valid: 0 to {MAX_PARALLEL_TOL:g} rad",
+                              field="parallel_tol")
     if isinstance(source, Path) or (isinstance(source, str) and not source.lstrip().startswith("<")):
         p = Path(source)
         path = path or str(p)
@@ -363,7 +408,8 @@ def import_urdf(source: str | Path | bytes, base: str, tip: str, convention: str
             axes.append((t[:3, 3].copy(), t[:3, :3] @ j.axis))
             moving.append(j)
     tip_t = t
-    frames = dh_frames(axes, tip_t, convention)
+    snapped = _near_parallel(axes, moving, parallel_tol, path)
+    frames = dh_frames(axes, tip_t, convention, parallel_tol)
 
     rows = []
     if convention == "standard":
@@ -390,7 +436,8 @@ def import_urdf(source: str | Path | bytes, base: str, tip: str, convention: str
     for j, (theta, d, a, alpha) in zip(moving, rows):
         revolute = j.type in ("revolute", "continuous")
         if j.type == "continuous" or (revolute and (j.lower is None or j.upper is None)):
-            warnings.append(f"joint '{j.name}' is continuous (or has no limits): limited to +-180 deg")
+            why = "is continuous" if j.type == "continuous" else "has no <limit lower upper>"
+            warnings.append(f"joint '{j.name}' {why}: limited to +-180 deg")
             lo, hi = -180.0, 180.0
         elif j.lower is None or j.upper is None:
             raise URDFImportError(f"prismatic joint '{j.name}' needs <limit lower=... upper=...>", path=path,
@@ -417,10 +464,18 @@ def import_urdf(source: str | Path | bytes, base: str, tip: str, convention: str
     from dhkit.model.robot import robot_from_string
 
     robot = robot_from_string(draft.replace("@SOURCE@", "check"), path="<import>")
-    pos_err, rot_err = check_against_urdf(robot, data, base, tip, [j.name for j in moving])
-    if pos_err > CHECK_TOL or rot_err > CHECK_TOL:
+    pos_err, rot_err = check_against_urdf(robot, data, base, tip, [j.name for j in moving], path=path)
+    pairs = ", ".join(f"'{a}' and '{b}' ({angle:.2g} rad from parallel)" for a, b, angle in snapped)
+    tol = SNAPPED_CHECK_TOL if snapped else CHECK_TOL
+    if pos_err > tol or rot_err > tol:
+        why = (f"more than the {tol:g} m and rad allowed where axes are taken as parallel (joints {pairs}: "
+               "rounded rpy?); lower --parallel-tol or write the rpy exactly" if snapped else "please report this file")
         raise URDFImportError(f"the D-H chain does not reproduce the URDF (position error {pos_err:.3g} m, "
-                              f"orientation error {rot_err:.3g} rad); please report this file", path=path)
+                              f"orientation error {rot_err:.3g} rad); {why}", path=path)
+    if snapped:
+        warnings.append(f"the axes of joints {pairs} are taken as parallel (rounded rpy? --parallel-tol "
+                        f"{parallel_tol:g} rad): the D-H chain deviates from the URDF by up to {pos_err:.2g} m, "
+                        f"{rot_err:.2g} rad")
     source_text = (f"Imported by 'dhkit import' from {escape(Path(path).name)}, chain {escape(base)} to "
                    f"{escape(tip)}, by the common-normal construction; limits and speeds as in the URDF. "
                    f"FK checked against the URDF (Pinocchio) on {CHECK_SAMPLES} seeded joint vectors: largest "
@@ -430,42 +485,3 @@ def import_urdf(source: str | Path | bytes, base: str, tip: str, convention: str
     return ImportResult(xml=xml, robot=robot, warnings=tuple(warnings), position_error=pos_err,
                         orientation_error=rot_err, samples=CHECK_SAMPLES,
                         joint_names=tuple(j.name for j in moving))
-
-
-def _angle(delta: np.ndarray) -> float:
-    """Rotation angle [rad] of a 3x3 rotation, accurate near 0 (atan2 of the skew part and the trace)."""
-    skew = np.array([delta[2, 1] - delta[1, 2], delta[0, 2] - delta[2, 0], delta[1, 0] - delta[0, 1]])
-    return float(np.arctan2(0.5 * np.linalg.norm(skew), 0.5 * (np.trace(delta) - 1)))
-
-
-def check_against_urdf(robot, urdf: bytes | str, base: str, tip: str, joint_names, samples: int = CHECK_SAMPLES,
-                       seed: int = 0) -> tuple[float, float]:
-    """Largest ``(position [m], orientation [rad])`` deviation of ``robot``'s FK from the URDF's (Pinocchio).
-
-    The URDF is loaded whole; joints outside the chain stay at zero, ``robot``'s joints are matched by
-    name. Samples are seeded uniform draws inside ``robot``'s limits.
-    """
-    import pinocchio as pin
-
-    text = urdf.decode() if isinstance(urdf, bytes) else urdf
-    model = pin.buildModelFromXML(text)
-    data = model.createData()
-    fb, ft = model.getFrameId(base), model.getFrameId(tip)
-    rng = np.random.default_rng(seed)
-    qs = rng.uniform(robot.lower, robot.upper, size=(samples, robot.n))
-    ours = robot.fk_batch_transforms(qs)
-    pos_err = rot_err = 0.0
-    ids = [model.getJointId(n) for n in joint_names]
-    for q, mine in zip(qs, ours):
-        qp = pin.neutral(model)
-        for jid, v in zip(ids, q):
-            jm = model.joints[jid]
-            if jm.nq == 2:
-                qp[jm.idx_q:jm.idx_q + 2] = (math.cos(v), math.sin(v))
-            else:
-                qp[jm.idx_q] = v
-        pin.framesForwardKinematics(model, data, qp)
-        ref = (data.oMf[fb].inverse() * data.oMf[ft]).homogeneous
-        pos_err = max(pos_err, float(np.linalg.norm(ref[:3, 3] - mine[:3, 3])))
-        rot_err = max(rot_err, _angle(ref[:3, :3].T @ mine[:3, :3]))
-    return pos_err, rot_err
