@@ -59,8 +59,8 @@ def main(argv: list[str] | None = None) -> None:
         message = " ".join(exc.format_message().split())
         err_console.print(f"[bold red]error:[/] {escape(message)}{escape(hint)}", highlight=False)
         sys.exit(exc.exit_code)
-    except _Abort:
-        err_console.print("[bold red]aborted[/]")
+    except _Abort:  # Ctrl-C in a batch command (README, "Stopping a command"): 130, as a shell reports it
+        err_console.print("[bold red]interrupted[/] (Ctrl-C): nothing more was written")
         sys.exit(130)
     sys.exit(code if isinstance(code, int) else 0)
 

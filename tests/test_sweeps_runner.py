@@ -1,10 +1,12 @@
 """Studies on Dask: 1 worker, 2 workers and an external cluster give identical tables; a killed worker
-loses and duplicates nothing; Ctrl-C then a rerun computes only the missing cells."""
+loses and duplicates nothing; Ctrl-C then a rerun computes only the missing cells; a damaged cell file
+is set aside and computed again."""
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -174,6 +176,7 @@ def test_ctrl_c_then_rerun_computes_only_the_missing_cells(tmp_path):
             proc.kill()
             proc.wait()
     assert proc.returncode == 130, err.decode()
+    assert "cells are stored in" in err.decode() and "rerun the same command to resume" in err.decode()
     stored = {p.stem for p in (out / "cells").glob("*.parquet")}
     assert 2 <= len(stored) < 12  # interrupted mid-study, whole cells only
     assert not list((out / "cells").glob(".*tmp"))  # no half-written cell
@@ -184,3 +187,29 @@ def test_ctrl_c_then_rerun_computes_only_the_missing_cells(tmp_path):
     assert result["cells"] == 12 and result["cached"] == len(stored) and result["computed"] == 12 - len(stored)
     assert result["failed"] == 0 and Path(result["results"]).is_file()
     assert (out / "report.html").is_file()
+
+
+def test_a_truncated_or_emptied_cell_is_computed_again_and_said(small, tmp_path):
+    study, one = small
+    out = tmp_path / "damaged"
+    shutil.copytree(one.out, out)
+    cells = sorted((out / "cells").glob("*.parquet"))
+    truncated, emptied = cells[3], cells[7]
+    truncated.write_bytes(truncated.read_bytes()[: truncated.stat().st_size // 2])
+    emptied.write_bytes(b"")
+    (study.path.parent / "small.toml").write_text(SMALL, encoding="utf-8")
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    run = subprocess.run(_sweep([str(study.path), "--out", str(out), "--workers", "1", "--json"], tmp_path),
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=HANG_GUARD)
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout)
+    assert result["computed"] == 2 and result["cached"] == 34 and result["failed"] == 0
+    damaged = {d["key"]: d["error"] for d in result["damaged"]}
+    assert set(damaged) == {truncated.stem, emptied.stem}
+    assert "Parquet file size is 0 bytes" in damaged[emptied.stem]
+    for path in (truncated, emptied):
+        assert f"{path.stem}.parquet could not be read" in run.stderr
+        assert path.with_suffix(".damaged").is_file()  # kept for a look, never read
+    assert _table(out / "results.parquet").equals(_table(one.results))  # the same rows as before the damage
+    again = run_study(study, out, workers=1)  # every cell stored and sound: no engine, nothing computed
+    assert again.damaged == () and again.computed == 0 and again.cached == 36

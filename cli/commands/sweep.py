@@ -54,14 +54,17 @@ def register(app: typer.Typer) -> None:
         Writes cells/<key>.parquet as each cell finishes, then results.parquet, summary.json, heatmaps and a
         self-contained report.html. Exit code 3 when some cells failed (rerun to retry them).
         """
-        with _terminate_like_ctrl_c():
-            _sweep(study_file, out, workers, scheduler, json_out)
+        with _terminate_like_ctrl_c() as signals:
+            _sweep(study_file, out, workers, scheduler, json_out, signals)
 
 
-def _sweep(study_file: Path, out: Path | None, workers: int | None, scheduler: str | None, json_out: bool) -> None:
+def _sweep(study_file: Path, out: Path | None, workers: int | None, scheduler: str | None, json_out: bool,
+           signals: list[int]) -> None:
     """The body of ``dhkit sweep``."""
+    import signal
+
     from dhkit.sweeps.report import write_report
-    from dhkit.sweeps.runner import run_study
+    from dhkit.sweeps.runner import finished_keys, run_study
     from dhkit.sweeps.study import load_study
 
     if workers is not None and scheduler is not None:
@@ -98,7 +101,20 @@ def _sweep(study_file: Path, out: Path | None, workers: int | None, scheduler: s
                 return
             progress.update(task, completed=done - started["cached"], failed=failed)
 
-        outcome = run_study(study, folder, workers=workers, scheduler=scheduler, progress=report)
+        try:
+            outcome = run_study(study, folder, workers=workers, scheduler=scheduler, progress=report)
+        except KeyboardInterrupt:
+            interrupted = True
+        else:
+            interrupted = False
+    if interrupted:  # the batch-job rule (README): 130 after Ctrl-C, 143 after SIGTERM
+        stored = len(finished_keys(folder) & {c.key for c in study.cells()})
+        err_console.print(f"interrupted: {stored} of {len(study.cells())} cells are stored in "
+                          f"{escape(str(folder / 'cells'))}; rerun the same command to resume", highlight=False)
+        raise typer.Exit(128 + (signals[0] if signals else signal.SIGINT))
+    for bad in outcome.damaged:
+        err_console.print(f"[yellow]warning:[/] {escape(str(folder / 'cells' / bad['key']))}.parquet could not be "
+                          f"read ({escape(bad['error'])}): set aside as .damaged and computed again", highlight=False)
     files = write_report(study, outcome.results, folder, outcome)
     if json_out:
         print_json(dict(outcome.to_json(), report=str(files["html"])))
@@ -119,15 +135,18 @@ def _terminate_like_ctrl_c():
     import signal
     import threading
 
+    received: list[int] = []  # the signal that stopped it, for the exit status
+
     def interrupt(signum, frame):
+        received.append(signum)
         raise KeyboardInterrupt
 
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield received
         return
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:
-        yield
+        yield received
     finally:
         signal.signal(signal.SIGTERM, previous)
 

@@ -5,11 +5,14 @@ Layout of the output folder::
     cells/<key>.parquet   one cell's rows, written (atomically) as the cell finishes
     results.parquet       every row of the study's cells, in cell order (rebuilt at the end)
     failures.json         cells whose task raised (retried by the next run)
+    cells/<key>.damaged   a stored cell that could not be read back (truncated, emptied): set aside, recomputed
 
 Why Parquet (pyarrow): typed columns (a joint vector stays a list of float64, a bool stays a bool)
 and one file per cell, written to a temporary name and renamed, so an interrupted run leaves either
-a whole cell or none; a rerun lists ``cells/`` and computes only the missing keys. A CSV appended
-row by row would need its own locking and type guessing to get the same guarantees.
+a whole cell or none; a rerun lists ``cells/``, reads each stored cell back (a file damaged
+afterwards, by a full disk or by hand, is set aside and computed again) and computes only the
+missing keys. A CSV appended row by row would need its own locking and type guessing to get the
+same guarantees.
 
 Determinism: a cell's random numbers come from its ``setting_key`` and each target's index
 (:mod:`dhkit.sweeps.study`); the solver is reset before each cold target and at the start of a warm
@@ -21,6 +24,7 @@ cell. With a budget in generations or iterations (and a generous ``time_limit``)
 from __future__ import annotations
 
 import json
+import logging
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,6 +36,7 @@ import numpy as np
 from dhkit.jsonable import jsonable
 from dhkit.sweeps.study import Cell, Study
 
+logger = logging.getLogger(__name__)
 WARMUP_SEED = 2**31 - 1  # the throw-away warm-up solve's RNG; never a target's stream
 COLUMNS = (
     "key", "robot", "fingerprint", "solver", "setting", "params", "target_set", "mode", "seed", "repetition",
@@ -51,11 +56,13 @@ class SweepOutcome:
     out: Path
     failures: tuple[dict, ...] = ()
     interrupted: bool = False
+    damaged: tuple[dict, ...] = ()  # stored cells that could not be read back: {"key", "error"}; recomputed
 
     def to_json(self) -> dict[str, Any]:
         return {
             "cells": self.cells, "computed": self.computed, "cached": self.cached, "failed": self.failed,
             "results": str(self.results), "out": str(self.out), "failures": list(self.failures),
+            "damaged": list(self.damaged),
         }  # fmt: skip
 
 
@@ -151,9 +158,37 @@ def write_cell(out: Path, rows: dict[str, list]) -> Path:
 
 
 def finished_keys(out: Path) -> set[str]:
-    """Keys of the cells whose results are stored in ``out/cells``."""
+    """Keys of the cells whose results are stored in ``out/cells`` (not checked: see :func:`check_cell`)."""
     folder = out / "cells"
     return {p.stem for p in folder.glob("*.parquet")} if folder.is_dir() else set()
+
+
+def check_cell(out: Path, cell: Cell) -> str | None:
+    """Why the stored file of ``cell`` cannot be used (a truncated or emptied file, other rows), or ``None``.
+
+    The whole file is read (a cell is a few kB): a file cut short, emptied by a full disk or edited
+    by hand loses its footer or its rows, and the results table must not be built from it.
+    """
+    import pyarrow.parquet as pq
+
+    path = cell_path(out, cell.key)
+    try:
+        table = pq.read_table(path)
+    except Exception as exc:  # pyarrow raises ArrowInvalid, OSError, ... for the ways a file can be damaged
+        return " ".join(str(exc).split()) or type(exc).__name__
+    if not table.schema.equals(_schema()):
+        return "its columns are not a cell's"
+    if table.num_rows != len(cell.indices) or set(table.column("key").to_pylist()) != {cell.key}:
+        return f"{table.num_rows} rows where the cell has {len(cell.indices)} targets"
+    return None
+
+
+def _set_aside(out: Path, cell: Cell, error: str) -> dict:
+    """Move a damaged cell file to ``cells/<key>.damaged`` (kept for a look, never read) and say why."""
+    path = cell_path(out, cell.key)
+    os.replace(path, path.with_suffix(".damaged"))
+    logger.info("%s: damaged (%s); the cell is computed again", path, error)
+    return {"key": cell.key, "error": error}
 
 
 def read_results(out: Path, cells: list[Cell]):
@@ -214,6 +249,11 @@ def run_study(
     (out / "cells").mkdir(parents=True, exist_ok=True)
     cells = study.cells()
     done_keys = finished_keys(out)
+    damaged = []
+    for cell in cells:
+        if cell.key in done_keys and (error := check_cell(out, cell)) is not None:
+            damaged.append(_set_aside(out, cell, error))
+            done_keys.discard(cell.key)
     todo = [c for c in cells if c.key not in done_keys]
     cached = len(cells) - len(todo)
     computed = 0
@@ -248,7 +288,7 @@ def run_study(
     _write_failures(out, failures)
     results = write_results(out, study, cells)
     return SweepOutcome(cells=len(cells), computed=computed, cached=cached, failed=len(failures),
-                        results=results, out=out, failures=tuple(failures))
+                        results=results, out=out, failures=tuple(failures), damaged=tuple(damaged))
 
 
 def _write_failures(out: Path, failures: list[dict]) -> None:
