@@ -75,8 +75,9 @@ def _check_out(out: Path, subfolders: list[str] = ()) -> None:
         fail(f"--out: cannot create the folder {out}: {exc.strerror or exc}")
 
 
-def _progress(unit: str) -> Progress:
-    # on stderr: stdout carries the results (a table, or JSON for scripts)
+def progress_bar(unit: str, terminal_only: bool = False) -> Progress:
+    # on stderr: stdout carries the results (a table, or JSON for scripts); ``terminal_only``: nothing
+    # at all when stderr is a file or a pipe (no final bar in a log)
     return Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -85,6 +86,7 @@ def _progress(unit: str) -> Progress:
         TimeElapsedColumn(),
         console=err_console,
         transient=False,
+        disable=terminal_only and not err_console.is_terminal,
     )
 
 
@@ -260,7 +262,7 @@ def register(app: typer.Typer) -> None:
         several = len(robots) * len(specs) > 1
         _check_out(out, folders if several else [])
         results, files = [], []
-        with _progress("targets") as progress:
+        with progress_bar("targets") as progress:
             for r in robots:
                 targets = r.workspace.grid(n)
                 ref_task = progress.add_task(f"{r.name}: best achievable (cached)", total=None)

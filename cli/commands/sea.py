@@ -10,6 +10,7 @@ import typer
 from rich import box
 from rich.table import Table
 
+from dhkit_cli.commands.reports import progress_bar
 from dhkit_cli.common import console, errors_to_exit, fail, load, print_json
 
 
@@ -24,7 +25,9 @@ def register(app: typer.Typer) -> None:
         heading: Annotated[
             float, typer.Option("--heading", help="Wave direction of travel vs the bow \\[deg] (180: head seas).")
         ] = 150.0,
-        duration: Annotated[float, typer.Option("--duration", help="Simulated time per run \\[s].")] = 300.0,
+        duration: Annotated[float, typer.Option(
+            "--duration", help="Simulated time per run \\[s], more than 10 and at most 3600; the three runs take "
+            "about as long again to compute (300 s: about 5 min on a 2-core machine).")] = 300.0,
         seed: Annotated[int, typer.Option("--seed", help="Seed of the wave record (>= 0).")] = 1,
         dt: Annotated[float, typer.Option("--dt", help="Control tick \\[s].")] = 0.05,
         mode: Annotated[
@@ -47,7 +50,8 @@ def register(app: typer.Typer) -> None:
 
         No sockets; per run: efficiency per axis, saturation, limit violations, hook swing; CSV, JSON, PNG, HTML.
         """
-        from dhkit.reports.sea import AXES, sea_report
+        from dhkit.control.compensation import MODES
+        from dhkit.reports.sea import MAX_DURATION, SETTLE, efficiency_text, sea_report
         from dhkit.sea.spectrum import SeaState
         from dhkit.sea.vessel import read_mru_log, read_rao_csv
 
@@ -57,22 +61,33 @@ def register(app: typer.Typer) -> None:
             fail(f"--seed must be >= 0, got {seed}")
         if not (math.isfinite(dt) and 0.005 <= dt <= 0.2):
             fail(f"--dt must be within 0.005 to 0.2 s, got {dt}")
+        if not (math.isfinite(duration) and SETTLE < duration <= MAX_DURATION):
+            fail(f"--duration must be more than {SETTLE:g} s (the settling time) and at most {MAX_DURATION:g} s per "
+                 f"run, got {duration:g}")
         r = load(robot)
         sea = SeaState(hs, tp, gamma=gamma, heading=math.radians(heading))
         table = read_rao_csv(rao) if rao is not None else None
         motion = read_mru_log(mru_log) if mru_log is not None else None
-        summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out,
-                             mode=mode)
+        with progress_bar("s simulated", terminal_only=True) as bar:  # on stderr: stdout carries the table or the JSON
+            tasks = {m: bar.add_task(f"{r.name} at sea · compensation {m}", total=round(duration))
+                     for m in MODES}
+            summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out,
+                                 mode=mode, progress=lambda m, t: bar.update(tasks[m], completed=round(t)))
         if json_out:
             print_json(summary)
             return
         t = Table(title=f"{r.name} at sea: Hs {hs:g} m, Tp {tp:g} s, heading {heading:g}°, seed {seed}, "
                         f"{duration:g} s, {mode} mode", box=box.SIMPLE)
-        for col in ("compensation", *(f"eff {a}" for a in AXES), "saturation", "limit viol.", "max swing"):
+        axes, hook = summary["axes"], summary["hook"]
+        for col in ("compensation", *(f"eff {a}" for a in axes), "saturation", "limit viol.") + (
+                ("max swing",) if hook else ()):
             t.add_column(col, justify="right")
         for run in summary["runs"]:
             eff = run["efficiency"]
-            t.add_row(run["compensation"], *(f"{100 * eff[a]:.1f} %" for a in AXES), f"{100 * run['saturation']:.1f} %",
-                      str(run["limit_violations"]), f"{run['swing_max_deg']:.2f}°")
+            t.add_row(run["compensation"], *(efficiency_text(eff[a]) for a in axes), f"{100 * run['saturation']:.1f} %",
+                      str(run["limit_violations"]), *([f"{run['swing_max_deg']:.2f}°"] if hook else []))
+        t.caption = (f"eff = 1 - std(compensated) / std(off), earth frame; n/a for off and where off moves less "
+                     f"than {1000 * summary['efficiency_floor_m']:g} mm (std)")
+        t.caption_justify = "left"
         console.print(t)
         console.print(f"files in {out}: summary.json, timeseries.csv, sea.png, report.html")

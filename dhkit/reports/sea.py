@@ -3,8 +3,11 @@
 For each compensation mode the same seeded vessel motion drives the plant; the operator holds a
 neutral stick (position mode: the tip should stay at the mapping's centre ``x_w``, earth-fixed; the
 winch at its starting length). Compensation efficiency per axis is ``1 - std(compensated) /
-std(off)`` of the earth-frame tip and hook. The first ``settle`` seconds (the hook starts hanging
-still while the sea is already running) are left out of the statistics and the files.
+std(off)`` of the earth-frame tip and hook (the hook only on a robot with one); where the
+uncompensated motion's std is below ``EFFICIENCY_FLOOR`` the ratio means nothing (a calm sea, an
+axis the waves do not move) and the efficiency is ``None`` (n/a), as it is for the off run itself.
+The first ``settle`` seconds (the hook starts hanging still while the sea is already running) are
+left out of the statistics and the files. Spectra are Welch PSD estimates in [m^2/Hz].
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +32,11 @@ from dhkit.sim.plant import MujocoPlant
 
 DEFAULT_DT = 0.05  # [s] 20 Hz, the control loop's tick
 SETTLE = 10.0  # [s]
+MAX_DURATION = 3600.0  # [s] simulated per run (3 runs of it take about as long again to compute)
+EFFICIENCY_FLOOR = 0.005  # [m] std of the uncompensated motion below which an efficiency is n/a
 AXES = ("tip_x", "tip_y", "tip_z", "hook_z")
+NO_MOTION_PSD = 1e-20  # [m^2/Hz] a PSD peak below this is float noise (amplitudes of 1e-10 m)
+SPECTRUM_SEGMENT = 60.0  # [s] the shortest Welch segment: a resolution of 1/60 Hz for waves of 0.05-0.3 Hz
 TIMESERIES_COLUMNS = ("t", "compensation", "tip_x", "tip_y", "tip_z", "hook_x", "hook_y", "hook_z",
                       "heave", "roll", "pitch", "rope", "swing_angle")
 
@@ -69,19 +77,31 @@ def _violations(robot, cmd, previous=None, tol: float = 1e-9) -> int:
     return bad
 
 
+def axes_of(robot) -> tuple[str, ...]:
+    """The axes an efficiency is given for: the tip's three, and ``hook_z`` where there is a hook."""
+    return AXES if robot.end_effector is not None else AXES[:3]
+
+
+def check_duration(duration: float) -> None:
+    """Refuse a run length outside (``SETTLE``, ``MAX_DURATION``] [s]: the error says the bounds."""
+    if not (math.isfinite(duration) and SETTLE < duration <= MAX_DURATION):
+        raise InvalidParameterError(f"duration must be more than the {SETTLE:g} s settling time and at most "
+                                    f"{MAX_DURATION:g} s per run, got {duration:g}")
+
+
 def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed: int, dt: float = DEFAULT_DT,
                rao: RAOTable | None = None, motion=None, solver: str = "dls", rope: float | None = None,
-               mru_dropout: tuple[float, float] | None = None, mode: str = "position") -> SeaRun:
+               mru_dropout: tuple[float, float] | None = None, mode: str = "position",
+               progress: Callable[[float], None] | None = None) -> SeaRun:
     """One run of the loop without sockets. ``motion`` overrides the sea (e.g. a replayed MRU log);
     ``mru_dropout`` ``(start, end)`` [s] silences the MRU (the stale test); ``mode`` the controller's
     (``position``: the stick holds the tip at ``x_w``; ``velocity``: a released stick, so only the
-    compensation's feed-forward moves the arm)."""
+    compensation's feed-forward moves the arm); ``progress(t)`` after each tick, ``t`` [s] simulated."""
     if compensation not in MODES:
         raise InvalidParameterError(f"compensation '{compensation}' is not one of {', '.join(MODES)}")
     if robot.mount is None:
         raise InvalidParameterError(f"robot '{robot.name}' has no <mount>: it stands on fixed ground, not at sea")
-    if not (math.isfinite(duration) and duration > SETTLE):
-        raise InvalidParameterError(f"duration must be more than the {SETTLE:g} s settling time, got {duration}")
+    check_duration(duration)
     motion = motion if motion is not None else VesselMotion(wave_components(sea, seed), rao)
     ctrl = Controller(robot, solver, mode=mode)
     x_w = ctrl.mapping.x_w
@@ -124,6 +144,8 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
         rows["swing"].append(st.swing_angle if st.swing_angle is not None else 0.0)
         rows["use"].append(np.abs(qdot) / limits)
         rows["theta"].append(st.theta)
+        if progress is not None:
+            progress(st.t)
     keep = np.asarray(rows["t"]) >= SETTLE
     arr = {k: np.asarray(v)[keep] for k, v in rows.items()}
     return SeaRun(compensation=compensation, t=arr["t"], tip=arr["tip"], hook=arr["hook"], pose=arr["pose"],
@@ -131,43 +153,60 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
                   saturation=comp.saturation, limit_violations=violations, stale_ticks=comp.stale_ticks)
 
 
-def efficiency(run: SeaRun, off: SeaRun) -> dict[str, float]:
-    """``1 - std(run) / std(off)`` per axis (earth frame): tip x, y, z and hook z."""
-    def std(r: SeaRun):
-        return np.array([r.tip[:, 0].std(), r.tip[:, 1].std(), r.tip[:, 2].std(), r.hook[:, 2].std()])
+def _std(r: SeaRun) -> dict[str, float]:
+    """std [m] of the earth-frame tip x, y, z and hook z."""
+    return {"tip_x": float(r.tip[:, 0].std()), "tip_y": float(r.tip[:, 1].std()), "tip_z": float(r.tip[:, 2].std()),
+            "hook_z": float(r.hook[:, 2].std())}
 
-    ratio = std(run) / np.maximum(std(off), 1e-12)
-    return {k: float(1.0 - v) for k, v in zip(AXES, ratio)}
+
+def efficiency(run: SeaRun, off: SeaRun, axes=AXES) -> dict[str, float | None]:
+    """``1 - std(run) / std(off)`` per axis (earth frame); ``None`` (n/a) for the off run itself and where
+    ``std(off)`` is below ``EFFICIENCY_FLOOR``, since a ratio of two near-zero motions means nothing."""
+    mine, base = _std(run), _std(off)
+    return {a: None if run.compensation == "off" or base[a] < EFFICIENCY_FLOOR else 1.0 - mine[a] / base[a]
+            for a in axes}
+
+
+def efficiency_text(value: float | None) -> str:
+    """An efficiency for a table: ``87.3 %``, or ``n/a``."""
+    return "n/a" if value is None else f"{100 * value:.1f} %"
 
 
 def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, dt: float = DEFAULT_DT,
                rao: RAOTable | None = None, motion=None, modes=MODES, out: str | Path | None = None,
-               mode: str = "position") -> dict:
-    """All three runs, the summary (``summary.json``'s content) and, with ``out``, the files."""
+               mode: str = "position", progress: Callable[[str, float], None] | None = None) -> dict:
+    """All three runs, the summary (``summary.json``'s content) and, with ``out``, the files.
+
+    ``progress(compensation, t)`` after each tick of each run, ``t`` [s] simulated in that run.
+    """
+    check_duration(duration)
     runs = {m: run_at_sea(robot, sea, compensation=m, duration=duration, seed=seed, dt=dt, rao=rao, motion=motion,
-                          mode=mode)
+                          mode=mode, progress=None if progress is None else (lambda t, m=m: progress(m, t)))
             for m in modes}
     off = runs.get("off")
+    axes = axes_of(robot)
+    hook = robot.end_effector is not None
     summary_runs = []
     for m, r in runs.items():
-        eff = efficiency(r, off) if off is not None else {}
+        eff = efficiency(r, off, axes) if off is not None else {}
+        std = _std(r)
         summary_runs.append({
             "compensation": m,
             "efficiency": eff,
             "saturation": r.saturation,  # speed or acceleration limit reached
             "limit_violations": r.limit_violations,
             "stale_ticks": r.stale_ticks,
-            "std": {"tip_x": float(r.tip[:, 0].std()), "tip_y": float(r.tip[:, 1].std()),
-                    "tip_z": float(r.tip[:, 2].std()), "hook_z": float(r.hook[:, 2].std())},
+            "std": {a: std[a] for a in axes},
             "speed_use_max": float(r.speed_use.max()) if r.speed_use.size else 0.0,
             "speed_use_mean": float(r.speed_use.mean()) if r.speed_use.size else 0.0,
-            "swing_max_deg": float(np.degrees(r.swing.max())) if r.swing.size else 0.0,
-            "swing_rms_deg": float(np.degrees(np.sqrt(np.mean(r.swing**2)))) if r.swing.size else 0.0,
+            "swing_max_deg": float(np.degrees(r.swing.max())) if hook and r.swing.size else None,
+            "swing_rms_deg": float(np.degrees(np.sqrt(np.mean(r.swing**2)))) if hook and r.swing.size else None,
         })
     summary = {
         "robot": robot.name,
         "sea": {"hs": sea.hs, "tp": sea.tp, "gamma": sea.gamma, "heading_deg": math.degrees(sea.heading)},
         "seed": seed, "duration_s": duration, "dt_s": dt, "settle_s": SETTLE, "mode": mode,
+        "axes": list(axes), "hook": hook, "efficiency_floor_m": EFFICIENCY_FLOOR,
         "vessel_source": (motion.source if hasattr(motion, "source")
                           else (rao.source if rao is not None else "default RAO table")),
         "runs": summary_runs,
@@ -200,27 +239,45 @@ def _plot(path: Path, summary: dict, runs: dict[str, SeaRun]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(4, 2, figsize=(12, 11))
-    series = [("tip_x", lambda r: r.tip[:, 0]), ("tip_y", lambda r: r.tip[:, 1]), ("tip_z", lambda r: r.tip[:, 2]),
-              ("hook_z", lambda r: r.hook[:, 2])]
+    from dhkit.reports.spectra import welch_psd
+
+    getters = {"tip_x": lambda r: r.tip[:, 0], "tip_y": lambda r: r.tip[:, 1], "tip_z": lambda r: r.tip[:, 2],
+               "hook_z": lambda r: r.hook[:, 2]}
+    series = [(a, getters[a]) for a in summary.get("axes", AXES)]
+    fig, axes = plt.subplots(len(series), 2, figsize=(12, 2.75 * len(series) + 0.5), squeeze=False)
     # tip and tip+winch move the tip alike (the winch only moves the hook): dashes let both lines show
     styles = {"off": dict(ls="-", lw=0.9), "tip": dict(ls="-", lw=2.2, alpha=0.6), "tip+winch": dict(ls="--", lw=1.0)}
     for row, (name, get) in enumerate(series):
-        peak = 0.0
+        peak = swing = 0.0
         for m, r in runs.items():
             x = get(r)
             style = styles.get(m, dict(lw=0.9))
             axes[row, 0].plot(r.t, x - x.mean(), label=m, **style)
+            swing = max(swing, float(np.abs(x - x.mean()).max()) if x.size else 0.0)
             if x.size > 16:
-                f = np.fft.rfftfreq(x.size, r.t[1] - r.t[0])
-                p = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(x.size))) ** 2
-                axes[row, 1].semilogy(f[1:], p[1:] + 1e-12, label=m, **style)
+                step = r.t[1] - r.t[0]  # segments of a quarter of the run, at least SPECTRUM_SEGMENT
+                f, p = welch_psd(x, step, segment=max(x.size // 4, int(round(SPECTRUM_SEGMENT / step))))
+                if p[1:].max() > 0:
+                    axes[row, 1].semilogy(f[1:], p[1:], label=m, **style)
                 peak = max(peak, float(p[1:].max()))
         axes[row, 0].set_ylabel(f"{name} - mean [m]")
-        axes[row, 1].set_ylabel(f"{name} power [m² s]")
+        axes[row, 1].set_ylabel(f"{name} PSD [m²/Hz]")
         axes[row, 1].set_xlim(0, 0.5)
-        if peak > 0:  # eight decades below the strongest line (99.99 % efficiency); a 1e-12 floor squeezes the rest
+        if swing < 1e-6:  # no motion (a calm sea): a fixed scale, not matplotlib's guess at a flat line
+            axes[row, 0].set_ylim(-1e-3, 1e-3)
+        if peak > NO_MOTION_PSD:  # eight decades below the strongest line (99.99 % efficiency)
             axes[row, 1].set_ylim(peak * 1e-8, peak * 3)
+        else:  # float noise (a calm sea): no spectrum to show
+            for line in list(axes[row, 1].get_lines()):
+                line.remove()
+            axes[row, 1].set_yscale("linear")
+            axes[row, 1].set_ylim(0, 1)
+            axes[row, 1].text(0.5, 0.5, "no motion", ha="center", va="center", transform=axes[row, 1].transAxes)
+        off = runs.get("off")
+        if off is not None and _std(off)[name] < EFFICIENCY_FLOOR:
+            axes[row, 0].text(0.01, 0.97, f"off: std {1000 * _std(off)[name]:.2g} mm < "
+                              f"{1000 * EFFICIENCY_FLOOR:g} mm, efficiency n/a", ha="left", va="top", fontsize=8,
+                              transform=axes[row, 0].transAxes)
     axes[-1, 0].set_xlabel("t [s]")
     axes[-1, 1].set_xlabel("f [Hz]")
     axes[0, 0].legend(loc="upper right")
@@ -237,14 +294,16 @@ def _html(path: Path, summary: dict, png: Path) -> None:
     import html
 
     img = base64.b64encode(png.read_bytes()).decode()
+    axes = summary.get("axes", AXES)
+    hook = summary.get("hook", True)
     rows = []
     for r in summary["runs"]:
         eff = r["efficiency"]
-        rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in [
-            r["compensation"], *(f"{100 * eff.get(a, float('nan')):.1f} %" for a in AXES),
-            f"{100 * r['saturation']:.1f} %", r["limit_violations"], f"{r['swing_max_deg']:.2f}°"]) + "</tr>")
-    head = "".join(f"<th>{h}</th>" for h in ["compensation", *(f"efficiency {a}" for a in AXES), "saturation",
-                                             "limit violations", "max swing"])
+        cells = [r["compensation"], *(efficiency_text(eff.get(a)) for a in axes), f"{100 * r['saturation']:.1f} %",
+                 r["limit_violations"]] + ([f"{r['swing_max_deg']:.2f}°"] if hook else [])
+        rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>")
+    head = "".join(f"<th>{h}</th>" for h in ["compensation", *(f"efficiency {a}" for a in axes), "saturation",
+                                             "limit violations"] + (["max swing"] if hook else []))
     sea = summary["sea"]
     path.write_text(f"""<!doctype html><html><head><meta charset="utf-8"><title>dhkit sea report</title>
 <style>body{{font-family:sans-serif;margin:2em}}td,th{{padding:4px 10px;border-bottom:1px solid #ccc}}</style></head>
@@ -252,7 +311,9 @@ def _html(path: Path, summary: dict, png: Path) -> None:
 <p>Hs {sea['hs']:g} m, Tp {sea['tp']:g} s, JONSWAP gamma {sea['gamma']:g}, heading {sea['heading_deg']:.0f}°,
 seed {summary['seed']}, {summary['duration_s']:g} s at dt {summary['dt_s']:g} s (first {summary['settle_s']:g} s left
 out). Vessel: {html.escape(str(summary['vessel_source']))[:400]}</p>
-<p>Efficiency = 1 - std(compensated) / std(off), earth frame.</p>
+<p>Efficiency = 1 - std(compensated) / std(off), earth frame; n/a for the off run and where the off run's
+std is below {1000 * summary.get('efficiency_floor_m', EFFICIENCY_FLOOR):g} mm (a ratio of two near-zero motions
+means nothing). Spectra: Welch PSD estimates.</p>
 <table><tr>{head}</tr>{''.join(rows)}</table>
 <img src="data:image/png;base64,{img}" style="max-width:100%"></body></html>
 """)

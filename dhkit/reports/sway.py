@@ -207,11 +207,12 @@ def run_manoeuvre(robot, method: str, manoeuvre: str, *, rope: str = "short", ro
                    speed_use=speed_use)
 
 
-def _plan(methods, manoeuvres, ropes):
+def plan(methods=METHODS, manoeuvres=MANOEUVRES, ropes=tuple(ROPES), rope_errors=ROPE_ERRORS):
+    """The runs ``(method, manoeuvre, rope, rope error)``: shapers and feedback at each rope error, off once."""
     for manoeuvre in manoeuvres:
         for rope in ropes:
             for method in methods:
-                errors = ROPE_ERRORS if method in SHAPERS or method == "feedback" else (0.0,)
+                errors = rope_errors if method in SHAPERS or method == "feedback" else (0.0,)
                 for err in errors:
                     yield method, manoeuvre, rope, err
 
@@ -237,17 +238,22 @@ def goals(rows: list[dict]) -> list[dict]:
 
 
 def sway_report(robot, *, methods=METHODS, manoeuvres=MANOEUVRES, ropes=tuple(ROPES), dt: float = DEFAULT_DT,
-                solver: str = "dls", out: str | Path | None = None, progress=None) -> dict:
-    """Every run, the summary (``summary.json``'s content) and, with ``out``, the files."""
+                solver: str = "dls", out: str | Path | None = None, progress=None,
+                rope_errors=ROPE_ERRORS) -> dict:
+    """Every run, the summary (``summary.json``'s content) and, with ``out``, the files.
+
+    ``rope_errors``: the tunings of shapers and feedback (``(0.0,)``: nominal only, the quick report);
+    ``progress(done, total)`` after each run.
+    """
     for m in methods:
         if m not in METHODS:
             raise InvalidParameterError(f"anti-sway '{m}' is not one of {', '.join(METHODS)}")
-    plan = list(_plan(methods, manoeuvres, ropes))
+    runs_planned = list(plan(methods, manoeuvres, ropes, rope_errors))
     runs = []
-    for i, (method, manoeuvre, rope, err) in enumerate(plan):
+    for i, (method, manoeuvre, rope, err) in enumerate(runs_planned):
         runs.append(run_manoeuvre(robot, method, manoeuvre, rope=rope, rope_error=err, dt=dt, solver=solver))
         if progress is not None:
-            progress(i + 1, len(plan))
+            progress(i + 1, len(runs_planned))
     rows = [r.row() for r in runs]
     summary = {"robot": robot.name, "dt_s": dt, "solver": solver, "ropes_m": {k: ROPES[k] for k in ropes},
                "stop_speed_m_s": STOP_SPEED, "residual_periods": RESIDUAL_PERIODS, "runs": rows,

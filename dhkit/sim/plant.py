@@ -16,6 +16,7 @@ the vessel; without a mount robot and earth coincide.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -28,11 +29,17 @@ from dhkit.sim.mjcf import DEFAULT_TIMESTEP, DRIVE_INERTIA, VESSEL_INERTIA, buil
 TRACKING_TIME = 0.05  # [s] a servo closes its position error with this time constant when far from it
 
 
+def _mujoco_warning(message: str) -> None:
+    logging.getLogger(__name__).warning("MuJoCo: %s", message.strip())
+
+
 def _mujoco():
     try:
         import mujoco
     except ImportError:  # pragma: no cover - a dependency of dhkit, but say so clearly
         raise MissingDependencyError("the physics plant needs MuJoCo: pip install mujoco") from None
+    if mujoco.get_mju_user_warning() is None:  # else MuJoCo appends to MUJOCO_LOG.TXT in the current folder
+        mujoco.set_mju_user_warning(_mujoco_warning)
     return mujoco
 
 
