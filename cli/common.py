@@ -6,6 +6,7 @@ import functools
 import json
 import os
 import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -83,3 +84,13 @@ def fmt(values, digits: int = 4) -> str:
     tiny = 0.5 * 10.0 ** -digits  # print -1e-16 as 0.000, not -0.000
     vals = [0.0 if abs(v) < tiny else v for v in np.asarray(values, dtype=float).ravel()]
     return "[" + ", ".join(f"{v:.{digits}f}" for v in vals) + "]"
+
+
+def make_parent(output: Path) -> None:
+    """Create the folder of an ``-o FILE`` (as the reports do); one red line when a file stands in the way."""
+    for folder in (output.parent, *output.parent.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                fail(f"-o {output}: {folder} is a file, not a folder")
+            break
+    output.parent.mkdir(parents=True, exist_ok=True)

@@ -80,7 +80,7 @@ def test_fk_a_robot_file_by_path(tmp_path):
     (("fk", "youbot", "1", "2"), "youbot has 5 joints"),
     (("show", "nosuchbot"), "neither a robot file nor a shipped robot"),
     (("fk", "scara", "0", "0", "nan", "0"), "non-finite value: [0.0, 0.0, nan, 0.0]"),
-    (("urdf", "youbot", "-o", "/nonexistent-dir/y.urdf"), "/nonexistent-dir/y.urdf: No such file or directory"),
+    (("urdf", "youbot", "-o", "/dev/null/y.urdf"), "-o /dev/null/y.urdf: /dev/null is a file, not a folder"),
 ])
 def test_errors_are_one_red_line_exit_1(args, words):
     result = run(*args, ok=False)

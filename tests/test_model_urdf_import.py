@@ -275,3 +275,7 @@ def test_cli_import_and_urdf_create_the_output_folder(tmp_path):
     assert result.exit_code == 1 and "--parallel-tol 0.1: valid is 0 to 0.01 rad" in result.output
     result = runner.invoke(app, ["urdf", "youbot", "-o", str(tmp_path / "u" / "youbot.urdf")])
     assert result.exit_code == 0 and (tmp_path / "u" / "youbot.urdf").read_text().startswith("<?xml")
+    (tmp_path / "afile").write_text("x")
+    result = runner.invoke(app, ["import", str(DATA / "GEN3-LITE.urdf"), "--base", "BASE", "--tip", "DUMMY",
+                                 "-o", str(tmp_path / "afile" / "lite.xml")])
+    assert result.exit_code == 1 and f"{tmp_path / 'afile'} is a file, not a folder" in result.output.replace("\n", "")

@@ -77,6 +77,9 @@ def test_calm_sea_on_a_robot_without_hook(tmp_path, monkeypatch):
     hookless = tmp_path / "knuckle_nohook.xml"
     hookless.write_text(re.sub(r"<end_effector.*?</end_effector>", "", text, flags=re.S))
     monkeypatch.chdir(tmp_path)  # MuJoCo would write MUJOCO_LOG.TXT here
+    from dhkit_cli.common import err_console
+
+    monkeypatch.setattr(err_console, "_force_terminal", True)  # the progress bar shows on a terminal only
     out = tmp_path / "sea"
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)  # matplotlib's "identical low and high ylims"
@@ -84,6 +87,8 @@ def test_calm_sea_on_a_robot_without_hook(tmp_path, monkeypatch):
         res = runner.invoke(app, ["sea-report", "--robot", str(hookless), "--hs", "0", "--duration", "11",
                                   "--out", str(out)])
     assert res.exit_code == 0, res.output
+    assert "compensation tip+winch" in res.stderr and "11/11 s simulated" in res.stderr  # the bar, on stderr
+    assert "simulated" not in res.stdout
     header = next(line for line in res.stdout.splitlines() if "compensation" in line)
     assert "hook_z" not in header and "swing" not in header and "eff tip_z" in header
     rows = [line.split() for line in res.stdout.splitlines() if line.split()[:1] in (["off"], ["tip"])]

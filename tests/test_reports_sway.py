@@ -94,3 +94,29 @@ def test_anti_sway_option_on_the_other_commands(tmp_path):
     assert ok.exit_code == 0, ok.output
     summary = json.loads((tmp_path / "t" / "summary.json").read_text())
     assert "anti-sway zvd" in summary["settings"]["anti_sway"]
+
+
+def test_quick_is_five_nominal_runs_with_a_progress_bar(tmp_path, monkeypatch):
+    import dhkit.reports.sway as sway
+    from dhkit_cli.common import err_console
+
+    asked = {}
+
+    def fake_report(robot, **kwargs):  # what the CLI asks for; the runs themselves are tested above
+        asked.update(kwargs)
+        total = len(list(sway.plan(kwargs["methods"], kwargs["manoeuvres"], kwargs["ropes"], kwargs["rope_errors"])))
+        for done in range(1, total + 1):
+            kwargs["progress"](done, total)
+        return {"runs": [], "goals": []}
+
+    monkeypatch.setattr(sway, "sway_report", fake_report)
+    monkeypatch.setattr(err_console, "_force_terminal", True)  # the bar shows on a terminal only
+    result = runner.invoke(app, ["sway-report", "--robot", "knuckle", "--quick", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert asked["manoeuvres"] == ("slew30",) and asked["ropes"] == ("short",) and asked["rope_errors"] == (0.0,)
+    assert len(list(sway.plan(asked["methods"], asked["manoeuvres"], asked["ropes"], asked["rope_errors"]))) == 5
+    assert "5/5 runs" in result.stderr and "runs" not in result.stdout.split("files in")[0].replace("runs.csv", "")
+    result = runner.invoke(app, ["sway-report", "--robot", "knuckle", "--quick", "--ropes", "long", "--out",
+                                 str(tmp_path)])
+    assert asked["ropes"] == ("long",)  # an explicit choice wins over --quick's
+    assert len(list(sway.plan())) == 78 and "78" in runner.invoke(app, ["sway-report", "--help"]).output

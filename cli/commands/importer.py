@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.markup import escape
 
-from dhkit_cli.common import console, err_console, errors_to_exit, fail, print_json
+from dhkit_cli.common import console, err_console, errors_to_exit, fail, make_parent, print_json
 
 
 def register(app: typer.Typer) -> None:
@@ -37,7 +37,7 @@ def register(app: typer.Typer) -> None:
         if output.is_dir():
             fail(f"-o {output}: is a folder; give a file name")
         result = import_urdf(urdf, base, tip, convention, name=name, parallel_tol=parallel_tol)
-        output.parent.mkdir(parents=True, exist_ok=True)
+        make_parent(output)
         output.write_text(result.xml)
         for warning in result.warnings:
             err_console.print(f"[yellow]warning:[/] {escape(warning)}", highlight=False)

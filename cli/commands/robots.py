@@ -9,7 +9,7 @@ import numpy as np
 import typer
 from rich.table import Table
 
-from dhkit_cli.common import console, errors_to_exit, fmt, load, print_json
+from dhkit_cli.common import console, errors_to_exit, fmt, load, make_parent, print_json
 
 RobotArg = Annotated[
     str, typer.Argument(help="A shipped robot name (`dhkit robots` lists them) or a path to a robot XML file.")]
@@ -148,7 +148,7 @@ def register(app: typer.Typer) -> None:
         if output is None:
             typer.echo(text, nl=False)
         else:
-            output.parent.mkdir(parents=True, exist_ok=True)
+            make_parent(output)
             output.write_text(text)
             console.print(f"wrote {output} ({len(text)} bytes)")
 
