@@ -88,11 +88,13 @@ def register(app: typer.Typer) -> None:
         if as_json:
             print_json(summary)
             return
-        from dhkit.reports.sea import AXES
+        from dhkit.reports.sea import efficiency_text
 
         for run in summary["runs"]:
             eff = run["efficiency"]
-            console.print(f"{run['compensation']:>10}: " + ", ".join(f"eff {a} {100 * eff[a]:.1f} %" for a in AXES)
-                          + f", limit violations {run['limit_violations']}, max swing {run['swing_max_deg']:.2f}°")
+            swing = "" if run["swing_max_deg"] is None else f", max swing {run['swing_max_deg']:.2f}°"
+            console.print(f"{run['compensation']:>10}: "
+                          + ", ".join(f"eff {a} {efficiency_text(eff.get(a))}" for a in summary["axes"])
+                          + f", limit violations {run['limit_violations']}{swing}")
         console.print(f"files in {out}: summary.json, timeseries.csv, sea.png, report.html"
                       + (", observer-*/ (libcosim's CSV)" if engine == "libcosim" else ""))
