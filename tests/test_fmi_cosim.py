@@ -90,8 +90,8 @@ def test_a_third_party_vessel_fmu_drives_the_crane_as_the_built_in_sea(in_proces
     finally:
         motion.close()
     ref = in_process["tip+winch"]
-    assert np.abs(run.theta - ref.theta).max() < 1e-9
-    assert np.abs(run.hook - ref.hook).max() < 1e-9
+    assert np.abs(run.theta - ref.theta).max() < 1e-6  # the same record: equal but for rounding in the FMU's times
+    assert np.abs(run.hook - ref.hook).max() < 1e-6
 
 
 def _with_unit(src, dst, name, unit):
