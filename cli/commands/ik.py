@@ -291,6 +291,10 @@ def register(app: typer.Typer) -> None:
         s = make_solver(name, r, **params)
         # each warm-starts from the previous
         results = [s.position(p, rpy=None if rpy_rad is None else rpy_rad[i]) for i, p in enumerate(points)]
+        notes = [None] * len(results)  # an orientation the arm cannot serve: what it serves, and how it solved
+        if rpy_rad is not None:
+            for i, p in enumerate(points):
+                results[i], notes[i] = _serve_orientation(s, p, rpy_rad[i], results[i])
         ref = None
         if reference:
             try:
@@ -300,9 +304,15 @@ def register(app: typer.Typer) -> None:
         # the reference is an estimate: a solver's own verified answer may beat it, and then that is the best
         best = None if ref is None else np.minimum(ref, [res.error for res in results])
         records = [_record(res, None if best is None else best[i]) for i, res in enumerate(results)]
+        for rec, p in zip(records, points):  # a target inside a keep-out zone: which one
+            inside = zones_containing(r, p)
+            if inside:
+                rec["target_in_zones"] = inside
         if rpy_rad is not None:  # the asked orientation beside its orientation_error [rad]
-            for rec, angles in zip(records, rpy_rad):
+            for rec, angles, note in zip(records, rpy_rad, notes):
                 rec["target_rpy"] = [float(a) for a in angles]
+                if note is not None:
+                    rec["orientation"] = note
         if json_out:
             print_json(records if targets is not None else records[0])
         else:
@@ -311,6 +321,12 @@ def register(app: typer.Typer) -> None:
                 _print_one(r, s, results[0], None if best is None else best[0], None if ref is None else ref[0], unit)
             else:
                 _print_many(r, results, best, unit)
+            shown = set()
+            for i, note in enumerate(notes):
+                if note is not None and note["message"] not in shown:  # once per distinct note
+                    shown.add(note["message"])
+                    where = "" if targets is None else f"target {i + 1}: "
+                    console.print(f"[yellow]note:[/] {where}{escape(note['message'])}", highlight=False)
         if not all(rec["achieved"] for rec in records):
             raise typer.Exit(EXIT_MISSED)
 
@@ -442,6 +458,40 @@ def stop_text(solver, res) -> str:
     return f"stopped: {reason}"
 
 
+def zones_containing(robot, point) -> list[str]:
+    """The keep-out zones (of the arm: not those for the hook alone) that contain the point ``(3,)`` [m]."""
+    zones = robot.keepout.zones if robot.keepout else ()
+    p = np.asarray(point, dtype=float)[None]
+    return [z.name for z in zones if z.applies != "hook" and z.signed_distance(p)[0] < 0.0]
+
+
+def _serve_orientation(solver, point, rpy, result):
+    """``(result, note)``: an arm that cannot serve every rotation while holding a position (fewer than six
+    joints, :mod:`dhkit.solvers.orientation`) gets its position solved first and the servable part of the
+    orientation in the position's null space, when that is the better answer (position within the
+    tolerance first, then the smaller orientation error); ``note`` (None for a full arm) says what it serves."""
+    from dhkit.model.dh import rpy_matrix
+    from dhkit.solvers.orientation import serve_pose, served_rotations
+
+    served = served_rotations(solver.robot, result.q)
+    if served.full:
+        return result, None
+    alt, served_alt = serve_pose(solver, point, rpy_matrix(*rpy))
+
+    def key(res):
+        missed = res.error > res.tolerance
+        return (missed, res.error if missed else res.orientation_error)
+
+    position_first = key(alt) < key(result)
+    if position_first:
+        result, served = alt, served_alt
+    how = ("solved the position first and turned the tool towards the orientation as far as holding the "
+           "position allows" if position_first else "the solver's answer weighs both and is the better one")
+    message = (f"the asked orientation is not one this {solver.robot.n}-joint arm can control: {served.describe()}; "
+               f"{how} (remaining orientation error {np.degrees(result.orientation_error):.2f} deg)")
+    return result, {"full": False, "position_first": bool(position_first), "message": message, **served.to_json()}
+
+
 def _print_one(r, solver, res, best, ref, unit) -> None:
     from dhkit.reports.units import length_text
 
@@ -462,6 +512,11 @@ def _print_one(r, solver, res, best, ref, unit) -> None:
     )
     if res.orientation_error is not None:
         console.print(f"orientation error: {np.degrees(res.orientation_error):.2f} deg")
+    if res.zones_hit:
+        console.print(f"[red]inside keep-out zone[/] {', '.join(repr(z) for z in res.zones_hit)} "
+                      f"(penetration {length_text(res.penetration, 4)})"
+                      + ("" if solver.zone_check else ": this solver was told to ignore the zones (zones=false)"),
+                      highlight=False)
     if best is None:
         console.print(
             "reachable: "
@@ -486,8 +541,12 @@ def _print_one(r, solver, res, best, ref, unit) -> None:
         where = f"this answer is {length_text(gap, 4)} further"
     else:
         where = "this answer is that closest point"
+    inside = zones_containing(r, res.target)
+    zone = (f"the target is inside keep-out zone {', '.join(repr(z) for z in inside)}, which the tool may not "
+            "enter; ") if inside else ""
     console.print(
-        f"reachable: [red]no[/] — the closest reachable point is {length_text(best, 4)} from the target; {where}",
+        f"reachable: [red]no[/] — {zone}the closest reachable point is {length_text(best, 4)} from the target; "
+        f"{where}",
         highlight=False,
     )
 

@@ -48,7 +48,42 @@ def show_json(robot) -> dict:
     out["end_effector"] = None if ee is None else {
         "name": ee.name, "attach": ee.attach, "orientation": ee.orientation, "joints": joints(ee),
         "base": ee.base, "tool": ee.tool}
+    out["keepout"] = [{**z.describe(), "line": z.line} for z in robot.keepout.zones]
     return out
+
+
+def _zone_shape(zone, lu: str, scale: float) -> str:
+    """A zone's size in the file's length unit: box sizes, cylinder radius and length, half-space normal."""
+    if zone.type == "box":
+        return "size " + " x ".join(f"{v / scale:g}" for v in zone.size) + f" {lu}"
+    if zone.type == "cylinder":
+        return f"radius {zone.radius / scale:g} {lu}, length {zone.length / scale:g} {lu}"
+    return "normal " + fmt(zone.normal, 3) + " (out of the zone)"
+
+
+def zone_table(robot) -> Table:
+    """The robot file's keep-out zones (base frame, the file's length unit)."""
+    lu, scale = robot.spec.length_unit, robot.length_scale
+    table = Table(title="keep-out zones (<keepout>; centre in the base frame)", title_justify="left")
+    for col in ("zone", "type", "frame", "applies", f"centre \\[{lu}]", "shape", "line"):
+        table.add_column(col)
+    for z in robot.keepout.zones:
+        table.add_row(z.name, z.type, z.frame, z.applies, fmt(np.asarray(z.center) / scale, 3),
+                      _zone_shape(z, lu, scale), str(z.line))
+    return table
+
+
+def zones_at(robot, q) -> dict:
+    """Which zones the robot penetrates at arm joints ``q`` (SI): ``inside`` (the arm's links), ``hook``
+    (zones the sub-chain enters with its joints at their home, beyond the arm's) and ``clearance`` per zone [m]."""
+    keepout = robot.keepout
+    if not keepout:
+        return {"inside": [], "hook_inside": [], "clearance": {}}
+    arm = list(keepout.hits(q))
+    sub = robot.end_effector
+    q_sub = None if sub is None else sub.home
+    hook = [] if q_sub is None else [z for z in keepout.hits(q, q_sub) if z not in arm]
+    return {"inside": arm, "hook_inside": hook, "clearance": keepout.clearances(q, q_sub)}
 
 
 def register(app: typer.Typer) -> None:
@@ -106,6 +141,8 @@ def register(app: typer.Typer) -> None:
                 table.add_row(j.name, j.type, *(f"{v:g}" for v in vals[:4]), f"{vals[4]:g} {u}",
                               f"{vals[5]:g} {u}", f"{vals[6]:g} {u}/s")
             console.print(table)
+        if r.keepout:
+            console.print(zone_table(r))
         ws = r.workspace
         console.print(f"workspace box \\[m]: {fmt(ws.lower, 3)} .. {fmt(ws.upper, 3)}, reach {ws.reach:.3f} m")
 
@@ -126,9 +163,11 @@ def register(app: typer.Typer) -> None:
         q_si = r.from_file_units(q)
         t = r.fk(q_si)
         outside = [j.name for j, v in zip(r.joints, q_si) if not j.lower - 1e-12 <= v <= j.upper + 1e-12]
+        zones = zones_at(r, q_si)
         if json_out:
             print_json({"q": q_si, "position": t[:3, 3], "rotation": t[:3, :3], "rpy": matrix_rpy(t[:3, :3]),
-                        "within_limits": not outside})
+                        "within_limits": not outside, "zones_hit": zones["inside"],
+                        "hook_zones_hit": zones["hook_inside"], "zone_clearance": zones["clearance"]})
             return
         rpy = np.degrees(matrix_rpy(t[:3, :3]))
         console.print(f"tool position \\[m]: {fmt(t[:3, 3])}")
@@ -136,6 +175,17 @@ def register(app: typer.Typer) -> None:
         console.print("rotation:\n" + "\n".join("  " + fmt(row) for row in t[:3, :3]))
         if outside:
             console.print(f"[yellow]warning:[/] outside the joint limits: {', '.join(outside)}")
+        if zones["inside"]:
+            console.print(f"[red]inside keep-out zone[/] {', '.join(repr(z) for z in zones['inside'])}: "
+                          "the controller never commands this configuration", highlight=False)
+        if zones["hook_inside"]:
+            console.print(f"[yellow]warning:[/] with the {r.end_effector.name} at its home "
+                          f"({fmt(r.end_effector.home, 3)}, SI) the hook is inside "
+                          f"keep-out zone {', '.join(repr(z) for z in zones['hook_inside'])}", highlight=False)
+        if r.keepout and not zones["inside"] and not zones["hook_inside"]:
+            near = min(zones["clearance"], key=zones["clearance"].get)
+            console.print(f"clear of the keep-out zones (nearest: '{near}', "
+                          f"{zones['clearance'][near]:.4g} m)", highlight=False)
 
     @app.command("urdf")
     @errors_to_exit

@@ -554,8 +554,13 @@ class _Described:
         return self._source.finished(t)
 
 
+WARNING_EVENTS = ("out_of_reach", "falling_behind")  # the operator's warnings: on stderr, in yellow
+
+
 def _print_status(msg: dict) -> None:
-    if msg.get("type") == "status":
+    if msg.get("type") == "status" and msg.get("event") in WARNING_EVENTS:
+        err_console.print(f"[yellow]server[/]: {msg.get('message')}", highlight=False)
+    elif msg.get("type") == "status":
         console.print(f"[cyan]server[/]: {msg.get('message')}", highlight=False)
     elif msg.get("type") == "error":
         field = msg.get("field")

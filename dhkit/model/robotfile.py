@@ -8,7 +8,7 @@ entities until memory runs out. The format is documented in ``docs/robot-format.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from xml.parsers import expat
 
@@ -86,6 +86,8 @@ class RobotSpec:
     keepout: tuple = ()  # tuple[dhkit.model.keepout.Zone, ...]
     # per-joint capsule radius overrides from <joint radius=...> [m], (joint name, radius) pairs
     link_radii: tuple[tuple[str, float], ...] = ()
+    # the robot file's own text, as parsed (a server hands it to its views: docs/protocol.md, the welcome)
+    text: str | None = field(default=None, compare=False, repr=False)
 
 
 def _parse_tree(data: bytes, path: str) -> _Node:
@@ -338,6 +340,10 @@ def parse_robot(data: bytes | str, path: str = "<string>") -> RobotSpec:
     if len(data) > MAX_FILE_BYTES:
         raise RobotFileError(f"file is {len(data)} bytes; robot files are limited to {MAX_FILE_BYTES}",
                              path=path)
+    return replace(_parse(data, path), text=data.decode("utf-8", "replace"))
+
+
+def _parse(data: bytes, path: str) -> RobotSpec:
     root = _parse_tree(data, path)
     if root.tag != "robot":
         raise RobotFileError(f"root element is <{root.tag}>; expected <robot>", path=path, line=root.line,
@@ -400,7 +406,7 @@ def parse_robot(data: bytes | str, path: str = "<string>") -> RobotSpec:
         sub = SubChainSpec(name=er.text("name"), attach=attach, orientation=orientation, joints=sj,
                            base=sb, tool=st)
     mount = _mount(mount_node, path, units) if mount_node is not None else None
-    zones = _zones(zone_nodes, path, units, mount, base)
+    zones = _zones(zone_nodes, path, units, mount, base, has_sub=sub is not None)
     return RobotSpec(name=name, description=texts["description"], source=texts["source"],
                      convention=convention, angle_unit=angle_unit, length_unit=length_unit, joints=joints,
                      base=base, tool=tool, end_effector=sub, path=path, mount=mount, keepout=zones,
@@ -416,7 +422,8 @@ ZONE_FRAMES = ("base", "vessel")
 ZONE_APPLIES = ("all", "arm", "hook")  # the whole robot, the arm's links only, the sub-chain (rope, hook) only
 
 
-def _zones(nodes: list[_Node], path: str, units: _Units, mount: MountSpec | None, base: np.ndarray) -> tuple:
+def _zones(nodes: list[_Node], path: str, units: _Units, mount: MountSpec | None, base: np.ndarray,
+           has_sub: bool = True) -> tuple:
     """``<keepout>`` elements -> :class:`~dhkit.model.keepout.Zone` in the base frame (see docs/robot-format.md)."""
     from dhkit.model.keepout import Zone
 
@@ -437,6 +444,9 @@ def _zones(nodes: list[_Node], path: str, units: _Units, mount: MountSpec | None
                    + ", ".join(sorted(_ZONE_ATTRS[kind])), extra[0])
         frame = r.choice("frame", ZONE_FRAMES, "base")
         applies = r.choice("applies", ZONE_APPLIES, "all")
+        if applies == "hook" and not has_sub:
+            r.fail("applies=\"hook\" keeps the rope and hook out, but this robot has no <end_effector> (no hook): "
+                   "use applies=\"all\" or \"arm\"", "applies")
         if frame == "vessel" and mount is None:
             r.fail("frame=\"vessel\" needs a <mount> (it places the base on the vessel)", "frame")
         if "xyz" not in node.attrs:

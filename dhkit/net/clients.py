@@ -416,9 +416,11 @@ class ViewClient:
         welcome = await self._conn.open()
         info = welcome["robot"]
         if self.robot is None:
-            from dhkit import load_robot
-
-            self.robot = load_robot(info["name"])
+            try:
+                self.robot = robot_from_welcome(welcome, f"{self._conn.host}:{self._conn.port}")
+            except DHKitError:
+                await self._conn.close()
+                raise
         mismatch = robot_mismatch(self.robot, info)
         if mismatch:
             await self._conn.close()
@@ -511,6 +513,26 @@ class ViewClient:
 
     async def __aexit__(self, *exc):
         await self.close()
+
+
+def robot_from_welcome(welcome: dict, where: str = "the server"):
+    """The robot a server drives, from its welcome: built from the robot file it sends (``robot_file``), or,
+    from a server that sends none (an older one), the shipped robot of that name."""
+    from dhkit.errors import RobotNotFoundError
+    from dhkit.model.robot import Robot, load_robot, shipped_robots
+    from dhkit.model.robotfile import parse_robot
+
+    info = welcome.get("robot") or {}
+    sent = welcome.get("robot_file")
+    if isinstance(sent, dict) and isinstance(sent.get("xml"), str):
+        return Robot(parse_robot(sent["xml"], f"{where}:{sent.get('name') or 'robot.xml'}"))
+    name = str(info.get("name"))
+    if name in shipped_robots():
+        return load_robot(name)
+    raise RobotNotFoundError(
+        f"the server at {where} drives '{name}', which is not a shipped robot, and does not send its robot file "
+        f"(an older dhkit): give the view the server's robot file (--robot FILE.xml)"
+    )
 
 
 def robot_mismatch(robot, info: dict) -> str | None:

@@ -48,6 +48,7 @@ from dhkit.control.mapping import ControlInput, Mapping
 from dhkit.errors import DHKitError, InvalidParameterError, ProtocolError
 from dhkit.jsonable import jsonable
 from dhkit.net import protocol as proto
+from dhkit.net.notices import LagWatch, ReachWatch
 
 log = logging.getLogger(__name__)
 
@@ -349,10 +350,16 @@ class ControlServer:
         self._handlers: set[asyncio.Task] = set()
         self._phases = 0  # the next watcher's phase (spreads the watchers over the ticks)
         self._bad_tokens: dict[str, tuple[int, float]] = {}  # address -> (wrong tokens, last time)
+        # what the operator is told about the loop (dhkit.net.notices): out of reach, falling behind
+        self._robot_file = proto.robot_file(robot)  # the views' welcome carries it: they build the robot from it
+        self._reach = ReachWatch(self.controller.solver.tolerance)
+        self._lag = LagWatch(self.config.period)
+        self._stale_before = False  # the previous tick repeated stale commands (its successor is late by that)
         self.stats = {
             "ticks": 0,
             "overruns": 0,
             "stale": 0,
+            "late": 0,
             "errors": 0,
             "refused": 0,
             "full": 0,
@@ -753,6 +760,7 @@ class ControlServer:
             "watch_rate": self.config.rate / self.config.watch_every,
             "max_clients": self.config.max_clients,
             "anti_sway": self.anti_sway_status(),
+            **({"robot_file": self._robot_file} if client.role == "view" else {}),
         }
 
     def _on_input(self, client: _Client, msg: proto.InputMsg) -> None:
@@ -976,10 +984,14 @@ class ControlServer:
 
         future = loop.run_in_executor(self._pool, self._control, call)
         done, _ = await asyncio.wait({future}, timeout=self.config.period)
+        stale_before, self._stale_before = self._stale_before, not done
+        self._notify(self._lag.tick(time.monotonic(), None if stale_before else dt))
+        self.stats["late"] = self._lag.totals["late"]
         while not done:  # a solver overran its budget: keep the rate by repeating the last command
             self.stats["overruns"] += 1
             if self._last is not None:
                 self.stats["stale"] += 1
+                self._notify(self._lag.tick(time.monotonic(), stale=True))
                 self._emit(
                     replace(
                         self._last,
@@ -1000,7 +1012,19 @@ class ControlServer:
         self._sway_event()
         if cmd.event:  # the branch guard starts or ends a deliberate change of branch
             self._broadcast_status(cmd.event, cmd.event_message)
+        self._notify(self._reach.update(cmd))
         self._emit(cmd, call)
+
+    def _notify(self, msg: dict | None) -> None:
+        """A status message (dhkit.net.notices: out of reach, falling behind) to every client, logged and recorded."""
+        if msg is None:
+            return
+        for c in list(self._clients):
+            if c.hello:
+                c.send(msg)
+        warn = msg["event"] in ("out_of_reach", "falling_behind")
+        log.log(logging.WARNING if warn else logging.INFO, "%s", msg["message"])
+        self._record("event", event=msg["event"], message=msg["message"])
 
     def _control(self, call: dict) -> Command:
         if call["kind"] == "hold":

@@ -202,15 +202,17 @@ class Solver(ABC):
         if request.rotation is not None:
             delta = request.rotation.T @ placement[:3, :3]
             orientation_error = float(np.arccos(np.clip((np.trace(delta) - 1) / 2, -1.0, 1.0)))
-        zones_hit, penetration = (), 0.0
-        if self.zone_check:
-            zones_hit = self.zone_check.hits(q)
-            penetration = self.zone_check.depth(q) if zones_hit else 0.0
+        # zones_hit says where the answer is whatever the solver kept out of: also with zones=False (then it
+        # does not count against success: the zones were not asked for)
+        zones_hit = self.zone_check.hits(q) if self.zone_check else self.zone_check.report(q)
+        penetration = 0.0 if not zones_hit else (
+            self.zone_check.depth(q) if self.zone_check else self.zone_check.report_depth(q))
         self._last_q = q
         q.setflags(write=False)
         return IKResult(q=q, position=position, target=request.target, error=error,
                         success=self._succeeded(error if weighted_error is None else weighted_error,
-                                                orientation_error) and not zones_hit, iterations=int(iterations),
+                                                orientation_error) and not (zones_hit and self.zone_check),
+                        iterations=int(iterations),
                         time_s=self.clock() - start, reason=reason, solver=self.name,
                         tolerance=self.tolerance, orientation_error=orientation_error,
                         weighted_error=weighted_error, zones_hit=zones_hit, penetration=penetration)

@@ -35,6 +35,7 @@ class ZoneCheck:
     def __init__(self, robot, enabled: bool = True):
         keepout = getattr(robot, "keepout", None)
         self.keepout = keepout if (enabled and keepout) else None
+        self._all = keepout or None  # what report() checks whether or not the solver keeps out of the zones
         self.robot = robot
         self.scale = float(robot.workspace.scale)
         self.checks = 0  # configurations checked since construction (for the benchmarks)
@@ -57,6 +58,16 @@ class ZoneCheck:
     def hits(self, q) -> tuple[str, ...]:
         """The names of the zones configuration ``q`` penetrates."""
         return () if self.keepout is None else self.keepout.hits(q)
+
+    def report(self, q) -> tuple[str, ...]:
+        """The zones ``q`` penetrates, also when this check is disabled (``zones=False``): for the result."""
+        return () if self._all is None else self._all.hits(q)
+
+    def report_depth(self, q) -> float:
+        """The penetration [m] of ``q`` into the robot's zones, enabled or not."""
+        if self._all is None:
+            return 0.0
+        return float(self._all.penetration_batch(np.atleast_2d(np.asarray(q, dtype=float)))[0])
 
     def back_off(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray | None:
         """The projection step: ``q_to`` if clear, else the first clear point of ``q_from + 2^-k (q_to -

@@ -691,6 +691,11 @@ class RobotScene:
         node.set_property("visible", True)
 
 
+# status events shown on the view's label: event -> (which line, shown (True) or cleared (False))
+NOTICE_EVENTS = {"out_of_reach": ("reach", True), "in_reach": ("reach", False),
+                 "falling_behind": ("lag", True), "on_time": ("lag", False)}
+
+
 def sway_label(status: dict | None) -> str | None:
     """The view's anti-sway line for a status ``anti_sway`` dict (``SwayStatus.as_dict()``; the welcome's and
     the ``anti_sway`` status events'): method, rope length, tuned frequency and period; None without one."""
@@ -940,12 +945,21 @@ async def run_view_async(
             drawer.submit(theta, view.actuators.theta_sub, command.target, sea)
 
     sway_text: list = [None]  # anti-sway: the welcome's status, then each 'anti_sway' status event
+    notices: dict = {}  # the operator's notices on the label: out of reach, the loop falling behind
+
+    def label() -> str | None:
+        return "\n".join(t for t in (sway_text[0], *notices.values()) if t) or None
 
     def on_sway_status(msg: dict) -> None:
-        if msg.get("type") == "status" and msg.get("event") == "anti_sway":
+        event = msg.get("event") if msg.get("type") == "status" else None
+        if event == "anti_sway":
             sway_text[0] = sway_label(msg.get("anti_sway"))
+        elif event in NOTICE_EVENTS:
+            kind, shown = NOTICE_EVENTS[event]
+            notices[kind] = str(msg.get("message", "")) if shown else None
+        if event == "anti_sway" or event in NOTICE_EVENTS:
             if drawer is not None:
-                drawer.submit_status(sway_text[0])
+                drawer.submit_status(label())
         if on_status is not None:
             on_status(msg)
 
@@ -981,8 +995,8 @@ async def run_view_async(
         welcome_sway = (client.welcome or {}).get("anti_sway")
         if sway_text[0] is None and welcome_sway:
             sway_text[0] = sway_label(welcome_sway)
-        if sway_text[0]:
-            drawer.submit_status(sway_text[0])
+        if label():
+            drawer.submit_status(label())
         web_url = vis.url()
         if on_ready is not None:
             on_ready(web_url)

@@ -1,0 +1,107 @@
+"""`dhkit run` with a browser on the Meshcat page: how many of the loop's ticks stay on time.
+
+Runs ``dhkit run --robot knuckle --no-keyboard --sea hs=2.5,tp=9 --json --duration S`` (what ``make demo``
+runs, bounded) in its own process, once with no browser and once with headless Chromium (Debian's
+``/usr/bin/chromium`` through playwright; never ``playwright install``) showing the page the run prints,
+and prints the server's tick statistics side by side: ticks, stale (the solver overran the tick), late
+(started more than 1.5 periods after the previous one), and the fraction kept. Optional ``--busy N``
+adds N busy processes. Run: ``.venv/bin/python benchmarks/browser_ticks.py [--seconds 30] [--busy 0]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+ROOT = Path(__file__).resolve().parent.parent
+DHKIT = ROOT / ".venv" / "bin" / "dhkit"
+CHROMIUM = os.environ.get("DHKIT_CHROMIUM", "/usr/bin/chromium")
+ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
+        "--disable-background-networking", "--disable-extensions", "--mute-audio"]
+
+
+def one_run(seconds: float, browser: bool, extra: list[str]) -> dict:
+    """One bounded ``dhkit run``; with ``browser``, Chromium shows its page for the whole run."""
+    cmd = [str(DHKIT), "run", "--robot", "knuckle", "--no-keyboard", "--sea", "hs=2.5,tp=9", "--json",
+           "--port", "0", "--duration", str(seconds), *extra]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    url: list[str] = []
+    lines: list[str] = []
+    found = threading.Event()
+
+    def read_err() -> None:
+        for line in proc.stderr:
+            lines.append(line.rstrip())
+            m = re.search(r"Meshcat view: (\S+)", line)
+            if m:
+                url.append(m.group(1))
+                found.set()
+
+    threading.Thread(target=read_err, daemon=True).start()
+    pw = page = chromium = None
+    try:
+        if browser:
+            if not found.wait(120):
+                raise RuntimeError("dhkit run printed no Meshcat URL:\n" + "\n".join(lines[-20:]))
+            from playwright.sync_api import sync_playwright
+
+            pw = sync_playwright().start()
+            chromium = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            page = chromium.new_page(viewport={"width": 1280, "height": 800})
+            page.goto(url[0])
+        out, _ = proc.communicate(timeout=seconds + 120)
+    finally:
+        if chromium is not None:
+            chromium.close()
+        if pw is not None:
+            pw.stop()
+        if proc.poll() is None:
+            proc.kill()
+    summary = json.loads(out)
+    stats = summary.get("stats", {})
+    notices = [line for line in lines if "falling behind" in line]
+    return {"stats": stats, "notices": len(notices)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--seconds", type=float, default=30.0)
+    parser.add_argument("--busy", type=int, default=0, help="busy processes alongside (python -c 'while 1: pass')")
+    parser.add_argument("--no-plain", action="store_true", help="only the run with the browser")
+    parser.add_argument("extra", nargs="*", help="more `dhkit run` options (after --)")
+    args = parser.parse_args()
+    busy = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(args.busy)]
+    rows = []
+    try:
+        for browser in ([True] if args.no_plain else [False, True]):
+            t0 = time.monotonic()
+            result = one_run(args.seconds, browser, args.extra)
+            rows.append((browser, result, time.monotonic() - t0))
+    finally:
+        for p in busy:
+            p.kill()
+    table = Table(title=f"dhkit run --sea hs=2.5,tp=9 (knuckle, 50 Hz) for {args.seconds:g} s, {args.busy} busy "
+                  "processes; shared 2-core machine", title_justify="left")
+    for col in ("browser on the page", "ticks", "stale", "late", "kept", "falling_behind lines"):
+        table.add_column(col, justify="right")
+    for browser, result, _ in rows:
+        st = result["stats"]
+        ticks, stale, late = st.get("ticks", 0), st.get("stale", 0), st.get("late", 0)
+        kept = 1.0 - (stale + late) / max(ticks + stale, 1)
+        table.add_row("yes" if browser else "no", str(ticks), str(stale), str(late), f"{100 * kept:.1f} %",
+                      str(result["notices"]))
+    Console().print(table)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,115 @@
+"""What the server tells the operator about the loop itself: a target out of reach, a loop falling behind.
+
+Both are derived from what each tick produced (the command's solver error and success, whether the tick
+was stale or late), debounced or rate-limited so that one condition gives one line, not one per tick:
+
+- :class:`ReachWatch`: ``out_of_reach`` once the solver has missed the target (``success`` false, error
+  over its tolerance) for ``debounce`` seconds of controller time, with the distance the arm stays from
+  it; ``in_reach`` once it has reached it again for as long.
+- :class:`LagWatch`: ``falling_behind`` when more than ``threshold`` of the ticks of a window were stale
+  (the solver overran the tick) or late (the loop itself started them more than a period late), at most
+  once per ``every`` seconds while it lasts, with the fractions; ``on_time`` once a window is clean again.
+
+Each returns a status message (a dict, docs/protocol.md) or ``None``.
+"""
+
+from __future__ import annotations
+
+import math
+
+REACH_DEBOUNCE = 0.3  # [s] of controller time a miss (or a hit) must last before the event
+LAG_WINDOW = 2.0  # [s] ticks counted together
+LAG_THRESHOLD = 0.01  # more than 1 % of a window's ticks stale or late: falling behind
+LAG_EVERY = 10.0  # [s] at most one falling_behind event this often while it lasts
+LATE_FACTOR = 1.5  # a tick that starts more than this many periods after the previous one is late
+
+
+def _length(metres: float) -> str:
+    return f"{metres * 1e3:.1f} mm" if metres < 1.0 else f"{metres:.3f} m"
+
+
+class ReachWatch:
+    """``out_of_reach`` / ``in_reach`` from each command (``Command``), debounced over controller time."""
+
+    def __init__(self, tolerance: float, debounce: float = REACH_DEBOUNCE):
+        self.tolerance = float(tolerance)
+        self.debounce = float(debounce)
+        self.out = False
+        self._since: float | None = None  # controller time the current contrary condition started
+        self.worst = 0.0  # [m] the largest miss while out of reach
+
+    def update(self, cmd) -> dict | None:
+        """The status message this command starts, or None. Holds (no target) change nothing."""
+        if cmd.hold or cmd.target is None or cmd.error is None:
+            return None
+        error = float(cmd.error)
+        missed = cmd.success is False and error > self.tolerance
+        if self.out:
+            self.worst = max(self.worst, error)
+        if missed == self.out:
+            self._since = None
+            return None
+        if self._since is None:
+            self._since = float(cmd.t)
+        if float(cmd.t) - self._since < self.debounce - 1e-9:
+            return None
+        self._since = None
+        self.out = missed
+        target = [round(float(v), 6) for v in cmd.target]
+        if missed:
+            self.worst = error
+            return {"type": "status", "event": "out_of_reach", "hold": False, "distance": error, "target": target,
+                    "message": f"target out of reach: the arm stays {_length(error)} from it (the closest it gets; "
+                               f"tolerance {_length(self.tolerance)})"}
+        worst, self.worst = self.worst, 0.0
+        return {"type": "status", "event": "in_reach", "hold": False, "distance": error, "max_distance": worst,
+                "target": target,
+                "message": f"target in reach again (within {_length(self.tolerance)}; it was up to "
+                           f"{_length(worst)} away)"}
+
+
+class LagWatch:
+    """``falling_behind`` / ``on_time`` from the ticks' timing; ``tick(now, dt, stale)`` once per tick."""
+
+    def __init__(self, period: float, window: float = LAG_WINDOW, threshold: float = LAG_THRESHOLD,
+                 every: float = LAG_EVERY):
+        self.period, self.window, self.threshold, self.every = float(period), float(window), float(threshold), every
+        self.behind = False
+        self._start: float | None = None
+        self._ticks = self._stale = self._late = 0
+        self._told = -math.inf
+        self.totals = {"ticks": 0, "stale": 0, "late": 0}
+
+    def tick(self, now: float, dt: float | None = None, *, stale: bool = False) -> dict | None:
+        """Count one tick (``dt`` [s] since the previous tick, None for a stale repeat); at a window's end,
+        the status message it calls for, or None."""
+        late = dt is not None and dt > LATE_FACTOR * self.period
+        if self._start is None:
+            self._start = now
+        self._ticks += 1
+        self._stale += bool(stale)
+        self._late += bool(late)
+        self.totals["ticks"] += 1
+        self.totals["stale"] += bool(stale)
+        self.totals["late"] += bool(late)
+        if now - self._start < self.window:
+            return None
+        ticks, stale_n, late_n = self._ticks, self._stale, self._late
+        self._start, self._ticks, self._stale, self._late = now, 0, 0, 0
+        bad = (stale_n + late_n) / max(ticks, 1)
+        if bad > self.threshold:
+            if self.behind and now - self._told < self.every:
+                return None
+            self.behind, self._told = True, now
+            return {"type": "status", "event": "falling_behind", "hold": False,
+                    "stale_fraction": stale_n / ticks, "late_fraction": late_n / ticks, "ticks": ticks,
+                    "message": f"the control loop is falling behind: of the last {ticks} ticks "
+                               f"{100 * stale_n / ticks:.0f} % stale (the solver overran the tick) and "
+                               f"{100 * late_n / ticks:.0f} % late (the loop started them over "
+                               f"{LATE_FACTOR:g} periods apart); the machine is too busy for this rate"}
+        if self.behind and stale_n + late_n == 0:
+            self.behind = False
+            return {"type": "status", "event": "on_time", "hold": False, "stale_fraction": 0.0,
+                    "late_fraction": 0.0, "ticks": ticks,
+                    "message": f"the control loop keeps its rate again ({ticks} ticks on time)"}
+        return None
