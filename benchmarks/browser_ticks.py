@@ -14,10 +14,10 @@ import argparse
 import json
 import os
 import re
+import resource
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 from rich.console import Console
@@ -30,11 +30,20 @@ ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-us
         "--disable-background-networking", "--disable-extensions", "--mute-audio"]
 
 
-def one_run(seconds: float, browser: bool, extra: list[str]) -> dict:
-    """One bounded ``dhkit run``; with ``browser``, Chromium shows its page for the whole run."""
-    cmd = [str(DHKIT), "run", "--robot", "knuckle", "--no-keyboard", "--sea", "hs=2.5,tp=9", "--json",
+def one_run(seconds: float, browser: bool, extra: list[str], base: str | None = None) -> dict:
+    """One bounded ``dhkit run``; with ``browser``, Chromium shows its page for the whole run. ``base``: a
+    source tree (another commit, extracted) to run instead of this one (``PYTHONPATH``, ``python -m``)."""
+    env = dict(os.environ)
+    prefix = [str(DHKIT)]
+    if base is not None:
+        env["PYTHONPATH"] = base
+        prefix = [sys.executable, "-m", "dhkit_cli.main"]
+    cmd = [*prefix, "run", "--robot", "knuckle", "--no-keyboard", "--sea", "hs=2.5,tp=9", "--json",
            "--port", "0", "--duration", str(seconds), *extra]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # python -m puts the working directory first on sys.path: run the other tree from its own folder
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            cwd=base or None)
     url: list[str] = []
     lines: list[str] = []
     found = threading.Event()
@@ -67,10 +76,12 @@ def one_run(seconds: float, browser: bool, extra: list[str]) -> dict:
             pw.stop()
         if proc.poll() is None:
             proc.kill()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     summary = json.loads(out)
     stats = summary.get("stats", {})
     notices = [line for line in lines if "falling behind" in line]
-    return {"stats": stats, "notices": len(notices)}
+    every = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime  # run, bridge, browser
+    return {"stats": stats, "notices": len(notices), "cpu_run": summary.get("cpu_s"), "cpu_all": every}
 
 
 def main() -> None:
@@ -78,28 +89,33 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--busy", type=int, default=0, help="busy processes alongside (python -c 'while 1: pass')")
     parser.add_argument("--no-plain", action="store_true", help="only the run with the browser")
+    parser.add_argument("--base", help="also run this source tree (e.g. main extracted with git archive, with "
+                        "symlinks dhkit_cli -> cli and dhkit/robots -> ../robots) for a before/after table")
     parser.add_argument("extra", nargs="*", help="more `dhkit run` options (after --)")
     args = parser.parse_args()
     busy = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(args.busy)]
     rows = []
+    trees = ([("before", args.base)] if args.base else []) + [("this tree", None)]
     try:
         for browser in ([True] if args.no_plain else [False, True]):
-            t0 = time.monotonic()
-            result = one_run(args.seconds, browser, args.extra)
-            rows.append((browser, result, time.monotonic() - t0))
+            for label, tree in trees:  # before and after alternate: the machine's load changes slowly
+                result = one_run(args.seconds, browser, args.extra, tree)
+                rows.append((label, browser, result))
     finally:
         for p in busy:
             p.kill()
     table = Table(title=f"dhkit run --sea hs=2.5,tp=9 (knuckle, 50 Hz) for {args.seconds:g} s, {args.busy} busy "
                   "processes; shared 2-core machine", title_justify="left")
-    for col in ("browser on the page", "ticks", "stale", "late", "kept", "falling_behind lines"):
+    for col in ("code", "browser on the page", "ticks", "stale", "late", "kept", "falling_behind lines",
+                "CPU dhkit run", "CPU all (run, Meshcat, browser)"):
         table.add_column(col, justify="right")
-    for browser, result, _ in rows:
+    for label, browser, result in rows:
         st = result["stats"]
         ticks, stale, late = st.get("ticks", 0), st.get("stale", 0), st.get("late", 0)
         kept = 1.0 - (stale + late) / max(ticks + stale, 1)
-        table.add_row("yes" if browser else "no", str(ticks), str(stale), str(late), f"{100 * kept:.1f} %",
-                      str(result["notices"]))
+        table.add_row(label, "yes" if browser else "no", str(ticks), str(stale), str(late), f"{100 * kept:.1f} %",
+                      str(result["notices"]),
+                      "-" if result["cpu_run"] is None else f"{result['cpu_run']:.1f} s", f"{result['cpu_all']:.1f} s")
     Console().print(table)
 
 

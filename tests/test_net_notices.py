@@ -10,17 +10,17 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from netutil import run, server_for
 
 import dhkit
 from dhkit.control.mapping import ControlInput
-from dhkit.model.robot import Robot
 from dhkit.errors import RobotNotFoundError
+from dhkit.model.robot import Robot
 from dhkit.net import protocol as proto
 from dhkit.net.clients import InputClient, RobotMismatch, ViewClient, robot_from_welcome
 from dhkit.net.notices import LagWatch, ReachWatch
 from dhkit.net.server import ControlServer, ServerConfig
 from dhkit.solvers.base import Solver
-from netutil import run, server_for
 
 
 def _cmd(t, error, success, hold=False):
@@ -137,7 +137,8 @@ def test_the_view_builds_the_servers_robot_from_the_welcome(tmp_path):
     path = tmp_path / "imported_panda.xml"
     path.write_text(changed)
     robot = dhkit.load_robot(path)
-    assert robot.name == "panda" and proto.robot_fingerprint(robot) != proto.robot_fingerprint(dhkit.load_robot("panda"))
+    shipped = dhkit.load_robot("panda")
+    assert robot.name == "panda" and proto.robot_fingerprint(robot) != proto.robot_fingerprint(shipped)
 
     async def main():
         server = server_for(robot)

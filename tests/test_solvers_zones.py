@@ -112,7 +112,9 @@ def test_no_clear_configuration_is_said_in_the_result_not_raised(key):
 def test_zones_false_ignores_them(ur5e):
     target = np.array([0.4, 0.1, -0.1])
     res = make_solver("dls", ur5e, zones=False).position(target, q_seed=ur5e.home)
-    assert res.error < 1e-3 and res.zones_hit == () and ur5e.keepout.penetration_batch(res.q)[0] > 0
+    assert res.error < 1e-3 and ur5e.keepout.penetration_batch(res.q)[0] > 0
+    # ignored by the solve, said in the result all the same (issue 19): not counted against success
+    assert res.zones_hit == ur5e.keepout.hits(res.q) != () and res.penetration > 0 and res.success is True
 
 
 def test_ga_cost_ranks_every_penetrating_individual_below_every_clear_one(ur5e):

@@ -252,3 +252,35 @@ def test_a_taken_port_is_told_in_one_sentence_not_a_traceback():
     message = str(info.value)
     assert f"port {port} is in use on 127.0.0.1" in message
     assert "Traceback" not in message and "tornado" not in message
+
+
+def test_a_frame_goes_to_our_meshcat_bridge_as_one_batch():
+    """Our bridge takes a frame's commands in one request (the browser then renders once per frame); they
+    land in its scene tree as Meshcat's own requests do. A stock Meshcat server is used one by one."""
+    import base64
+    import re
+
+    import umsgpack
+
+    from dhkit.viz.meshcat_view import batched, connect_visualizer
+
+    with MeshcatServer() as server:
+        vis = connect_visualizer(server.zmq_url)
+        assert vis.window.can_batch
+        sent = []
+        send_multipart = vis.window.zmq_socket.send_multipart
+        vis.window.zmq_socket.send_multipart = lambda frames: (sent.append(frames[0]), send_multipart(frames))[1]
+        with batched(vis):
+            for k in range(5):
+                vis[f"/dhkit/batch_{k}"].set_transform(np.diag([1.0, 1.0, 1.0, 1.0]) + k * 1e-3)
+        assert sent == [b"dhkit_batch"]  # one request for the five
+        html = vis.window.get_scene()
+        paths = set()
+        for blob in re.findall(r"base64,([A-Za-z0-9+/=]+)", html):
+            try:
+                data = umsgpack.unpackb(base64.b64decode(blob))
+            except umsgpack.UnpackException:  # Meshcat's own objects (duplicate keys): not ours
+                continue
+            if isinstance(data, dict) and data.get("type") == "set_transform":
+                paths.add(data["path"])
+        assert {f"/dhkit/batch_{k}" for k in range(5)} <= paths

@@ -28,6 +28,7 @@ from dhkit_cli.commands.serve import (
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, print_json, solver_from_spec
 
 DEVICES = ("auto", "joystick", "keyboard", "script")
+SWITCH_INTERVAL = 0.001  # [s] dhkit run: how long a thread waits for the GIL before asking the holder for it
 
 
 # ---- input devices -----------------------------------------------------------------------------------------
@@ -272,6 +273,11 @@ async def live_session(
         if not quiet and msg.get("type") == "status" and msg.get("event") != "stopping":
             out.print(f"[cyan]server[/]: {msg.get('message')}", highlight=False)
 
+    import sys
+
+    # Server, view (its Meshcat drawer thread, the plant) and input share this process and its GIL: the
+    # solver's worker thread gets it back within 1 ms, not Python's default 5 ms (a tick is 20 ms at 50 Hz).
+    sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
     config = ServerConfig(host=host, port=port, rate=rate, token=token, tls_cert=tls_cert, tls_key=tls_key)
     if tls_cert:  # this process's own view and input trust the server's certificate (self-signed)
         import os
@@ -384,6 +390,7 @@ async def live_session(
                 except (asyncio.CancelledError, Exception):  # stopping: the view's own errors were reported
                     pass
             summary["stats"] = dict(server.stats)
+            summary["cpu_s"] = time.process_time()  # this process's CPU time [s] (all its threads)
             await server.stop()
     return summary
 

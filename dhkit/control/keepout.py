@@ -120,8 +120,11 @@ class KeepOutGuard:
         need = self.braking_distance(q, qdot, q_sub if with_sub else None, qdot_sub)
         if need <= 0.0:
             return 1.0, None
-        now = self.keepout.clearances(q_ref, q_sub_ref if with_sub else None)
-        then = self.keepout.clearances(q, q_sub if with_sub else None)
+        # only zones closer than the braking distance (plus the margin) can slow the step: farther ones may be
+        # lower bounds above that (the same answer, without the exact search far from every zone)
+        cutoff = need + self.margin
+        now = self.keepout.clearances(q_ref, q_sub_ref if with_sub else None, cutoff=cutoff)
+        then = self.keepout.clearances(q, q_sub if with_sub else None, cutoff=cutoff)
         approaching = {name: c - self.margin for name, c in then.items() if c < now[name] - 1e-12}
         if not approaching:
             return 1.0, None

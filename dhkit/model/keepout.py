@@ -355,12 +355,13 @@ class KeepOut:
         p0, p1, radii, arm = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
         return float(self._distances(p0, p1, radii, arm).min())
 
-    def clearances(self, q, q_sub=None) -> dict[str, float]:
-        """Per zone: the signed distance [m] of the robot's capsules to it."""
+    def clearances(self, q, q_sub=None, cutoff: float | None = None) -> dict[str, float]:
+        """Per zone: the signed distance [m] of the robot's capsules to it. With ``cutoff`` [m], a distance
+        certainly above it may be a lower bound (still above it): the exact search runs only near the zones."""
         if not self.zones:
             return {}
         p0, p1, radii, arm = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
-        d = self._distances(p0, p1, radii, arm)[0].min(axis=0)
+        d = self._distances(p0, p1, radii, arm, cutoff=cutoff)[0].min(axis=0)
         return {z.name: float(v) for z, v in zip(self.zones, d)}
 
     def hits(self, q, q_sub=None, margin: float = 0.0) -> tuple[str, ...]:

@@ -50,6 +50,8 @@ HULL_DEPTH = 6.0  # [m] drawn below the centre of motion (the hull's draft, for 
 ZONE_COLOR = 0x9B59D0  # keep-out zones, translucent violet (no link yellow); the one that stopped a command lit red
 ZONE_LIT_COLOR = 0xE0001B
 ZONE_OPACITY, ZONE_LIT_OPACITY = 0.22, 0.6
+BATCH_COMMAND = b"dhkit_batch"  # our Meshcat bridge's extra request: a list of [type, path, data] commands
+NICE = 5  # the Meshcat bridge process runs this much nicer than the control loop that started it
 
 
 class MeshcatError(DHKitError):
@@ -204,7 +206,12 @@ class SceneSizes:
 
 def _serve_main(host: str, port: int | None, parent_pid: int) -> None:  # pragma: no cover - child process
     """Entry point of the server process: Meshcat's bridge with its web page bound to ``host`` only."""
+    import umsgpack
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+    class Swallow:
+        def send(self, *_args, **_kwargs) -> None:  # the per-command replies of a batch: one reply for all
+            pass
 
     class Bridge(ZMQWebSocketBridge):
         def make_app(self):
@@ -213,6 +220,19 @@ def _serve_main(host: str, port: int | None, parent_pid: int) -> None:  # pragma
             # Meshcat calls app.listen(port) with no address: tornado then binds every interface.
             app.listen = lambda p, **kw: listen(p, address=self.host, **kw)
             return app
+
+        def handle_zmq(self, frames):
+            # A frame's commands in one request (BATCH_COMMAND): one round trip, and the browser gets them in
+            # one burst, so it renders once per drawn frame instead of on every animation frame.
+            if frames[0] != BATCH_COMMAND or len(frames) != 3:
+                return super().handle_zmq(frames)
+            reply, self.zmq_socket = self.zmq_socket, Swallow()
+            try:
+                for item in umsgpack.unpackb(frames[2]):
+                    super().handle_zmq([bytes(part) for part in item])
+            finally:
+                self.zmq_socket = reply
+            reply.send(b"ok")
 
     def watchdog() -> None:
         # The parent may die without cleaning up (SIGKILL, crash): we go with it.
@@ -224,6 +244,10 @@ def _serve_main(host: str, port: int | None, parent_pid: int) -> None:  # pragma
     bridge = Bridge(host=host, port=port)
     sys.stdout.write(f"zmq_url={bridge.zmq_url}\nweb_url={bridge.web_url}\n")
     sys.stdout.flush()
+    try:
+        os.nice(NICE)  # the control loop in our parent comes first when the CPU is short
+    except OSError:
+        pass
     try:
         bridge.run()
     except KeyboardInterrupt:
@@ -314,9 +338,12 @@ class MeshcatServer:
 
 
 def connect_visualizer(zmq_url: str):
-    """A ``meshcat.Visualizer`` on an existing server, without Meshcat's prints to stdout."""
+    """A ``meshcat.Visualizer`` on an existing server, without Meshcat's prints to stdout.
+
+    On our own server (:class:`MeshcatServer`) ``batched(vis)`` sends a frame's commands as one request."""
     _require_meshcat()
     import meshcat
+    import umsgpack
     from meshcat.visualizer import ViewerWindow
 
     class QuietWindow(ViewerWindow):
@@ -325,8 +352,40 @@ def connect_visualizer(zmq_url: str):
             self.connect_zmq()
             self.web_url = self.request_web_url()
             self.connect_zmq()  # Meshcat: a reconnect after the URL request keeps the receiver working
+            self._batch: list | None = None
+            # our bridge answers an empty batch "ok"; Meshcat's own says the command is unknown
+            self.zmq_socket.send_multipart([BATCH_COMMAND, b"", umsgpack.packb([])])
+            self.can_batch = self.zmq_socket.recv() == b"ok"
+
+        def send(self, command):
+            if self._batch is None:
+                return super().send(command)
+            data = command.lower()
+            self._batch.append([data["type"].encode("utf-8"), data["path"].encode("utf-8"), umsgpack.packb(data)])
+
+        @contextmanager
+        def batch(self):
+            if not self.can_batch or self._batch is not None:
+                yield
+                return
+            self._batch = []
+            try:
+                yield
+            finally:
+                items, self._batch = self._batch, None
+                if items:
+                    self.zmq_socket.send_multipart([BATCH_COMMAND, b"", umsgpack.packb(items)])
+                    self.zmq_socket.recv()
 
     return meshcat.Visualizer(window=QuietWindow(zmq_url))
+
+
+def batched(vis):
+    """A context in which ``vis``'s commands go out together at its end (when its server can take them)."""
+    from contextlib import nullcontext
+
+    batch = getattr(getattr(vis, "window", None), "batch", None)
+    return batch() if batch is not None else nullcontext()
 
 
 @contextmanager
@@ -864,9 +923,10 @@ class SceneDrawer:
                     self.scene.show_status(status)
                 if item is None:
                     continue
-                self.scene.update(*item[:3])
-                if item[3] is not None:
-                    self.scene.update_sea(*item[3])
+                with batched(self.scene.vis):  # one round trip, one render in the browser, per frame
+                    self.scene.update(*item[:3])
+                    if item[3] is not None:
+                        self.scene.update_sea(*item[3])
                 self.frames += 1
             except Exception as exc:  # the Meshcat server went away: stop drawing, keep the client alive
                 log.warning("the Meshcat view stopped drawing: %s", exc)
