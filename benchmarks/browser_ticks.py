@@ -4,7 +4,7 @@ Runs ``dhkit run --robot knuckle --no-keyboard --sea hs=2.5,tp=9 --json --durati
 runs, bounded) in its own process, once with no browser and once with headless Chromium (Debian's
 ``/usr/bin/chromium`` through playwright; never ``playwright install``) showing the page the run prints,
 and prints the server's tick statistics side by side: ticks, stale (the solver overran the tick), late
-(started more than 1.5 periods after the previous one), and the fraction kept. Optional ``--busy N``
+(slots in which no tick ran at all), and the fraction kept. Optional ``--busy N``
 adds N busy processes. Run: ``.venv/bin/python benchmarks/browser_ticks.py [--seconds 30] [--busy 0]``.
 """
 
@@ -68,7 +68,8 @@ def one_run(seconds: float, browser: bool, extra: list[str], base: str | None = 
             chromium = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
             page = chromium.new_page(viewport={"width": 1280, "height": 800})
             page.goto(url[0])
-        out, _ = proc.communicate(timeout=seconds + 120)
+        out = proc.stdout.read()  # the JSON summary, at the end (stderr: the reader thread above)
+        proc.wait(timeout=seconds + 300)
     finally:
         if chromium is not None:
             chromium.close()
@@ -112,7 +113,7 @@ def main() -> None:
     for label, browser, result in rows:
         st = result["stats"]
         ticks, stale, late = st.get("ticks", 0), st.get("stale", 0), st.get("late", 0)
-        kept = 1.0 - (stale + late) / max(ticks + stale, 1)
+        kept = ticks / max(ticks + stale + late, 1)  # of the slots, those with a fresh command
         table.add_row(label, "yes" if browser else "no", str(ticks), str(stale), str(late), f"{100 * kept:.1f} %",
                       str(result["notices"]),
                       "-" if result["cpu_run"] is None else f"{result['cpu_run']:.1f} s", f"{result['cpu_all']:.1f} s")

@@ -50,9 +50,11 @@ def test_lag_watch_reports_the_fractions_rate_limited_then_on_time():
     watch = LagWatch(period, window=1.0, every=5.0)
     got = []
     t = 0.0
-    for k in range(500):  # 10 s: every 5th tick stale, every 10th late
+    for k in range(500):  # 10 s of slots: every 5th a stale repeat, every 10th (from the 2nd) nothing at all
         t += period
-        msg = watch.tick(t, 2 * period if k % 10 == 0 else period, stale=k % 5 == 0)
+        if k % 10 == 1:
+            continue
+        msg = watch.tick(t, stale=k % 5 == 0)
         if msg:
             got.append((t, msg))
     events = [m["event"] for _, m in got]
@@ -63,11 +65,11 @@ def test_lag_watch_reports_the_fractions_rate_limited_then_on_time():
     assert f"{100 * msg['stale_fraction']:.0f} % stale" in msg["message"]
     for _ in range(120):  # on time again
         t += period
-        msg = watch.tick(t, period)
+        msg = watch.tick(t)
         if msg:
             got.append((t, msg))
     assert got[-1][1]["event"] == "on_time"
-    assert watch.totals["stale"] == 100 and watch.totals["late"] == 50
+    assert watch.totals["stale"] == 100 and watch.totals["late"] == pytest.approx(50, abs=2)
 
 
 async def _drive(server, axes_seq):

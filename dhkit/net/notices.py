@@ -6,9 +6,9 @@ was stale or late), debounced or rate-limited so that one condition gives one li
 - :class:`ReachWatch`: ``out_of_reach`` once the solver has missed the target (``success`` false, error
   over its tolerance) for ``debounce`` seconds of controller time, with the distance the arm stays from
   it; ``in_reach`` once it has reached it again for as long.
-- :class:`LagWatch`: ``falling_behind`` when more than ``threshold`` of the ticks of a window were stale
-  (the solver overran the tick) or late (the loop itself started them more than a period late), at most
-  once per ``every`` seconds while it lasts, with the fractions; ``on_time`` once a window is clean again.
+- :class:`LagWatch`: ``falling_behind`` when more than ``threshold`` of the tick slots of a window were
+  stale (the solver overran the tick) or late (no tick ran in them at all), at most once per ``every``
+  seconds while it lasts, with the fractions; ``on_time`` once a window is clean again.
 
 Each returns a status message (a dict, docs/protocol.md) or ``None``.
 """
@@ -21,7 +21,6 @@ REACH_DEBOUNCE = 0.3  # [s] of controller time a miss (or a hit) must last befor
 LAG_WINDOW = 2.0  # [s] ticks counted together
 LAG_THRESHOLD = 0.01  # more than 1 % of a window's ticks stale or late: falling behind
 LAG_EVERY = 10.0  # [s] at most one falling_behind event this often while it lasts
-LATE_FACTOR = 1.5  # a tick that starts more than this many periods after the previous one is late
 
 
 def _length(metres: float) -> str:
@@ -69,47 +68,48 @@ class ReachWatch:
 
 
 class LagWatch:
-    """``falling_behind`` / ``on_time`` from the ticks' timing; ``tick(now, dt, stale)`` once per tick."""
+    """``falling_behind`` / ``on_time`` from the ticks' timing: ``tick(now)`` once per tick the loop runs,
+    ``tick(now, stale=True)`` once per stale repeat. Over each window of wall time, of the ``rate x
+    window`` slots the loop should have filled, ``stale`` ones repeated a command (the solver overran the
+    tick) and ``late`` ones ran nothing at all (the loop did not get the CPU in time)."""
 
     def __init__(self, period: float, window: float = LAG_WINDOW, threshold: float = LAG_THRESHOLD,
                  every: float = LAG_EVERY):
         self.period, self.window, self.threshold, self.every = float(period), float(window), float(threshold), every
         self.behind = False
         self._start: float | None = None
-        self._ticks = self._stale = self._late = 0
+        self._ticks = self._stale = 0
         self._told = -math.inf
         self.totals = {"ticks": 0, "stale": 0, "late": 0}
 
-    def tick(self, now: float, dt: float | None = None, *, stale: bool = False) -> dict | None:
-        """Count one tick (``dt`` [s] since the previous tick, None for a stale repeat); at a window's end,
-        the status message it calls for, or None."""
-        late = dt is not None and dt > LATE_FACTOR * self.period
+    def tick(self, now: float, *, stale: bool = False) -> dict | None:
+        """Count one tick (or one stale repeat); at a window's end, the status message it calls for, or None."""
         if self._start is None:
-            self._start = now
-        self._ticks += 1
+            self._start = now - self.period  # this tick fills the slot that started one period ago
         self._stale += bool(stale)
-        self._late += bool(late)
-        self.totals["ticks"] += 1
-        self.totals["stale"] += bool(stale)
-        self.totals["late"] += bool(late)
+        self._ticks += not stale
+        self.totals["ticks" if not stale else "stale"] += 1
         if now - self._start < self.window:
             return None
-        ticks, stale_n, late_n = self._ticks, self._stale, self._late
-        self._start, self._ticks, self._stale, self._late = now, 0, 0, 0
-        bad = (stale_n + late_n) / max(ticks, 1)
-        if bad > self.threshold:
+        slots = (now - self._start) / self.period
+        ticks, stale_n = self._ticks, self._stale
+        late_n = int(max(0.0, round(slots - ticks - stale_n)))
+        self._start, self._ticks, self._stale = now, 0, 0
+        self.totals["late"] += late_n
+        slots = max(ticks + stale_n + late_n, 1)
+        stale_f, late_f = stale_n / slots, late_n / slots
+        if stale_f + late_f > self.threshold:
             if self.behind and now - self._told < self.every:
                 return None
             self.behind, self._told = True, now
-            return {"type": "status", "event": "falling_behind", "hold": False,
-                    "stale_fraction": stale_n / ticks, "late_fraction": late_n / ticks, "ticks": ticks,
-                    "message": f"the control loop is falling behind: of the last {ticks} ticks "
-                               f"{100 * stale_n / ticks:.0f} % stale (the solver overran the tick) and "
-                               f"{100 * late_n / ticks:.0f} % late (the loop started them over "
-                               f"{LATE_FACTOR:g} periods apart); the machine is too busy for this rate"}
+            return {"type": "status", "event": "falling_behind", "hold": False, "stale_fraction": stale_f,
+                    "late_fraction": late_f, "ticks": ticks, "slots": slots,
+                    "message": f"the control loop is falling behind: of the last {slots} ticks {100 * stale_f:.0f} % "
+                               f"stale (the solver overran the tick) and {100 * late_f:.0f} % late (not run at all: "
+                               "the loop did not get the CPU in time); the machine is too busy for this rate"}
         if self.behind and stale_n + late_n == 0:
             self.behind = False
             return {"type": "status", "event": "on_time", "hold": False, "stale_fraction": 0.0,
-                    "late_fraction": 0.0, "ticks": ticks,
+                    "late_fraction": 0.0, "ticks": ticks, "slots": slots,
                     "message": f"the control loop keeps its rate again ({ticks} ticks on time)"}
         return None

@@ -354,7 +354,6 @@ class ControlServer:
         self._robot_file = proto.robot_file(robot)  # the views' welcome carries it: they build the robot from it
         self._reach = ReachWatch(self.controller.solver.tolerance)
         self._lag = LagWatch(self.config.period)
-        self._stale_before = False  # the previous tick repeated stale commands (its successor is late by that)
         self.stats = {
             "ticks": 0,
             "overruns": 0,
@@ -953,6 +952,8 @@ class ControlServer:
 
     async def _tick(self, loop, dt: float) -> None:
         self.stats["ticks"] += 1
+        self._notify(self._lag.tick(time.monotonic()))  # slots the loop keeps, repeats stale, or misses
+        self.stats["late"] = self._lag.totals["late"]
         state = self._state
         theta = state.theta_a if state is not None else None
         theta_sub = state.theta_sub_a if state is not None else None
@@ -984,9 +985,6 @@ class ControlServer:
 
         future = loop.run_in_executor(self._pool, self._control, call)
         done, _ = await asyncio.wait({future}, timeout=self.config.period)
-        stale_before, self._stale_before = self._stale_before, not done
-        self._notify(self._lag.tick(time.monotonic(), None if stale_before else dt))
-        self.stats["late"] = self._lag.totals["late"]
         while not done:  # a solver overran its budget: keep the rate by repeating the last command
             self.stats["overruns"] += 1
             if self._last is not None:
