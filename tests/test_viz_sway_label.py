@@ -180,3 +180,20 @@ if __name__ == "__main__":
         capture(b, SCREENSHOT)
         b.close()
     print(f"wrote {SCREENSHOT}", file=sys.stderr)
+
+
+def test_the_label_shows_the_operators_notices_until_their_opposite_clears_them():
+    from dhkit.viz.meshcat_view import ViewLabel
+
+    label = ViewLabel()
+    assert label.text is None
+    assert label.take({"type": "status", "event": "anti_sway", "anti_sway": AntiSway("zvd").status().as_dict()})
+    out = {"type": "status", "event": "out_of_reach", "message": "target out of reach: the arm stays 84.2 mm from it"}
+    assert label.take(out) and label.text.splitlines()[1] == out["message"]
+    assert label.take({"type": "status", "event": "falling_behind", "message": "the control loop is falling behind"})
+    assert len(label.text.splitlines()) == 3
+    assert label.take({"type": "status", "event": "in_reach", "message": "back"})
+    assert "out of reach" not in label.text and "falling behind" in label.text
+    assert not label.take({"type": "status", "event": "deadman", "message": "dead man"})  # not on the label
+    assert label.take({"type": "status", "event": "on_time", "message": "ok"})
+    assert label.text.startswith("anti-sway ZVD") and len(label.text.splitlines()) == 1

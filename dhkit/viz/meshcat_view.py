@@ -755,6 +755,31 @@ NOTICE_EVENTS = {"out_of_reach": ("reach", True), "in_reach": ("reach", False),
                  "falling_behind": ("lag", True), "on_time": ("lag", False)}
 
 
+class ViewLabel:
+    """The text of the view's label: the anti-sway line and the operator's current notices (out of reach, the
+    loop falling behind), each line set by its status event and cleared by its opposite."""
+
+    def __init__(self):
+        self.sway: str | None = None
+        self.notices: dict[str, str | None] = {}
+
+    def take(self, msg: dict) -> bool:
+        """Read a server message; True when it changed the label."""
+        event = msg.get("event") if msg.get("type") == "status" else None
+        if event == "anti_sway":
+            self.sway = sway_label(msg.get("anti_sway"))
+            return True
+        if event in NOTICE_EVENTS:
+            kind, shown = NOTICE_EVENTS[event]
+            self.notices[kind] = str(msg.get("message", "")) if shown else None
+            return True
+        return False
+
+    @property
+    def text(self) -> str | None:
+        return "\n".join(t for t in (self.sway, *self.notices.values()) if t) or None
+
+
 def sway_label(status: dict | None) -> str | None:
     """The view's anti-sway line for a status ``anti_sway`` dict (``SwayStatus.as_dict()``; the welcome's and
     the ``anti_sway`` status events'): method, rope length, tuned frequency and period; None without one."""
@@ -1004,22 +1029,11 @@ async def run_view_async(
             drawer.scene.stopped_zone = getattr(command, "keepout", None)  # lit on the next drawing
             drawer.submit(theta, view.actuators.theta_sub, command.target, sea)
 
-    sway_text: list = [None]  # anti-sway: the welcome's status, then each 'anti_sway' status event
-    notices: dict = {}  # the operator's notices on the label: out of reach, the loop falling behind
-
-    def label() -> str | None:
-        return "\n".join(t for t in (sway_text[0], *notices.values()) if t) or None
+    label = ViewLabel()  # anti-sway (the welcome's, then each 'anti_sway' event) and the operator's notices
 
     def on_sway_status(msg: dict) -> None:
-        event = msg.get("event") if msg.get("type") == "status" else None
-        if event == "anti_sway":
-            sway_text[0] = sway_label(msg.get("anti_sway"))
-        elif event in NOTICE_EVENTS:
-            kind, shown = NOTICE_EVENTS[event]
-            notices[kind] = str(msg.get("message", "")) if shown else None
-        if event == "anti_sway" or event in NOTICE_EVENTS:
-            if drawer is not None:
-                drawer.submit_status(label())
+        if label.take(msg) and drawer is not None:
+            drawer.submit_status(label.text)
         if on_status is not None:
             on_status(msg)
 
@@ -1053,10 +1067,10 @@ async def run_view_async(
             scene.build_sea()
         drawer = SceneDrawer(scene, rate=draw_rate)
         welcome_sway = (client.welcome or {}).get("anti_sway")
-        if sway_text[0] is None and welcome_sway:
-            sway_text[0] = sway_label(welcome_sway)
-        if label():
-            drawer.submit_status(label())
+        if label.sway is None and welcome_sway:
+            label.sway = sway_label(welcome_sway)
+        if label.text:
+            drawer.submit_status(label.text)
         web_url = vis.url()
         if on_ready is not None:
             on_ready(web_url)
