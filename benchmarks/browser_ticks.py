@@ -30,6 +30,33 @@ ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-us
         "--disable-background-networking", "--disable-extensions", "--mute-audio"]
 
 
+BUSY: list = []  # the --busy processes (not the browser's CPU)
+
+
+def _descendants_cpu(root: int, skip: set) -> float:
+    """CPU time [s] used so far by the live descendants of process ``root`` (not the subtrees in ``skip``)."""
+    parents, cpu = {}, {}
+    tick = os.sysconf("SC_CLK_TCK")
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        parents[int(entry)] = int(fields[1])
+        cpu[int(entry)] = (int(fields[11]) + int(fields[12])) / tick
+    total = 0.0
+    for pid in cpu:
+        p = pid
+        while p in parents and p != root and p not in skip and p > 1:
+            p = parents[p]
+        if p == root and pid != root:
+            total += cpu[pid]
+    return total
+
+
 def one_run(seconds: float, browser: bool, extra: list[str], base: str | None = None) -> dict:
     """One bounded ``dhkit run``; with ``browser``, Chromium shows its page for the whole run. ``base``: a
     source tree (another commit, extracted) to run instead of this one (``PYTHONPATH``, ``python -m``)."""
@@ -69,7 +96,10 @@ def one_run(seconds: float, browser: bool, extra: list[str], base: str | None = 
             page = chromium.new_page(viewport={"width": 1280, "height": 800})
             page.goto(url[0])
         out = proc.stdout.read()  # the JSON summary, at the end (stderr: the reader thread above)
+        # the browser's CPU, before it closes
+        browser_cpu = _descendants_cpu(os.getpid(), {proc.pid, *(b.pid for b in BUSY)}) if browser else 0.0
         proc.wait(timeout=seconds + 300)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the run and its bridge, not yet the browser
     finally:
         if chromium is not None:
             chromium.close()
@@ -77,12 +107,12 @@ def one_run(seconds: float, browser: bool, extra: list[str], base: str | None = 
             pw.stop()
         if proc.poll() is None:
             proc.kill()
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     summary = json.loads(out)
     stats = summary.get("stats", {})
     notices = [line for line in lines if "falling behind" in line]
-    every = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime  # run, bridge, browser
-    return {"stats": stats, "notices": len(notices), "cpu_run": summary.get("cpu_s"), "cpu_all": every}
+    every = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime  # the run and its Meshcat bridge
+    return {"stats": stats, "notices": len(notices), "cpu_run": summary.get("cpu_s"), "cpu_all": every,
+            "cpu_browser": browser_cpu}
 
 
 def main() -> None:
@@ -95,6 +125,7 @@ def main() -> None:
     parser.add_argument("extra", nargs="*", help="more `dhkit run` options (after --)")
     args = parser.parse_args()
     busy = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(args.busy)]
+    BUSY.extend(busy)
     rows = []
     trees = ([("before", args.base)] if args.base else []) + [("this tree", None)]
     try:
@@ -108,7 +139,7 @@ def main() -> None:
     table = Table(title=f"dhkit run --sea hs=2.5,tp=9 (knuckle, 50 Hz) for {args.seconds:g} s, {args.busy} busy "
                   "processes; shared 2-core machine", title_justify="left")
     for col in ("code", "browser on the page", "ticks", "stale", "late", "kept", "falling_behind lines",
-                "CPU dhkit run", "CPU all (run, Meshcat, browser)"):
+                "CPU dhkit run", "CPU run + Meshcat", "CPU browser"):
         table.add_column(col, justify="right")
     for label, browser, result in rows:
         st = result["stats"]
@@ -116,7 +147,8 @@ def main() -> None:
         kept = ticks / max(ticks + stale + late, 1)  # of the slots, those with a fresh command
         table.add_row(label, "yes" if browser else "no", str(ticks), str(stale), str(late), f"{100 * kept:.1f} %",
                       str(result["notices"]),
-                      "-" if result["cpu_run"] is None else f"{result['cpu_run']:.1f} s", f"{result['cpu_all']:.1f} s")
+                      "-" if result["cpu_run"] is None else f"{result['cpu_run']:.1f} s", f"{result['cpu_all']:.1f} s",
+                      f"{result['cpu_browser']:.1f} s" if browser else "-")
     Console().print(table)
 
 
