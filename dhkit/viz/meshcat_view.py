@@ -948,7 +948,7 @@ class SceneDrawer:
                     self.scene.show_status(status)
                 if item is None:
                     continue
-                with batched(self.scene.vis):  # one round trip, one render in the browser, per frame
+                with batched(getattr(self.scene, "vis", None)):  # one round trip, one render in the browser, per frame
                     self.scene.update(*item[:3])
                     if item[3] is not None:
                         self.scene.update_sea(*item[3])
