@@ -69,6 +69,7 @@ def one_run(seconds: float, browser: bool, extra: list[str], base: str | None = 
            "--port", "0", "--duration", str(seconds), *extra]
     # python -m puts the working directory first on sys.path: run the other tree from its own folder
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    load = os.getloadavg()[0]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             cwd=base or None)
     url: list[str] = []
@@ -112,7 +113,7 @@ def one_run(seconds: float, browser: bool, extra: list[str], base: str | None = 
     notices = [line for line in lines if "falling behind" in line]
     every = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime  # the run and its Meshcat bridge
     return {"stats": stats, "notices": len(notices), "cpu_run": summary.get("cpu_s"), "cpu_all": every,
-            "cpu_browser": browser_cpu}
+            "cpu_browser": browser_cpu, "inputs": int(summary.get("inputs", 0)), "load": load}
 
 
 def main() -> None:
@@ -137,19 +138,24 @@ def main() -> None:
         for p in busy:
             p.kill()
     table = Table(title=f"dhkit run --sea hs=2.5,tp=9 (knuckle, 50 Hz) for {args.seconds:g} s, {args.busy} busy "
-                  "processes; shared 2-core machine", title_justify="left")
-    for col in ("code", "browser on the page", "ticks", "stale", "late", "kept", "falling_behind lines",
-                "CPU dhkit run", "CPU run + Meshcat", "CPU browser"):
+                  "processes; shared 2-core machine (load average at each start in the last column)",
+                  title_justify="left")
+    for col in ("code", "browser", "slots", "ticks", "stale", "late", "kept", "falling_behind lines",
+                "CPU run+Meshcat", "CPU browser", "load"):
         table.add_column(col, justify="right")
     for label, browser, result in rows:
         st = result["stats"]
-        ticks, stale, late = st.get("ticks", 0), st.get("stale", 0), st.get("late", 0)
-        kept = ticks / max(ticks + stale + late, 1)  # of the slots, those with a fresh command
-        table.add_row(label, "yes" if browser else "no", str(ticks), str(stale), str(late), f"{100 * kept:.1f} %",
-                      str(result["notices"]),
-                      "-" if result["cpu_run"] is None else f"{result['cpu_run']:.1f} s", f"{result['cpu_all']:.1f} s",
-                      f"{result['cpu_browser']:.1f} s" if browser else "-")
-    Console().print(table)
+        ticks, stale = st.get("ticks", 0), st.get("stale", 0)
+        # the input client sends one input per slot for the whole run: the slots the loop should have filled
+        # (the same count for either tree; the older one has no 'late' of its own)
+        slots = max(result["inputs"], ticks + stale)
+        late = slots - ticks - stale
+        per_s = 1.0 / args.seconds
+        table.add_row(label, "yes" if browser else "no", str(slots), str(ticks), str(stale), str(late),
+                      f"{100 * ticks / max(slots, 1):.1f} %", str(result["notices"]),
+                      f"{result['cpu_all'] * per_s:.2f} s/s", f"{result['cpu_browser'] * per_s:.2f} s/s" if browser
+                      else "-", f"{result['load']:.1f}")
+    Console(width=200).print(table)
 
 
 if __name__ == "__main__":
