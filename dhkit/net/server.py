@@ -350,8 +350,8 @@ class ControlServer:
         self._handlers: set[asyncio.Task] = set()
         self._phases = 0  # the next watcher's phase (spreads the watchers over the ticks)
         self._bad_tokens: dict[str, tuple[int, float]] = {}  # address -> (wrong tokens, last time)
-        # what the operator is told about the loop (dhkit.net.notices): out of reach, falling behind
         self._robot_file = proto.robot_file(robot)  # the views' welcome carries it: they build the robot from it
+        # what the operator is told about the loop (dhkit.net.notices): out of reach, falling behind
         self._reach = ReachWatch(self.controller.solver.tolerance)
         self._lag = LagWatch(self.config.period)
         self.stats = {
