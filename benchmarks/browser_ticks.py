@@ -6,6 +6,11 @@ runs, bounded) in its own process, once with no browser and once with headless C
 and prints the server's tick statistics side by side: ticks, stale (the solver overran the tick), late
 (slots in which no tick ran at all), and the fraction kept. Optional ``--busy N``
 adds N busy processes. Run: ``.venv/bin/python benchmarks/browser_ticks.py [--seconds 30] [--busy 0]``.
+
+On a machine shared with other sessions, Linux's autogroup scheduler gives each session an equal share
+of the CPU whatever ``nice`` says; ``setsid sh -c 'echo -10 > /proc/self/autogroup; exec python
+benchmarks/browser_ticks.py'`` (as root) gives this benchmark's session, browser included, the share an
+otherwise idle machine would.
 """
 
 from __future__ import annotations
@@ -18,7 +23,6 @@ import resource
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 from rich.console import Console
@@ -87,7 +91,6 @@ def one_run(seconds: float, browser: bool, extra: list[str], base: str | None = 
 
     threading.Thread(target=read_err, daemon=True).start()
     pw = page = chromium = None
-    renders = None
     try:
         if browser:
             if not found.wait(120):
@@ -98,13 +101,6 @@ def one_run(seconds: float, browser: bool, extra: list[str], base: str | None = 
             chromium = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
             page = chromium.new_page(viewport={"width": 1280, "height": 800})
             page.goto(url[0])
-            # how often the page renders: Meshcat draws on every animation frame after a message arrived
-            page.wait_for_function("() => window.viewer !== undefined", timeout=60000)
-            page.evaluate("() => { window.__renders = 0; const r = window.viewer.render.bind(window.viewer);"
-                          " window.viewer.render = () => { window.__renders++; r(); }; }")
-            t0 = time.monotonic()
-            time.sleep(min(8.0, 0.5 * seconds))
-            renders = page.evaluate("() => window.__renders") / (time.monotonic() - t0)
         out = proc.stdout.read()  # the JSON summary, at the end (stderr: the reader thread above)
         # the browser's CPU, before it closes
         browser_cpu = _descendants_cpu(os.getpid(), {proc.pid, *(b.pid for b in BUSY)}) if browser else 0.0
@@ -122,7 +118,7 @@ def one_run(seconds: float, browser: bool, extra: list[str], base: str | None = 
     notices = [line for line in lines if "falling behind" in line]
     every = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime  # the run and its Meshcat bridge
     return {"stats": stats, "notices": len(notices), "cpu_run": summary.get("cpu_s"), "cpu_all": every,
-            "cpu_browser": browser_cpu, "renders": renders, "inputs": int(summary.get("inputs", 0)), "load": load}
+            "cpu_browser": browser_cpu, "inputs": int(summary.get("inputs", 0)), "load": load}
 
 
 def main() -> None:
@@ -150,7 +146,7 @@ def main() -> None:
                   "processes; shared 2-core machine (load average at each start in the last column)",
                   title_justify="left")
     for col in ("code", "browser", "slots", "ticks", "stale", "late", "kept", "falling_behind lines",
-                "CPU run+Meshcat", "CPU browser", "page renders", "load"):
+                "CPU run+Meshcat", "CPU browser", "load"):
         table.add_column(col, justify="right")
     for label, browser, result in rows:
         st = result["stats"]
@@ -163,8 +159,7 @@ def main() -> None:
         table.add_row(label, "yes" if browser else "no", str(slots), str(ticks), str(stale), str(late),
                       f"{100 * ticks / max(slots, 1):.1f} %", str(result["notices"]),
                       f"{result['cpu_all'] * per_s:.2f} s/s", f"{result['cpu_browser'] * per_s:.2f} s/s" if browser
-                      else "-", "-" if result["renders"] is None else f"{result['renders']:.0f}/s",
-                      f"{result['load']:.1f}")
+                      else "-", f"{result['load']:.1f}")
     Console(width=200).print(table)
 
 
