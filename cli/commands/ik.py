@@ -30,6 +30,7 @@ SolverOpt = Annotated[
 SeedOpt = Annotated[
     int, typer.Option("--seed", help="Seed of the solver's random numbers, >= 0 (same seed, same answer).")
 ]
+SERVED_DEG = 1.0  # [deg] an orientation reached within this counts as served (the note says so)
 EXIT_MISSED = 3  # ik: the answer is further than the tolerance from the best achievable (docs/cli-json.md)
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON (SI units: m, rad, s); keys in docs/cli-json.md.")]
 
@@ -487,8 +488,13 @@ def _serve_orientation(solver, point, rpy, result):
         result, served = alt, served_alt
     how = ("solved the position first and turned the tool towards the orientation as far as holding the "
            "position allows" if position_first else "the solver's answer weighs both and is the better one")
-    message = (f"the asked orientation is not one this {solver.robot.n}-joint arm can control: {served.describe()}; "
-               f"{how} (remaining orientation error {np.degrees(result.orientation_error):.2f} deg)")
+    left = np.degrees(result.orientation_error)
+    if left <= SERVED_DEG:  # the arm cannot serve every orientation, but this one it can
+        message = (f"this {solver.robot.n}-joint arm cannot serve every orientation ({served.describe()}); this one "
+                   f"it reaches within {left:.2f} deg")
+    else:
+        message = (f"the asked orientation is not one this {solver.robot.n}-joint arm can control: "
+                   f"{served.describe()}; {how} (remaining orientation error {left:.2f} deg)")
     return result, {"full": False, "position_first": bool(position_first), "message": message, **served.to_json()}
 
 
