@@ -124,6 +124,7 @@ def test_a_loop_that_falls_behind_says_so_with_the_fraction():
     config = ServerConfig(port=0, rate=50.0)
     controller = Controller(robot, _Sleepy(robot), time_budget=0.01)
     server = ControlServer(robot, config=config, controller=controller)
+    server._lag = LagWatch(config.period, window=1.0)  # a shorter window than the server's 5 s: a short test
     statuses, _ = run(_drive(server, [([0.1, 0.0, 0.0], 2.6)]))
     behind = [s for s in statuses if s["event"] == "falling_behind"]
     assert len(behind) == 1, statuses

@@ -278,6 +278,10 @@ async def live_session(
     # Server, view (its Meshcat drawer thread, the plant) and input share this process and its GIL: the
     # solver's worker thread gets it back within 1 ms, not Python's default 5 ms (a tick is 20 ms at 50 Hz).
     sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
+    import logging
+
+    # the server logs its notices (out of reach, falling behind) for `dhkit serve`; here status() prints them
+    logging.getLogger("dhkit.net.server").addFilter(lambda record: not hasattr(record, "notice"))
     config = ServerConfig(host=host, port=port, rate=rate, token=token, tls_cert=tls_cert, tls_key=tls_key)
     if tls_cert:  # this process's own view and input trust the server's certificate (self-signed)
         import os

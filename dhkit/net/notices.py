@@ -18,8 +18,9 @@ from __future__ import annotations
 import math
 
 REACH_DEBOUNCE = 0.3  # [s] of controller time a miss (or a hit) must last before the event
-LAG_WINDOW = 2.0  # [s] ticks counted together
-LAG_THRESHOLD = 0.01  # more than 1 % of a window's ticks stale or late: falling behind
+LAG_WINDOW = 5.0  # [s] ticks counted together
+LAG_THRESHOLD = 0.01  # more than 1 % of a window's tick slots stale or late: falling behind ...
+LAG_MIN_BAD = 3  # ... and at least this many (one stale tick is no news)
 LAG_EVERY = 10.0  # [s] at most one falling_behind event this often while it lasts
 
 
@@ -98,7 +99,7 @@ class LagWatch:
         self.totals["late"] += late_n
         slots = max(ticks + stale_n + late_n, 1)
         stale_f, late_f = stale_n / slots, late_n / slots
-        if stale_f + late_f > self.threshold:
+        if stale_f + late_f > self.threshold and stale_n + late_n >= LAG_MIN_BAD:
             if self.behind and now - self._told < self.every:
                 return None
             self.behind, self._told = True, now

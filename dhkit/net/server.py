@@ -1021,7 +1021,7 @@ class ControlServer:
             if c.hello:
                 c.send(msg)
         warn = msg["event"] in ("out_of_reach", "falling_behind")
-        log.log(logging.WARNING if warn else logging.INFO, "%s", msg["message"])
+        log.log(logging.WARNING if warn else logging.INFO, "%s", msg["message"], extra={"notice": msg["event"]})
         self._record("event", event=msg["event"], message=msg["message"])
 
     def _control(self, call: dict) -> Command:
