@@ -83,6 +83,10 @@ class LagWatch:
         self._told = -math.inf
         self.totals = {"ticks": 0, "stale": 0, "late": 0}
 
+    def pause(self) -> None:
+        """Nothing is driving (no input client): the current window is dropped, the next tick starts one."""
+        self._start, self._ticks, self._stale = None, 0, 0
+
     def tick(self, now: float, *, stale: bool = False) -> dict | None:
         """Count one tick (or one stale repeat); at a window's end, the status message it calls for, or None."""
         if self._start is None:

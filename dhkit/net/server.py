@@ -952,7 +952,10 @@ class ControlServer:
 
     async def _tick(self, loop, dt: float) -> None:
         self.stats["ticks"] += 1
-        self._notify(self._lag.tick(time.monotonic()))  # slots the loop keeps, repeats stale, or misses
+        if self._driver is None:  # counted while an input drives (not while the parts start up)
+            self._lag.pause()
+        else:
+            self._notify(self._lag.tick(time.monotonic()))  # slots the loop keeps, repeats stale, or misses
         self.stats["late"] = self._lag.totals["late"]
         state = self._state
         theta = state.theta_a if state is not None else None
@@ -989,7 +992,8 @@ class ControlServer:
             self.stats["overruns"] += 1
             if self._last is not None:
                 self.stats["stale"] += 1
-                self._notify(self._lag.tick(time.monotonic(), stale=True))
+                if self._driver is not None:
+                    self._notify(self._lag.tick(time.monotonic(), stale=True))
                 self._emit(
                     replace(
                         self._last,
