@@ -28,6 +28,7 @@ from dhkit_cli.commands.serve import (
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, print_json, solver_from_spec
 
 DEVICES = ("auto", "joystick", "keyboard", "script")
+RUN_DRAW_RATE = 20.0  # [Hz] dhkit run: the view draws in the control loop's process (`dhkit view`: 30 Hz)
 SWITCH_INTERVAL = 0.001  # [s] dhkit run: how long a thread waits for the GIL before asking the holder for it
 
 
@@ -361,6 +362,7 @@ async def live_session(
                         on_status=status,
                         plant=plant,
                         on_vessel=on_vessel,
+                        draw_rate=RUN_DRAW_RATE,
                     )
                 )
             waiter = asyncio.create_task(ready.wait())
