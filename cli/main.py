@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.markup import escape
 
-from dhkit_cli.commands import ik, importer, live, reports, robots, sea, serve
+from dhkit_cli.commands import ik, importer, live, plc, reports, robots, sea, serve
 from dhkit_cli.commands import sway as sway_commands
 from dhkit_cli.commands import sweep as sweep_command
 from dhkit_cli.common import err_console
@@ -43,6 +43,7 @@ sea.register(app)  # dhkit sea-report
 importer.register(app)
 sweep_command.register(app)
 sway_commands.register(app)  # dhkit sway-report
+plc.register(app)  # dhkit plc, dhkit plc-sim
 
 # Typer bundles its own click: reach its exception classes through typer's, never by importing click.
 _ClickException = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException")
