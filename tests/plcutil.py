@@ -50,11 +50,13 @@ class SimProcess:
         return [r["t"] for r in self.records() if r["kind"] == "event" and r["event"] == event][-1]
 
 
-def is_hold(write: dict, tolerance: float = 1e-6) -> bool:
-    """A write whose setpoints are the actual position it was received at, velocities zero."""
+def is_hold(write: dict, tolerance: float = 1e-6, *, slack: dict | None = None) -> bool:
+    """A write whose setpoints are the actual position it was received at, velocities zero; ``slack`` (PLC
+    units by joint) allows for the motion the PLC made since the bridge last read it."""
     values, actual = write["values"], write["actual"]
     for joint, now in actual.items():
-        if abs(values[f"{joint}.Setpoint"] - now) > tolerance * max(1.0, abs(now)):
+        allowed = tolerance * max(1.0, abs(now)) + (slack or {}).get(joint, 0.0)
+        if abs(values[f"{joint}.Setpoint"] - now) > allowed:
             return False
         if abs(values.get(f"{joint}.VelocitySetpoint", 0.0)) > 0:
             return False

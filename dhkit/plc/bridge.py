@@ -31,7 +31,7 @@ import numpy as np
 
 from dhkit.errors import DHKitError
 from dhkit.net import protocol as proto
-from dhkit.net.clients import ConnectionRefused, ServerClosed, ViewClient
+from dhkit.net.clients import ConnectionRefused, ViewClient
 from dhkit.plc.link import PlcLink
 from dhkit.plc.mapping import PlcError, PlcMap
 from dhkit.plc.nodes import Security, connect, disconnect, resolve
@@ -56,7 +56,7 @@ class _PlcView(ViewClient):
             self.received.append((time.monotonic(), msg))
         cmd = proto.command_from_message(msg)
         if not await self.bridge.write_command(cmd):
-            raise ServerClosed("the PLC is not healthy: the bridge stops driving")
+            return  # no state either: the supervisor is declaring the PLC's fault and takes this view down
         self.last_command = cmd
         self.commands += 1
         await self._report(msg.get("seq"))
@@ -99,6 +99,7 @@ class PlcBridge:
         self.client = None
         self.view: _PlcView | None = None
         self.faulted: str | None = None
+        self.fault_at: float | None = None  # [s] time.monotonic() of the last fault declared
         self.stats = {"commands": 0, "written": 0, "faults": 0, "server_lost": 0, "holds": 0}
         self._fault_event = asyncio.Event()
 
@@ -192,8 +193,8 @@ class PlcBridge:
             finally:
                 await view.close()
                 self.view = None
-            if self.faulted:
-                return
+            if self.faulted or self.link.fault() is not None:
+                return  # the PLC's fault, not the server's going: the supervisor handles it
             self.stats["server_lost"] += 1
             await self.link.write_hold(enable=True, timeout=self._timeout())
             self.stats["holds"] += 1
@@ -249,7 +250,7 @@ class PlcBridge:
 
     async def _fault(self, why: str, serving: asyncio.Task) -> None:
         """Rule 5: stop writing, one last hold if the PLC still answers, leave the server, drop the session."""
-        self.faulted = why
+        self.faulted, self.fault_at = why, time.monotonic()
         self.stats["faults"] += 1
         link = self.link
         if link.lost is None:
