@@ -83,8 +83,8 @@ def register(app: typer.Typer) -> None:
                            tls_ca=tls_ca, rate=rate, say=_say)
         _run(bridge.run(duration))
         s = bridge.stats
-        _say(f"stopped: {s['written']} of {s['commands']} commands written, {s['faults']} PLC faults, "
-             f"{s['server_lost']} server losses")
+        _say(f"stopped: {s['written']} of {s['commands']} commands written ({s['superseded']} more superseded by "
+             f"newer ones before they could be), {s['faults']} PLC faults, {s['server_lost']} server losses")
 
     @app.command("plc-sim")
     @errors_to_exit

@@ -31,7 +31,7 @@ import numpy as np
 
 from dhkit.errors import DHKitError
 from dhkit.net import protocol as proto
-from dhkit.net.clients import ConnectionRefused, ViewClient
+from dhkit.net.clients import ConnectionRefused, ServerClosed, ViewClient
 from dhkit.plc.link import PlcLink
 from dhkit.plc.mapping import PlcError, PlcMap
 from dhkit.plc.nodes import Security, connect, disconnect, resolve
@@ -48,6 +48,41 @@ class _PlcView(ViewClient):
         super().__init__(bridge.robot, bridge.host, bridge.port, name="plc", **kwargs)
         self.bridge = bridge
         self.actuators = bridge.link  # the PLC's actual values stand in for the simulated joints
+
+    async def run(self, *, duration: float | None = None, max_commands: int | None = None) -> int:
+        """Follow the server until it closes; a command superseded by a newer one already received is not
+        written (a bridge behind its server writes the newest setpoint, never a queue of stale ones)."""
+        inbox: asyncio.Queue = asyncio.Queue()
+
+        async def read() -> None:
+            while True:
+                msg = await self._conn.recv()
+                inbox.put_nowait(msg)
+                if msg is None:
+                    return
+
+        reader = asyncio.create_task(read())
+        try:
+            while True:
+                batch = [await inbox.get()]
+                while not inbox.empty():
+                    batch.append(inbox.get_nowait())
+                newest = max((i for i, m in enumerate(batch) if m is not None and m.get("type") == "command"),
+                             default=None)
+                for i, msg in enumerate(batch):
+                    if msg is None:
+                        self.closed_by_server = True
+                        return self.commands
+                    if msg.get("type") == "command" and i != newest:
+                        self.bridge.stats["superseded"] += 1
+                        continue
+                    try:
+                        await self._on_message(msg)
+                    except ServerClosed:
+                        self.closed_by_server = True
+                        return self.commands
+        finally:
+            reader.cancel()
 
     async def _on_message(self, msg: dict) -> None:
         if msg.get("type") != "command":
@@ -100,7 +135,7 @@ class PlcBridge:
         self.view: _PlcView | None = None
         self.faulted: str | None = None
         self.fault_at: float | None = None  # [s] time.monotonic() of the last fault declared
-        self.stats = {"commands": 0, "written": 0, "faults": 0, "server_lost": 0, "holds": 0}
+        self.stats = {"commands": 0, "written": 0, "superseded": 0, "faults": 0, "server_lost": 0, "holds": 0}
         self._fault_event = asyncio.Event()
 
     # ---- the PLC ---------------------------------------------------------------------------------------
@@ -108,7 +143,8 @@ class PlcBridge:
         client = await connect(self.endpoint, self.security)
         try:
             nodes = await resolve(client, self.map)
-            link = PlcLink(client, nodes, self.map, self.robot, publish_period=min(0.01, self.period / 2))
+            link = PlcLink(client, nodes, self.map, self.robot, publish_period=min(0.02, self.period / 2),
+                           alarm=self._fault_event.set)
             await link.start()
         except BaseException:
             await disconnect(client)
@@ -150,24 +186,24 @@ class PlcBridge:
         return True
 
     async def _supervise(self, link: PlcLink) -> str:
-        """Rule 4 and 5: heartbeat out, health in, every tick; returns the fault once there is one."""
-        next_t = time.monotonic()
+        """Rules 4 and 5: heartbeat out every tick, health in at once (the link's alarm wakes this up);
+        returns the fault once there is one."""
+        next_beat = time.monotonic()
         while True:
+            self._fault_event.clear()  # before looking: an alarm from now on is not lost
             why = link.fault()
             if why is not None:
                 return why
-            try:
-                await link.write_heartbeat(self._timeout())
-                await link.poll()
-            except Exception:
-                return link.fault() or "the PLC stopped answering"
-            next_t += self.period
-            delay = next_t - time.monotonic()
-            if delay < 0:
-                next_t = time.monotonic()
-            self._fault_event.clear()
+            if time.monotonic() >= next_beat:
+                try:
+                    await link.write_heartbeat(self._timeout())
+                    await link.poll()
+                except Exception:
+                    return link.fault() or "the PLC stopped answering"
+                next_beat = max(next_beat + self.period, time.monotonic())
+                continue
             with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(self._fault_event.wait(), max(0.0, delay))
+                await asyncio.wait_for(self._fault_event.wait(), next_beat - time.monotonic())
 
     # ---- the server ------------------------------------------------------------------------------------
     async def _serve(self, first: bool) -> None:

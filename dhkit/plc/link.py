@@ -25,7 +25,8 @@ COUNTER_MOD = {"Byte": 2**8, "SByte": 2**7, "Int16": 2**15, "UInt16": 2**16, "In
 class PlcLink:
     """The PLC's values as the bridge sees them, kept current by one subscription."""
 
-    def __init__(self, client, nodes: dict[str, Resolved], plc_map: PlcMap, robot, *, publish_period: float):
+    def __init__(self, client, nodes: dict[str, Resolved], plc_map: PlcMap, robot, *, publish_period: float,
+                 alarm=None):
         self.client, self.nodes, self.map, self.robot = client, nodes, plc_map, robot
         self.publish_period = publish_period  # [s]
         n, m = robot.n, (robot.end_effector.n if robot.end_effector is not None else 0)
@@ -41,11 +42,13 @@ class PlcLink:
         self._subscription = None
         self._my_beat = 0
         self.writes = 0  # setpoint writes done (tests, benchmark)
+        self.alarm = alarm or (lambda: None)  # called at once when a fault shows (the bridge's supervisor wakes)
 
     # ---- reading ---------------------------------------------------------------------------------------
     def _on_value(self, field: str, value, status) -> None:
         if status is not None and not status.is_good():
             self._bad[field] = status.name if hasattr(status, "name") else str(status)
+            self.alarm()
             return
         self._bad.pop(field, None)
         if field == "plc.heartbeat":
@@ -54,6 +57,8 @@ class PlcLink:
             return
         if field == "plc.fault":
             self.plc_fault = bool(value)
+            if self.plc_fault:
+                self.alarm()
             return
         try:
             raw = float(value)
@@ -86,6 +91,7 @@ class PlcLink:
 
     def status_change_notification(self, status) -> None:
         self.lost = f"the PLC's subscription ended ({status})"
+        self.alarm()
 
     async def start(self) -> None:
         """Read every input once (their first values), then subscribe to their changes."""

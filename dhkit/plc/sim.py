@@ -5,7 +5,7 @@ degrees (revolute) or millimetres (prismatic), as PLCs commonly keep them:
 
 - ``Crane.<joint>.Setpoint``, ``.VelocitySetpoint`` (Double, written by the bridge), ``.Actual``,
   ``.ActualVelocity`` (Double, the plant's);
-- ``Crane.PLC.Heartbeat`` (UInt32, +1 every cycle), ``Crane.PLC.Fault`` (Boolean);
+- ``Crane.PLC.Heartbeat`` (UInt32, +1 every 50 ms), ``Crane.PLC.Fault`` (Boolean);
 - ``Crane.Bridge.Heartbeat`` (UInt32), ``Crane.Bridge.Enable`` (Boolean), ``Crane.Bridge.Seq`` (UInt32);
 - at sea ``Crane.Vessel.{Surge,Sway,Heave,Roll,Pitch,Yaw}`` (mm, deg), with a hanging hook
   ``Crane.Hook.{SwingX,SwingY,SwingRateX,SwingRateY}`` (deg, deg/s) and ``Crane.Hook.RopeLength`` (mm).
@@ -35,6 +35,7 @@ log = logging.getLogger(__name__)
 
 NAMESPACE = "urn:dhkit:plc-sim"
 WATCHDOG = 0.5  # [s] the bridge's heartbeat must change this often or the PLC holds
+HEARTBEAT_PERIOD = 0.05  # [s] the PLC's own heartbeat counts up this often
 VESSEL_FIELDS = ("Surge", "Sway", "Heave", "Roll", "Pitch", "Yaw")
 
 
@@ -93,6 +94,7 @@ class PlcSimulator:
         self.fault = False
         self.bad = False
         self._beat = 0
+        self._published: dict[str, tuple] = {}
         self._bridge_beat, self._bridge_beat_at = None, -math.inf
         self.following = False
 
@@ -245,28 +247,31 @@ class PlcSimulator:
                     (qdot if chain == "arm" else qdot_sub)[i] = float(vel) / k
         return _Setpoint(q, qdot, q_sub, qdot_sub, self.period)
 
-    async def _publish(self) -> None:
+    async def _put(self, name: str, dv) -> None:
+        """Write a node only when its value or status changed (a subscriber hears of changes only)."""
+        key = (dv.Value.Value, dv.StatusCode.value if dv.StatusCode is not None else 0)
+        if self._published.get(name) != key:
+            self._published[name] = key
+            await self.server.write_attribute_value(self.nodes[name].nodeid, dv)
+
+    async def _publish(self, beat: bool) -> None:
         from asyncua import ua
 
         D = ua.VariantType.Double
         bad = ua.StatusCode(ua.StatusCodes.BadSensorFailure)
-        srv = self.server
         q, qd, qs, qsd = self.plant.theta, self.plant.thetadot, self.plant.theta_sub, self.plant.thetadot_sub
         for chain, i, name, revolute in self.joints:
             k = _unit(revolute)[1]
             pos, vel = (q[i], qd[i]) if chain == "arm" else (qs[i], qsd[i])
             dv = ua.DataValue(ua.Variant(float(pos) * k, D), StatusCode=bad if self.bad else ua.StatusCode())
-            await srv.write_attribute_value(self.nodes[f"{name}.Actual"].nodeid, dv)
-            await srv.write_attribute_value(self.nodes[f"{name}.ActualVelocity"].nodeid,
-                                            ua.DataValue(ua.Variant(float(vel) * k, D)))
+            await self._put(f"{name}.Actual", dv)
+            await self._put(f"{name}.ActualVelocity", ua.DataValue(ua.Variant(float(vel) * k, D)))
         if self.has_vessel():
             mru = self.plant.mru()
             for j, f in enumerate(VESSEL_FIELDS):
                 k = 1000.0 if j < 3 else 180.0 / math.pi
-                await srv.write_attribute_value(self.nodes[f"Vessel.{f}"].nodeid,
-                                                ua.DataValue(ua.Variant(float(mru.pose[j]) * k, D)))
-                await srv.write_attribute_value(self.nodes[f"Vessel.{f}Rate"].nodeid,
-                                                ua.DataValue(ua.Variant(float(mru.velocity[j]) * k, D)))
+                await self._put(f"Vessel.{f}", ua.DataValue(ua.Variant(float(mru.pose[j]) * k, D)))
+                await self._put(f"Vessel.{f}Rate", ua.DataValue(ua.Variant(float(mru.velocity[j]) * k, D)))
         if self.has_hook():
             from dhkit.control.shaping import SwingMeasurement
 
@@ -275,12 +280,11 @@ class PlcSimulator:
             deg = 180.0 / math.pi
             for f, v in (("SwingX", m.angle[0] * deg), ("SwingY", m.angle[1] * deg), ("SwingRateX", m.rate[0] * deg),
                          ("SwingRateY", m.rate[1] * deg), ("RopeLength", (st.rope_length or 0.0) * 1000.0)):
-                await srv.write_attribute_value(self.nodes[f"Hook.{f}"].nodeid, ua.DataValue(ua.Variant(float(v), D)))
-        self._beat = (self._beat + 1) % 2**32
-        await srv.write_attribute_value(self.nodes["PLC.Heartbeat"].nodeid,
-                                        ua.DataValue(ua.Variant(self._beat, ua.VariantType.UInt32)))
-        await srv.write_attribute_value(self.nodes["PLC.Fault"].nodeid,
-                                        ua.DataValue(ua.Variant(self.fault, ua.VariantType.Boolean)))
+                await self._put(f"Hook.{f}", ua.DataValue(ua.Variant(float(v), D)))
+        if beat:
+            self._beat = (self._beat + 1) % 2**32
+        await self._put("PLC.Heartbeat", ua.DataValue(ua.Variant(self._beat, ua.VariantType.UInt32)))
+        await self._put("PLC.Fault", ua.DataValue(ua.Variant(self.fault, ua.VariantType.Boolean)))
 
     async def run(self, duration: float | None = None) -> None:
         """The PLC cycle at ``rate`` until ``duration`` [s] passes or it is cancelled."""
@@ -292,15 +296,17 @@ class PlcSimulator:
                 loop.add_signal_handler(signum, fn)
             except (RuntimeError, ValueError, NotImplementedError):  # not the main thread: no drills by signal
                 pass
-        start = last = time.monotonic()
+        start = last = beat_at = time.monotonic()
         cycles = 0
         try:
             while duration is None or time.monotonic() - start < duration:
                 now = time.monotonic()
                 self.plant.step(self._setpoint(now), max(1e-4, min(now - last, 0.1)))
                 last = now
-                await self._publish()
                 cycles += 1
+                await self._publish(beat=now - beat_at >= HEARTBEAT_PERIOD)
+                if now - beat_at >= HEARTBEAT_PERIOD:
+                    beat_at = now
                 await asyncio.sleep(max(0.0, start + cycles * self.period - time.monotonic()))
         finally:
             await self.stop()
@@ -324,7 +330,7 @@ class PlcSimulator:
             f"# The node map of dhkit plc-sim at {self.endpoint} for robot '{self.robot.name}' (docs/plc.md).",
             "[plc]",
             f'robot = "{self.robot.name}"',
-            f'heartbeat = "{n("PLC.Heartbeat")}"   # the PLC counts up every cycle',
+            f'heartbeat = "{n("PLC.Heartbeat")}"   # the PLC counts up every 50 ms',
             f'fault = "{n("PLC.Fault")}"',
             "heartbeat_timeout = 0.5   # [s]",
             "",
