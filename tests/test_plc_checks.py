@@ -49,6 +49,16 @@ def test_the_simulators_own_map_passes_every_check_on_the_plc(sim):
     assert last["values"]["Bridge.Enable"] is False  # the bridge left the PLC disabled, holding
 
 
+def test_a_node_may_be_named_by_its_browse_path(sim, tmp_path):
+    ns = sim.map.read_text().split('"ns=')[1].split(";")[0]
+    node = f'"ns={ns};s=Crane.slew.Setpoint"'
+    path = _edited(sim, tmp_path, node, f'"/0:Objects/{ns}:Crane/{ns}:slew/{ns}:Setpoint"')
+    assert "is `dhkit serve` running?" in _one_line(_plc(sim.endpoint, path))
+    path = _edited(sim, tmp_path, node, f'"/0:Objects/{ns}:Crane/{ns}:slew/{ns}:Setpiont"')
+    line = _one_line(_plc(sim.endpoint, path))
+    assert "joints.slew.setpoint" in line and "Setpiont" in line and "does not exist" in line
+
+
 def test_an_unknown_node_is_named_with_its_field_and_line(sim, tmp_path):
     path = _edited(sim, tmp_path, "Crane.knuckle.Actual\"", "Crane.knuckle.Actaul\"")
     line = _one_line(_plc(sim.endpoint, path))

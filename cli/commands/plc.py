@@ -111,8 +111,11 @@ def register(app: typer.Typer) -> None:
         log: Annotated[str | None, typer.Option(help="Record every write the PLC receives (JSON lines).")] = None,
         duration: DurationOpt = None,
     ) -> None:
-        """A PLC simulator: the plant behind an OPC UA server with setpoint, actual, heartbeat, enable and
-        fault nodes. SIGUSR1 turns the actual-position nodes Bad, SIGUSR2 raises the fault flag."""
+        """A PLC simulator: the plant behind an OPC UA server with a crane PLC's nodes (docs/plc.md).
+
+        Setpoint, actual, heartbeat, enable and fault nodes; the node map for `dhkit plc` goes to --map-out.
+        SIGUSR1 turns the actual-position nodes Bad, SIGUSR2 raises the fault flag (each again: undone).
+        """
         from pathlib import Path
 
         from dhkit.control.actuators import SimulatedActuators

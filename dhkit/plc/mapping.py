@@ -221,9 +221,8 @@ def load_map(path: str | Path, robot) -> PlcMap:
         if swing is None:
             raise PlcMapError(f"{w}.angle: missing (2 node ids: the hook's swing along x and y)")
         swing_rate = _vector(s, "rate", units(s, w, ("angle", "angle")), w, 2)
-        rope = _vector(s, "rope_length", units(s, w, ("length",)), w, 1) if "rope_length" in s else None
-        if "rope_length" in s and isinstance(s["rope_length"], str):
-            rope = VectorMap((s["rope_length"],), tuple(Scaled(u) for u in units(s, w, ("length",))))
+        if isinstance(s.get("rope_length"), str):  # one node: the rope length sensor
+            rope = _vector({"rope_length": [s["rope_length"]]}, "rope_length", units(s, w, ("length",)), w, 1)
     return PlcMap(
         path=name,
         robot=plc.get("robot"),

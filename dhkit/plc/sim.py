@@ -1,6 +1,6 @@
 """A PLC simulator (``dhkit plc-sim``): a plant behind an asyncua server with a crane PLC's nodes.
 
-Address space (namespace ``urn:dhkit:plc-sim``, string node ids under ``Objects/Crane``), each joint in
+Address space (namespace ``urn:dhkit:plc-sim:crane``, string node ids under ``Objects/Crane``), each joint in
 degrees (revolute) or millimetres (prismatic), as PLCs commonly keep them:
 
 - ``Crane.<joint>.Setpoint``, ``.VelocitySetpoint`` (Double, written by the bridge), ``.Actual``,
@@ -33,7 +33,7 @@ from dhkit.plc.nodes import Security, asyncua, der
 
 log = logging.getLogger(__name__)
 
-NAMESPACE = "urn:dhkit:plc-sim"
+NAMESPACE = "urn:dhkit:plc-sim:crane"
 WATCHDOG = 0.5  # [s] the bridge's heartbeat must change this often or the PLC holds
 HEARTBEAT_PERIOD = 0.05  # [s] the PLC's own heartbeat counts up this often
 VESSEL_FIELDS = ("Surge", "Sway", "Heave", "Roll", "Pitch", "Yaw")
