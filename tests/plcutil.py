@@ -13,8 +13,12 @@ from tests.netutil import free_port, start_cli
 class SimProcess:
     """``dhkit plc-sim`` as a process on a free port; ``map`` is the node map it writes, ``log`` its writes."""
 
-    def __init__(self, folder: Path, *extra: str, robot: str = "knuckle", port: int | None = None, name: str = "sim"):
+    def __init__(self, folder: Path, *extra: str, robot: str = "knuckle", port: int | None = None, name: str = "sim",
+                 timeout: float | None = None):
         self.folder, self.robot, self.extra = Path(folder), robot, extra
+        # a busy machine may stall a process for half a second: the tests of faults give both sides' dead
+        # men a second, so that only the faults they make are faults
+        self.timeout = timeout
         self.port = port or free_port()
         self.endpoint = f"opc.tcp://127.0.0.1:{self.port}"
         self.map = self.folder / f"{name}.toml"
@@ -23,13 +27,18 @@ class SimProcess:
 
     def start(self, wait: float = 60.0) -> SimProcess:
         self.map.unlink(missing_ok=True)
+        watchdog = () if self.timeout is None else ("--watchdog", str(self.timeout))
         self.proc = start_cli("plc-sim", "--robot", self.robot, "--endpoint", self.endpoint, "--map-out", str(self.map),
-                              "--log", str(self.log), *self.extra)
+                              "--log", str(self.log), *watchdog, *self.extra)
         deadline = time.monotonic() + wait
         while not self.map.exists():  # written once the server listens
             assert self.proc.poll() is None, self.proc.communicate()
             assert time.monotonic() < deadline, "plc-sim did not start"
             time.sleep(0.1)
+        time.sleep(0.2)  # written in one go, but not atomically
+        if self.timeout is not None:
+            text = self.map.read_text()
+            self.map.write_text(text.replace("heartbeat_timeout = 0.5", f"heartbeat_timeout = {self.timeout}"))
         return self
 
     def records(self) -> list[dict]:

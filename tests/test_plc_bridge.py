@@ -67,7 +67,7 @@ async def _drive(port: int, seconds: float) -> int:
 
 
 def test_the_crane_follows_the_path_through_the_plc_and_theta_a_comes_back_from_its_nodes(tmp_path, crane):
-    sim = SimProcess(tmp_path).start()
+    sim = SimProcess(tmp_path, timeout=1.0).start()
     port, record = free_port(), tmp_path / "session.jsonl"
     server = _serve(port, record)
     bridge = start_cli("plc", "--robot", "knuckle", "--endpoint", sim.endpoint, "--map", str(sim.map),
@@ -127,6 +127,19 @@ class _Scenario:
 
         self.patch = ("write_setpoints", logged)
 
+    async def driving(self, within: float = 30.0) -> None:
+        """Until the bridge drives: no fault, a view at the server, commands being written."""
+        deadline = time.monotonic() + within
+        while time.monotonic() < deadline:
+            bridge = self.bridge
+            if bridge.faulted is None and bridge.view is not None:
+                written = bridge.stats["written"]
+                await asyncio.sleep(0.3)
+                if bridge.stats["written"] > written and bridge.faulted is None:
+                    return
+            await asyncio.sleep(0.05)
+        raise AssertionError(f"the bridge is not driving: {self.said}")
+
     async def wait_said(self, text: str, after: float, within: float = 15.0) -> float:
         deadline = time.monotonic() + within
         while time.monotonic() < deadline:
@@ -167,7 +180,7 @@ def _holds_within(views, t_fault: float, deadline: float) -> None:
 
 def test_plc_faults_hold_the_robot_nothing_is_written_after_them_and_reconnection_starts_at_the_actual_position(
         tmp_path, crane, monkeypatch):
-    sim = SimProcess(tmp_path).start()
+    sim = SimProcess(tmp_path, timeout=1.0).start()
     port, record = free_port(), tmp_path / "session.jsonl"
     server = _serve(port, record)
     procs = [sim.proc, server]
@@ -187,6 +200,7 @@ def test_plc_faults_hold_the_robot_nothing_is_written_after_them_and_reconnectio
         await asyncio.sleep(1.5)
 
         # 1. a node that starts returning Bad status: one last hold, then nothing until it is good again
+        await scenario.driving()
         t0 = time.monotonic()
         os.kill(sim.proc.pid, signal.SIGUSR1)
         t_fault = await scenario.wait_said("PLC fault", t0)
@@ -208,6 +222,7 @@ def test_plc_faults_hold_the_robot_nothing_is_written_after_them_and_reconnectio
         _quiet_between_holds(scenario.writes, t0, scenario.bridge.fault_at)
 
         # 2. the PLC frozen mid-move (SIGSTOP): its heartbeat stands still, the bridge stops writing
+        await scenario.driving()
         t0 = time.monotonic()
         os.kill(sim.proc.pid, signal.SIGSTOP)
         try:
@@ -222,14 +237,14 @@ def test_plc_faults_hold_the_robot_nothing_is_written_after_them_and_reconnectio
         _quiet_between_holds(scenario.writes, t0, scenario.bridge.fault_at)
 
         # 3. the PLC killed (kill -9) mid-move, then started again on its port
-        await asyncio.sleep(1.0)
+        await scenario.driving()
         t0 = time.monotonic()
         sim.proc.kill()
         t_fault = await scenario.wait_said("PLC fault", t0, within=5.0)
         assert t_fault - t0 < timeout + 0.5
         await asyncio.sleep(0.5)
         _holds_within(views[:1], t_fault, 0.3)
-        sim = SimProcess(tmp_path, port=sim.port, name="sim-again")
+        sim = SimProcess(tmp_path, port=sim.port, name="sim-again", timeout=1.0)
         await asyncio.to_thread(sim.start)
         procs.append(sim.proc)
         await scenario.wait_said("healthy again", t_fault, within=30.0)
@@ -239,6 +254,7 @@ def test_plc_faults_hold_the_robot_nothing_is_written_after_them_and_reconnectio
         assert any(not is_hold(w, 1e-9) for w in again[1:]), "the crane did not move again"
 
         # 4. the server killed: the bridge writes a hold at the actual position and says so
+        await scenario.driving()
         t0 = time.monotonic()
         server.kill()
         t_lost = await scenario.wait_said("holding the crane at its actual position", t0, within=5.0)
@@ -256,7 +272,7 @@ def test_plc_faults_hold_the_robot_nothing_is_written_after_them_and_reconnectio
             await view.close()
 
     try:
-        run(main(), timeout=150)
+        run(main(), timeout=120)
     finally:
         for proc in procs:
             stop(proc)
