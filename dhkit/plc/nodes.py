@@ -6,7 +6,6 @@ Everything that touches asyncua's client lives here, so the bridge's rules (brid
 from __future__ import annotations
 
 import asyncio
-import ipaddress
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,13 +64,9 @@ class Security:
 
 def is_loopback(endpoint: str) -> bool:
     """Whether ``opc.tcp://HOST:PORT`` names this machine (127.0.0.0/8, ::1 or localhost)."""
-    host = urlparse(endpoint).hostname or ""
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
+    from dhkit.net.server import is_loopback as host_is_loopback
+
+    return host_is_loopback(urlparse(endpoint).hostname or "")
 
 
 def check_endpoint(endpoint: str) -> tuple[str, int]:
