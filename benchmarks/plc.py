@@ -6,7 +6,9 @@ its states as they arrive), ``dhkit plc-sim`` and ``dhkit plc`` as processes, a 
 Figures: the share of the server's ticks whose setpoints reached the PLC's nodes, the time from the
 server sending a command to the PLC node holding its value (the simulator's write log, same clock:
 CLOCK_MONOTONIC), the round trip to the server's receiving the PLC's actual joints for that command,
-and after the fault whether the last setpoint written is a hold and how long after the fault. A row with
+and after the fault whether the last setpoint written is a hold and how long after the fault; and the
+CPU time the simulator and the bridge spent per server tick (a figure a loaded machine disturbs less
+than the latencies). A row with
 ``dhkit view --headless`` as the driving view (no PLC) gives the protocol's own round trip beside it.
 
     .venv/bin/python benchmarks/plc.py --rates 50,100 --duration 10 [--load 2]
@@ -37,6 +39,15 @@ from dhkit.net.server import ControlServer, ServerConfig
 
 CLI = "from dhkit_cli.main import main; main()"
 DEG, MM = 180.0 / np.pi, 1000.0
+
+
+def _cpu(proc: subprocess.Popen) -> float:
+    """CPU seconds (user + system) the process has used so far (Linux /proc)."""
+    try:
+        fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _free_port() -> int:
@@ -120,9 +131,9 @@ async def run_once(robot, rate: float, duration: float, folder: Path, *, plc: bo
         await asyncio.sleep(1.0)
         path = make_path("circle", mode="position", radius=0.6, period=6.0)
         async with InputClient(port=port) as client:
-            t0 = time.monotonic()
+            t0, cpu0 = time.monotonic(), [_cpu(p) for p in procs]
             await client.run(path, rate=rate, duration=duration)
-            t1 = time.monotonic()
+            t1, cpu1 = time.monotonic(), [_cpu(p) for p in procs]
             fault = None
             if plc:
                 procs[0].send_signal(signal.SIGUSR2)  # the PLC's fault flag
@@ -146,8 +157,10 @@ async def run_once(robot, rate: float, duration: float, folder: Path, *, plc: bo
             arrived[seq] = r["t"]
     to_node = np.array([arrived[s] - sent[s] for s in window if s in arrived]) * 1e3
     round_trip = np.array([back[s] - sent[s] for s in window if s in back]) * 1e3
+    commands = max(1, len([s for s, t in sent.items() if t0 <= t <= t1]))
+    cpu = [1e3 * (b - a) / commands for a, b in zip(cpu0, cpu1)]  # [ms] per command: sim, bridge (or view)
     return {
-        "rate": rate, "plc": plc, "ticks": len(window),
+        "rate": rate, "plc": plc, "ticks": len(window), "cpu": cpu,
         "written": 100.0 * len(to_node) / max(1, len(window)) if plc else None,
         "answered": 100.0 * len(round_trip) / max(1, len(window)),
         "node": _pcts(to_node), "round": _pcts(round_trip), "fault": fault,
@@ -196,17 +209,19 @@ def main() -> None:
     table = Table(title=f"{args.robot}: serve -> bridge -> OPC UA -> plc-sim and back, loopback, {args.duration:g} s "
                   f"circle per row, {args.load} busy processes beside, {os.cpu_count()} cores (shared machine)")
     for col in ("rate [Hz]", "driving view", "ticks", "written to PLC %", "server cmd -> PLC node p50/p99/max [ms]",
-                "answered %", "round trip p50/p99/max [ms]", "after PLC fault: last write", "hold after [ms]"):
+                "answered %", "round trip p50/p99/max [ms]", "CPU per tick [ms]", "after PLC fault: last write",
+                "hold after [ms]"):
         table.add_column(col)
     for r in rows:
         f = r["fault"]
+        cpu = (f"sim {r['cpu'][0]:.2f}, bridge {r['cpu'][1]:.2f}" if r["plc"] else f"view {r['cpu'][0]:.2f}")
         last = "-" if f is None else ("hold (enable off)" if f["last_is_hold"] else "NOT a hold")
         after = "-"
         if f is not None and f["hold_after_ms"] is not None:
             after = f"{f['hold_after_ms']:.1f} (tick {f['tick_ms']:.0f})"
         table.add_row(f"{r['rate']:g}", "dhkit plc + plc-sim" if r["plc"] else "dhkit view --headless",
                       str(r["ticks"]), "-" if r["written"] is None else f"{r['written']:.1f}", _fmt(r["node"]),
-                      f"{r['answered']:.1f}", _fmt(r["round"]), last, after)
+                      f"{r['answered']:.1f}", _fmt(r["round"]), cpu, last, after)
     Console(width=200).print(table)
 
 

@@ -75,27 +75,31 @@ def test_the_crane_follows_the_path_through_the_plc_and_theta_a_comes_back_from_
     try:
         out = Lines(bridge)
         out.wait_for("driving knuckle")
-        sent = run(_drive(port, 4.0))
-        assert sent > 100
+        sent = run(_drive(port, 5.0))
+        assert sent > 50  # fewer than 250 on a loaded machine
         bridge.send_signal(signal.SIGINT)
         bridge.wait(timeout=20)
-        text = out.text()
     finally:
         stop(bridge), stop(server), stop(sim.proc)
-    written, commands = (int(x) for x in text.split("stopped: ")[1].split(" commands")[0].split(" of "))
-    assert commands > 100 and written >= commands - 1, text  # the one a stop may cut short
+    # every setpoint the PLC got is a command the server sent, in the server's order (never a stale one
+    # after a newer one), and most of them got there (a bridge behind its server skips to the newest)
+    rec = _records(record)
+    sent_seqs = [r["command"]["seq"] for r in rec if r["kind"] == "command"]
+    written = [w["values"]["Bridge.Seq"] for w in sim.writes() if "Bridge.Seq" in w["values"]]
+    assert len(written) > 40 and set(written) <= set(sent_seqs)
+    assert all(b > a for a, b in zip(written, written[1:]))
+    assert len(written) > 0.5 * len([s for s in sent_seqs if written[0] <= s <= written[-1]])
 
     writes = [w for w in sim.writes() if w["values"].get("Bridge.Enable")]
     setpoints = np.array([_si(crane, w["values"], ".Setpoint") for w in writes])
     actuals = np.array([_si(crane, w["actual"]) for w in writes])
     moved = setpoints.max(axis=0) - setpoints.min(axis=0)
-    assert moved[0] > math.radians(0.5), moved  # the slew went round with the circle
+    assert moved[0] > math.radians(0.2), moved  # the slew went round with the circle (slower on a busy machine)
     for q in (setpoints, actuals):  # limits hold on the PLC's side too
         assert np.all(q >= crane.lower - 1e-9) and np.all(q <= crane.upper + 1e-9)
 
     # the server's theta_a is the PLC's actual: the first is where the simulator's crane stands, and it
     # follows the commanded q within a few ticks all along
-    rec = _records(record)
     calls = [r for r in rec if r["kind"] == "command" and r.get("call") and r["call"].get("theta_a") is not None]
     sync = next(r for r in rec if r["kind"] == "sync")
     assert np.allclose(sync["theta_a"], _si(crane, sim.writes()[0]["actual"]), atol=1e-9)

@@ -157,8 +157,13 @@ class PlcBridge:
         start = time.monotonic()
         link.beat_at = start  # the heartbeat gets its full timeout from now
         while True:
-            await link.poll()
+            try:
+                await link.poll()
+            except Exception:  # the session went while waiting: connect afresh
+                return False
             await asyncio.sleep(self.period)
+            if link.lost is not None:
+                return False
             if link.fault() is None and time.monotonic() - start > 2 * self.period:
                 return True
             if limit is not None and time.monotonic() - start > limit:
@@ -232,7 +237,11 @@ class PlcBridge:
             if self.faulted or self.link.fault() is not None:
                 return  # the PLC's fault, not the server's going: the supervisor handles it
             self.stats["server_lost"] += 1
-            await self.link.write_hold(enable=True, timeout=self._timeout())
+            try:
+                await self.link.write_hold(enable=True, timeout=self._timeout())
+            except Exception:  # the PLC went too: the supervisor declares that fault and ends this task
+                self._fault_event.set()
+                await asyncio.Event().wait()
             self.stats["holds"] += 1
             self.say(f"{view.closed_reason}: holding the crane at its actual position (velocity zero); "
                      "reconnecting every second")
@@ -259,11 +268,21 @@ class PlcBridge:
                         raise
                     await asyncio.sleep(RETRY)
                     continue
-                if not await self._wait_healthy(self.link, None if not first else 5.0):
-                    raise PlcError(f"the PLC at {self.endpoint} is not ready: {self.link.fault()}")
+                ready = await self._wait_healthy(self.link, None if not first else 5.0)
+                if ready:
+                    try:
+                        await self.link.write_heartbeat(self._timeout())
+                        await self.link.write_hold(enable=True, timeout=self._timeout())  # rule 2
+                    except Exception:  # gone again at once: below, as if never ready
+                        ready = False
+                if not ready:
+                    if first:
+                        raise PlcError(f"the PLC at {self.endpoint} is not ready: {self.link.fault()}")
+                    await disconnect(self.client)
+                    self.client = None
+                    await asyncio.sleep(RETRY)
+                    continue
                 self.faulted = None
-                await self.link.write_heartbeat(self._timeout())
-                await self.link.write_hold(enable=True, timeout=self._timeout())  # rule 2
                 if not first:
                     self.say(f"the PLC at {self.endpoint} is healthy again: holding at its actual position, "
                              "then driving")
