@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.markup import escape
 
-from dhkit_cli.commands import fmi, ik, importer, live, reports, robots, sea, serve
+from dhkit_cli.commands import fmi, ik, importer, live, plc, reports, robots, sea, serve
 from dhkit_cli.commands import sway as sway_commands
 from dhkit_cli.commands import sweep as sweep_command
 from dhkit_cli.common import err_console
@@ -44,6 +44,7 @@ importer.register(app)
 sweep_command.register(app)
 sway_commands.register(app)  # dhkit sway-report
 fmi.register(app)  # dhkit fmu, dhkit cosim
+plc.register(app)  # dhkit plc, dhkit plc-sim
 
 # Typer bundles its own click: reach its exception classes through typer's, never by importing click.
 _ClickException = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException")
