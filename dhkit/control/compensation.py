@@ -17,6 +17,10 @@ What is commanded is what the joints can do: at sea every arm and winch command 
 file), so the winch, shaped the same way, can take up the vertical motion the boom cannot follow,
 against where the arm will really be.
 
+What the vessel does is estimated from the MRU stream (:class:`~dhkit.control.estimator.WaveEstimator`,
+``estimator=None`` for the latest pose as received): each pose is taken as true at its receipt less its
+``latency`` and at the MRU's ``lever`` arm, and predicted to the instant a command is for.
+
 Never beyond what it knows: the pose is predicted ahead by at most one tick plus the message's age,
 and a pose older than ``stale_after`` (250 ms) stops compensation (the crane then simply rides with
 the vessel); :attr:`Compensator.status` says so.
@@ -28,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dhkit.control.estimator import WaveEstimator
 from dhkit.errors import InvalidParameterError
 from dhkit.model.dh import pose as placement
 
@@ -139,7 +144,8 @@ class Compensator:
     (no compensation: the operator commands in the moving base frame).
     """
 
-    def __init__(self, robot, mode: str = "tip+winch", frame: str = "earth", *, stale_after: float = STALE_AFTER):
+    def __init__(self, robot, mode: str = "tip+winch", frame: str = "earth", *, stale_after: float = STALE_AFTER,
+                 estimator="wave"):
         if mode not in MODES:
             raise InvalidParameterError(f"compensation '{mode}' is not one of {', '.join(MODES)}")
         if frame not in FRAMES:
@@ -147,6 +153,8 @@ class Compensator:
         if not (np.isfinite(stale_after) and stale_after > 0):
             raise InvalidParameterError(f"stale_after must be > 0 s, got {stale_after}")
         self.robot = robot
+        # what the vessel state is: "wave" a WaveEstimator on the MRU stream, None the latest pose extrapolated
+        self.estimator = WaveEstimator() if estimator == "wave" else estimator
         self.mode, self.frame, self.stale_after = mode, frame, float(stale_after)
         self.mount = robot.mount.placement if robot.mount is not None else np.eye(4)
         self._mount_inv = np.linalg.inv(self.mount)
@@ -160,6 +168,10 @@ class Compensator:
         self._pose: np.ndarray | None = None
         self._velocity = np.zeros(6)
         self._received: float | None = None  # controller time the last pose arrived
+        self._valid: float | None = None  # controller time the last pose was true (received less its latency)
+        self._lever = np.zeros(3)  # [m] the vessel-frame point the MRU's translations are of
+        if self.estimator is not None:
+            self.estimator.reset()
         self._goal: np.ndarray | None = None  # the operator's earth-frame tip goal (earth coordinates)
         self.winch_offset = 0.0  # [m] rope added by compensation on the last tick (the controller books it)
         self.ticks = 0
@@ -182,6 +194,27 @@ class Compensator:
         if pose.shape != (6,) or vel.shape != (6,) or not (np.all(np.isfinite(pose)) and np.all(np.isfinite(vel))):
             raise InvalidParameterError("a vessel pose is 6 finite values and 6 finite velocities")
         self._pose, self._velocity, self._received = pose, vel, float(now)
+        self._valid = float(now) - max(0.0, float(getattr(vessel, "latency", 0.0) or 0.0))
+        lever = getattr(vessel, "lever", None)
+        self._lever = np.zeros(3) if lever is None else np.asarray(lever, dtype=float)
+        if self.estimator is not None:
+            self.estimator.update(self._valid, pose)
+
+    def vessel_pose(self, t: float) -> np.ndarray:
+        """The vessel's centre-of-motion pose ``(6,)`` at controller time ``t`` [s]: the estimator's prediction
+        (or, before it is ready, the latest pose moved on at its velocity), the MRU's lever arm taken off."""
+        if self.estimator is not None and self.estimator.ready:
+            p = self.estimator.predict(t)[0]
+        else:
+            p = self._pose + self._velocity * (float(t) - self._valid)
+        return self._centre(p)
+
+    def _centre(self, p: np.ndarray) -> np.ndarray:
+        if not self._lever.any():
+            return p
+        out = np.array(p, dtype=float)
+        out[:3] -= placement(np.zeros(3), p[3:])[:3, :3] @ self._lever
+        return out
 
     def status(self, now: float) -> CompensationStatus:
         if not self.enabled:
@@ -202,8 +235,7 @@ class Compensator:
 
     def _base_in_earth(self, now: float, lead: float) -> np.ndarray:
         """``T_v M`` ``(4, 4)`` predicted ``lead`` [s] past ``now`` (at most one tick past the last pose's age)."""
-        ahead = (float(now) - self._received) + lead
-        p = self._pose + self._velocity * ahead
+        p = self.vessel_pose(float(now) + lead)
         return placement(p[:3], p[3:]) @ self.mount
 
     # ---- the controller side ------------------------------------------------------------------
@@ -221,7 +253,8 @@ class Compensator:
         # stale or waiting: the last known pose, held still (never extrapolated), or the calm sea
         if self._pose is None or not self.enabled:
             return np.asarray(x_earth, dtype=float)
-        base = placement(self._pose[:3], self._pose[3:]) @ self.mount
+        p = self._centre(self._pose)
+        base = placement(p[:3], p[3:]) @ self.mount
         return np.linalg.solve(base, self.mount @ np.append(x_earth, 1.0))[:3]
 
     def velocity(self, xdot_earth: np.ndarray, x_base: np.ndarray, now: float, lead: float) -> np.ndarray:

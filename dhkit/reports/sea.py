@@ -50,6 +50,9 @@ class SeaRun:
     saturation: float
     limit_violations: int
     stale_ticks: int
+    estimate_error: np.ndarray | None = None  # (T, 6) the compensator's vessel pose less the true one
+    mru_error: np.ndarray | None = None  # (T, 6) the MRU's latest sample (at the centre of motion) less the truth
+    bound_hook_z: float | None = None  # [m] the hook residual the MRU's in-band error alone forces (std)
 
 
 def _violations(robot, cmd, previous=None, tol: float = 1e-9) -> int:
@@ -71,11 +74,14 @@ def _violations(robot, cmd, previous=None, tol: float = 1e-9) -> int:
 
 def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed: int, dt: float = DEFAULT_DT,
                rao: RAOTable | None = None, motion=None, solver: str = "dls", rope: float | None = None,
-               mru_dropout: tuple[float, float] | None = None, mode: str = "position") -> SeaRun:
+               mru_dropout: tuple[float, float] | None = None, mode: str = "position", mru=None,
+               estimator="wave") -> SeaRun:
     """One run of the loop without sockets. ``motion`` overrides the sea (e.g. a replayed MRU log);
     ``mru_dropout`` ``(start, end)`` [s] silences the MRU (the stale test); ``mode`` the controller's
     (``position``: the stick holds the tip at ``x_w``; ``velocity``: a released stick, so only the
-    compensation's feed-forward moves the arm)."""
+    compensation's feed-forward moves the arm); ``mru`` the sensor model the plant reports through (an
+    :class:`~dhkit.sea.mru.MRUSpec`; None: the exact pose each tick); ``estimator`` the compensator's
+    (``"wave"``, or None for the latest pose as received)."""
     if compensation not in MODES:
         raise InvalidParameterError(f"compensation '{compensation}' is not one of {', '.join(MODES)}")
     if robot.mount is None:
@@ -92,24 +98,36 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
         q_sub0 = np.array(ctrl.mapping.sub_center, dtype=float)
         if rope is not None:
             q_sub0[0] = rope
-    plant = MujocoPlant(robot, vessel=motion, q0=q0, q_sub0=q_sub0)
-    comp = Compensator(robot, mode=compensation, frame="vessel" if compensation == "off" else "earth")
+    plant = MujocoPlant(robot, vessel=motion, q0=q0, q_sub0=q_sub0, mru=mru)
+    comp = Compensator(robot, mode=compensation, frame="vessel" if compensation == "off" else "earth",
+                       estimator=estimator)
     if comp.enabled:  # compensation is already running when the record starts: the tip on its earth-fixed point
-        comp.update(plant.mru(), 0.0)
+        comp.update(plant.vessel_state(), 0.0)
         q0 = ctrl.solver.position(comp.target(x_w, 0.0, 0.0), q_seed=q0).q
-        plant = MujocoPlant(robot, vessel=motion, q0=q0, q_sub0=q_sub0)
+        plant = MujocoPlant(robot, vessel=motion, q0=q0, q_sub0=q_sub0, mru=mru)
         comp.reset()
     ctrl.set_compensation(comp)
     ctrl.sync(plant.theta, plant.theta_sub)
     neutral = ControlInput(axes=np.zeros(3))
     limits = robot.velocity_limit if sub is None else np.concatenate([robot.velocity_limit, sub.velocity_limit])
-    rows: dict[str, list] = {k: [] for k in ("t", "tip", "hook", "pose", "rope", "swing", "use", "theta")}
+    rows: dict[str, list] = {k: [] for k in ("t", "tip", "hook", "pose", "rope", "swing", "use", "theta", "est",
+                                             "raw", "truth", "truth_v")}
     violations, previous = 0, None
     for _ in range(int(round(duration / dt))):
         st = plant.state()
         silent = mru_dropout is not None and mru_dropout[0] <= st.t < mru_dropout[1]
+        samples = plant.mru_samples()
         if not silent:
-            ctrl.receive_vessel(st.vessel)
+            for sample in samples:
+                ctrl.receive_vessel(sample)
+        rows["truth"].append(st.vessel.pose)
+        rows["truth_v"].append(st.vessel.velocity)
+        if comp._received is not None:  # what the compensator believes now, and the MRU's latest sample
+            rows["est"].append(comp.vessel_pose(ctrl._t) - st.vessel.pose)
+            rows["raw"].append(comp._centre(comp._pose) - st.vessel.pose)
+        else:
+            rows["est"].append(np.full(6, np.nan))
+            rows["raw"].append(np.full(6, np.nan))
         cmd = ctrl.step(neutral, st.theta, dt, theta_sub_a=st.theta_sub)
         violations += _violations(robot, cmd, previous)
         previous = cmd
@@ -125,10 +143,41 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
         rows["use"].append(np.abs(qdot) / limits)
         rows["theta"].append(st.theta)
     keep = np.asarray(rows["t"]) >= SETTLE
+    bound = None
+    if mru is not None and comp.mode == "tip+winch":
+        bound = in_band_bound(robot, mru, np.asarray(rows["t"]) - dt, np.asarray(rows["truth"]),
+                              np.asarray(rows["truth_v"]), np.asarray(rows["theta"]), dt, keep)
     arr = {k: np.asarray(v)[keep] for k, v in rows.items()}
     return SeaRun(compensation=compensation, t=arr["t"], tip=arr["tip"], hook=arr["hook"], pose=arr["pose"],
                   rope=arr["rope"], swing=arr["swing"], speed_use=arr["use"], theta=arr["theta"],
-                  saturation=comp.saturation, limit_violations=violations, stale_ticks=comp.stale_ticks)
+                  saturation=comp.saturation, limit_violations=violations, stale_ticks=comp.stale_ticks,
+                  estimate_error=_wrap_angles(arr["est"]), mru_error=_wrap_angles(arr["raw"]), bound_hook_z=bound)
+
+
+def _wrap_angles(err: np.ndarray) -> np.ndarray:
+    out = np.array(err, dtype=float)
+    out[:, 3:] = np.remainder(out[:, 3:] + math.pi, 2 * math.pi) - math.pi
+    return out
+
+
+def in_band_bound(robot, spec, t, pose, velocity, theta, dt: float, keep) -> float:
+    """The std [m] of the hook-height error that the MRU's in-band error alone forces (gain, band-limited
+    error, bias, heave filter, lever-arm error; no white noise, no latency): the earth height of the tip
+    (``theta`` ``(T, n)``) on the vessel as the unit reports it, less on the true vessel ``pose``
+    ``(T, 6)``. The winch holds the hook from that height, so the hook moves by the same amount."""
+    import dataclasses
+
+    from dhkit.model.dh import pose as placement
+    from dhkit.sea.mru import MRU, centre_of_motion
+
+    unit = MRU(dataclasses.replace(spec, rate=1.0 / dt))  # the same seeded errors, the filter at the tick rate
+    reported, _ = unit.deterministic(np.asarray(t, float), pose, velocity)
+    believed = centre_of_motion(reported, spec.reported_lever)
+    mount = robot.mount.placement
+    tips = np.c_[robot.fk_batch(np.asarray(theta, float)), np.ones(len(theta))]
+    err = np.array([(placement(b[:3], b[3:]) @ mount @ x)[2] - (placement(p[:3], p[3:]) @ mount @ x)[2]
+                    for b, p, x in zip(believed, pose, tips)])
+    return float(err[keep].std())
 
 
 def efficiency(run: SeaRun, off: SeaRun) -> dict[str, float]:
@@ -142,10 +191,14 @@ def efficiency(run: SeaRun, off: SeaRun) -> dict[str, float]:
 
 def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, dt: float = DEFAULT_DT,
                rao: RAOTable | None = None, motion=None, modes=MODES, out: str | Path | None = None,
-               mode: str = "position") -> dict:
-    """All three runs, the summary (``summary.json``'s content) and, with ``out``, the files."""
+               mode: str = "position", mru=None, estimator="wave") -> dict:
+    """All three runs, the summary (``summary.json``'s content) and, with ``out``, the files. ``mru``: the
+    sensor model (an MRUSpec or its text; None: the exact pose, the ``perfect`` preset's figures)."""
+    from dhkit.sea.mru import PRESETS, MRUSpec
+
+    spec = MRUSpec.parse(mru) if isinstance(mru, str) else mru
     runs = {m: run_at_sea(robot, sea, compensation=m, duration=duration, seed=seed, dt=dt, rao=rao, motion=motion,
-                          mode=mode)
+                          mode=mode, mru=spec, estimator=estimator)
             for m in modes}
     off = runs.get("off")
     summary_runs = []
@@ -163,6 +216,9 @@ def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, 
             "speed_use_mean": float(r.speed_use.mean()) if r.speed_use.size else 0.0,
             "swing_max_deg": float(np.degrees(r.swing.max())) if r.swing.size else 0.0,
             "swing_rms_deg": float(np.degrees(np.sqrt(np.mean(r.swing**2)))) if r.swing.size else 0.0,
+            "estimator_error": _error_block(r.estimate_error),
+            "mru_error": _error_block(r.mru_error),
+            "mru_bound_hook_z_m": r.bound_hook_z,
         })
     summary = {
         "robot": robot.name,
@@ -170,11 +226,23 @@ def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, 
         "seed": seed, "duration_s": duration, "dt_s": dt, "settle_s": SETTLE, "mode": mode,
         "vessel_source": (motion.source if hasattr(motion, "source")
                           else (rao.source if rao is not None else "default RAO table")),
+        "mru": (spec or PRESETS["perfect"]).describe() | ({} if spec is not None else {"name": "exact"}),
+        "estimator": "wave (dhkit.control.estimator.WaveEstimator)" if estimator == "wave" else str(estimator),
         "runs": summary_runs,
     }
     if out is not None:
         write_files(Path(out), summary, runs)
     return summary
+
+
+def _error_block(err: np.ndarray | None) -> dict | None:
+    """Std of a pose error ``(T, 6)`` per dof: translations [m], angles [deg]."""
+    if err is None or not np.isfinite(err).all(axis=1).any():
+        return None
+    err = err[np.isfinite(err).all(axis=1)]
+    std = err.std(axis=0)
+    names = ("surge_m", "sway_m", "heave_m", "roll_deg", "pitch_deg", "yaw_deg")
+    return {k: float(v if i < 3 else math.degrees(v)) for i, (k, v) in enumerate(zip(names, std))}
 
 
 def write_files(out: Path, summary: dict, runs: dict[str, SeaRun]) -> None:

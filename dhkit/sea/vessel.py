@@ -259,11 +259,15 @@ class VesselState:
 
     ``pose`` ``(6,)``: surge, sway, heave [m], roll, pitch, yaw [rad] of the vessel frame in the earth
     frame (rotation Rz(yaw) Ry(pitch) Rx(roll)); ``velocity`` ``(6,)`` their time derivatives
-    [m/s, rad/s]; ``t`` [s] the time of the measurement."""
+    [m/s, rad/s]; ``t`` [s] the time of the measurement. ``latency`` [s]: how old the measurement was when
+    it was handed over (0: it is the pose now); ``lever`` ``(3,)`` [m]: the vessel-frame point whose
+    position ``pose[:3]`` is (an MRU's place, :mod:`dhkit.sea.mru`; None: the centre of motion)."""
 
     t: float
     pose: np.ndarray
     velocity: np.ndarray
+    latency: float = 0.0
+    lever: np.ndarray | None = None
 
 
 # ---- motion ----------------------------------------------------------------------------------

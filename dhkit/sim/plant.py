@@ -25,6 +25,7 @@ from dhkit.errors import InvalidParameterError, MissingDependencyError
 from dhkit.sea.vessel import VesselState
 from dhkit.sim.mjcf import DEFAULT_TIMESTEP, DRIVE_INERTIA, VESSEL_INERTIA, build_mjcf
 
+MRU_KEEP = 10000  # MRU samples kept for mru_samples() (100 s at 100 Hz) when nobody takes them
 TRACKING_TIME = 0.05  # [s] a servo closes its position error with this time constant when far from it
 
 
@@ -116,17 +117,30 @@ class PlantState:
     vessel: VesselState
 
 
+def _mru_model(mru):
+    """An :class:`~dhkit.sea.mru.MRU` from ``mru`` (an MRU, an MRUSpec, a preset or KEY=VALUE text), or None."""
+    if mru is None:
+        return None
+    from dhkit.sea.mru import MRU, MRUSpec
+
+    if isinstance(mru, MRU):
+        return mru
+    return MRU(mru if isinstance(mru, MRUSpec) else MRUSpec.parse(str(mru)))
+
+
 class MujocoPlant:
     """The robot on MuJoCo, optionally on a moving vessel.
 
     ``vessel`` is anything with ``at(t) -> (pose (6,), velocity (6,), acceleration (6,))`` (see
     :class:`dhkit.sea.vessel.VesselMotion`), or ``None`` for a vessel at rest; a robot without
     ``<mount>`` stands on fixed ground and ignores it. ``timestep`` [s] is MuJoCo's; ``step(command, dt)``
-    runs as many of them as fit in ``dt``. Masses [kg].
+    runs as many of them as fit in ``dt``. Masses [kg]. ``mru`` (an :class:`~dhkit.sea.mru.MRUSpec`, a
+    preset name or ``KEY=VALUE`` text, see :mod:`dhkit.sea.mru`): the vessel is reported through that sensor
+    model (:meth:`mru`, :meth:`mru_samples`); None: the true pose at each call.
     """
 
     def __init__(self, robot, *, vessel=None, timestep: float = DEFAULT_TIMESTEP, hook_mass: float = 500.0,
-                 payload_mass: float = 0.0, q0=None, q_sub0=None, swing_damping: float = 0.0):
+                 payload_mass: float = 0.0, q0=None, q_sub0=None, swing_damping: float = 0.0, mru=None):
         if not (np.isfinite(timestep) and 0 < timestep <= 0.02):
             raise InvalidParameterError(f"timestep must be in (0, 0.02] s, got {timestep}")
         for name, value in (("hook_mass", hook_mass), ("payload_mass", payload_mass)):
@@ -178,6 +192,11 @@ class MujocoPlant:
         self._hang_ref = np.zeros(3)
         self._hang_vel = np.zeros(3)
         self._place_initial()
+        self.mru_model = _mru_model(mru) if self.spec.vessel_joints else None
+        self._truth: list = []  # (t, pose (6,), velocity (6,)) per physics step, for the MRU's samples
+        if self.mru_model is not None:
+            self._record_truth()
+            self._feed_mru()
 
     # ---- set-up ----------------------------------------------------------------------------------
     def _vessel_ref(self, t: float):
@@ -294,20 +313,67 @@ class MujocoPlant:
             self._set_controls(arm, sub)
             self._mj.mj_step(self.model, self.data)
             self.t += h
+            if self.mru_model is not None:
+                self._record_truth()
             if self.spec.hang_joints:
                 new = self._attachment()
                 self._hang_vel = (new - self._hang_ref) / h
                 self._hang_ref = new
         self._mj.mj_forward(self.model, self.data)  # positions and velocities of the state just reached
+        if self.mru_model is not None:
+            self._feed_mru()
 
-    def mru(self) -> VesselState:
-        """The vessel's pose and velocity as read from the simulation (what an MRU would send)."""
+    def vessel_state(self) -> VesselState:
+        """The vessel's true pose and velocity at its centre of motion, read from the simulation now."""
         if not self.spec.vessel_joints:
             return VesselState(self.t, np.zeros(6), np.zeros(6))
         order = [0, 1, 2, 5, 4, 3]  # back to surge, sway, heave, roll, pitch, yaw
         q = self.data.qpos[self._ves_q][order]
         v = self.data.qvel[self._ves_v][order]
         return VesselState(self.t, q.copy(), v.copy())
+
+    # ---- the MRU: what the controller is told about the vessel ------------------------------------
+    def mru(self) -> VesselState:
+        """The MRU's latest output: without an MRU model (``mru=None``) the true pose now; with one the last
+        sample that has left the sensor (its ``t`` the sensor's time stamp, ``latency`` its age now)."""
+        if self.mru_model is None:
+            return self.vessel_state()
+        samples = self._mru_out
+        if samples:
+            return samples[-1]
+        last = self.mru_model.last
+        return last if last is not None else self.vessel_state()
+
+    def mru_samples(self) -> list[VesselState]:
+        """Every MRU output since the last call, oldest first (what a 100-200 Hz unit streams between two
+        control ticks); without an MRU model the true pose now."""
+        if self.mru_model is None:
+            return [self.vessel_state()]
+        out, self._mru_out = self._mru_out, []
+        return out
+
+    def _record_truth(self) -> None:
+        truth = self.vessel_state()
+        self._truth.append((truth.t, truth.pose, truth.velocity))
+
+    def _feed_mru(self) -> None:
+        """Sample the recorded truth at the sensor's own times (linear between physics steps) and collect
+        what has left the sensor by now."""
+        model, rec = self.mru_model, self._truth
+        t = model.sample_times(self.t)
+        if t.size:
+            times = np.array([r[0] for r in rec])
+            pose = np.array([r[1] for r in rec])
+            vel = np.array([r[2] for r in rec])
+            t = t[t <= times[-1] + 1e-9]
+            if times.size == 1:
+                at_p, at_v = np.repeat(pose, t.size, 0), np.repeat(vel, t.size, 0)
+            else:
+                at_p = np.stack([np.interp(t, times, pose[:, j]) for j in range(6)], -1)
+                at_v = np.stack([np.interp(t, times, vel[:, j]) for j in range(6)], -1)
+            model.observe(t, at_p, at_v)
+        self._truth = rec[-1:]
+        self._mru_out = (getattr(self, "_mru_out", []) + model.output(self.t))[-MRU_KEEP:]
 
     def state(self) -> PlantState:
         d = self.data
@@ -328,7 +394,7 @@ class MujocoPlant:
             t=self.t, theta=self.theta, thetadot=self.thetadot, theta_sub=self.theta_sub,
             thetadot_sub=self.thetadot_sub, tip=d.site_xpos[self._tool_site].copy(), hook=hook,
             hook_velocity=hook_vel, swing=swing, swing_rate=swing_rate, swing_angle=swing_angle,
-            rope_length=rope, vessel=self.mru(),
+            rope_length=rope, vessel=self.vessel_state(),
         )
 
     def set_swing(self, angles, rates=(0.0, 0.0)) -> None:
