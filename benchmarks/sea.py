@@ -10,12 +10,16 @@ Seeds: the compensation's constants (``ACCEL_SHARE``, ``CATCH_UP`` in dhkit/cont
 the report starting with the crane on its compensated target) were chosen on seeds 0-19 (the tune set);
 101 and 201-205 (the defaults here) were not looked at while choosing them.
 Run: ``.venv/bin/python benchmarks/sea.py [--duration 120] [--seed 101] [--more-seeds 201,202,203,204,205]``.
+The MRU table (hook_z against latency, noise, bias and the vendor presets; issue 21):
+``.venv/bin/python benchmarks/sea.py mru [--seeds 101,201,202] [--duration 120] [--rows 0,1,5]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from dataclasses import replace
 
 from rich.console import Console
 from rich.table import Table
@@ -99,5 +103,84 @@ def main() -> None:
     console.print(more)
 
 
+# ---- the MRU: hook_z against the sensor's latency, noise, bias and the vendor presets (issue 21) ----------
+MRU_ROWS = (
+    ("exact pose (no MRU model)", None),
+    ("perfect", "perfect"),
+    ("latency 20 ms", "latency=0.02"),
+    ("latency 50 ms", "latency=0.05"),
+    ("latency 100 ms", "latency=0.1"),
+    ("white 2 cm + 0.02 deg", "heave_noise=0.02,angle_noise=0.02"),
+    ("white 5 cm + 0.02 deg", "heave_noise=0.05,angle_noise=0.02"),
+    ("heave gain +5 %", "heave_gain=0.05"),
+    ("heave bias 5 cm, 60 s", "heave_bias=0.05"),
+    ("mru5", "mru5"),
+    ("mru5plus", "mru5plus"),
+    ("mrue", "mrue"),
+)
+
+
+def mru_table(console: Console, seeds: list[int], duration: float, rows=MRU_ROWS) -> None:
+    """knuckle, Hs 2.5 m / Tp 9 s, tip+winch: hook_z efficiency per MRU model, with the WaveEstimator
+    (dhkit.control.estimator) on the compensator's input; the in-band bound for models with in-band error."""
+    from dhkit.reports.sea import run_at_sea
+    from dhkit.sea.mru import MRUSpec
+
+    robot = load_robot("knuckle")
+    sea = SeaState(2.5, 9.0)
+    off = {k: run_at_sea(robot, sea, compensation="off", duration=duration, seed=k) for k in seeds}
+    table = Table(title=f"knuckle, Hs 2.5 m / Tp 9 s, tip+winch, {duration:g} s per record, seeds "
+                        f"{','.join(map(str, seeds))}: hook_z against the MRU (estimator: wave)")
+    for col in ("MRU", "hook_z", "saturation", "limit viol.", "hook std", "in-band bound", "std / bound",
+                "est. heave err", "MRU heave err"):
+        table.add_column(col, justify="right")
+    for label, text in rows:
+        spec = MRUSpec.parse(text) if text else None
+        eff, sat, viol, hook, bound, est, raw = [], [], 0, [], [], [], []
+        for k in seeds:
+            run = run_at_sea(robot, sea, compensation="tip+winch", duration=duration, seed=k,
+                             mru=None if spec is None else replace(spec, seed=k))
+            off_std = off[k].hook[:, 2].std()
+            hook.append(run.hook[:, 2].std())
+            eff.append(1.0 - hook[-1] / off_std)
+            sat.append(run.saturation)
+            viol += run.limit_violations
+            bound.append(run.bound_hook_z or 0.0)
+            est.append(run.estimate_error[:, 2].std())
+            raw.append(run.mru_error[:, 2].std())
+        b = sum(bound) / len(bound)
+        h = sum(hook) / len(hook)
+        table.add_row(label, f"{100 * sum(eff) / len(eff):.1f} %", f"{100 * max(sat):.1f} %", str(viol),
+                      f"{100 * h:.2f} cm", f"{100 * b:.2f} cm" if b > 1e-6 else "-",
+                      f"{h / b:.2f}" if b > 1e-6 else "-", f"{1000 * sum(est) / len(est):.1f} mm",
+                      f"{1000 * sum(raw) / len(raw):.1f} mm")
+    console.print(table)
+    console.print("goals: noise rows within 1 point of 'perfect' and saturation <= 5 %; latency rows within 0.5 "
+                  "point; mru5 hook std <= 1.1 x bound, saturation <= 10 %. Saturation: the worst seed.")
+
+
+def mru_main() -> None:
+    ap = argparse.ArgumentParser(description="hook_z against the MRU model (issue 21)")
+    ap.add_argument("--duration", type=float, default=120.0)
+    ap.add_argument("--seeds", default="101")
+    ap.add_argument("--rows", default="", help="comma-separated row numbers (0-based) to run; empty: all")
+    args = ap.parse_args(sys.argv[2:])
+    rows = MRU_ROWS if not args.rows else tuple(MRU_ROWS[int(i)] for i in args.rows.split(","))
+    console = Console(width=170)
+    robot = load_robot("knuckle")
+    for text in (None, "mru5"):
+        motion = VesselMotion(wave_components(SeaState(2.5, 9.0), 101))
+        plant = MujocoPlant(robot, vessel=motion, mru=text)
+        plant.advance(0.5)
+        start = time.perf_counter()
+        plant.advance(20.0)
+        console.print(f"plant real-time factor, MRU {text or 'none'}: {20.0 / (time.perf_counter() - start):.1f}x "
+                      "(shared CPU; goal >= 20x)")
+    mru_table(console, [int(x) for x in args.seeds.split(",") if x.strip()], args.duration, rows)
+
+
 if __name__ == "__main__":
-    main()
+    if len(sys.argv) > 1 and sys.argv[1] == "mru":
+        mru_main()
+    else:
+        main()

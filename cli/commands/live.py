@@ -25,6 +25,7 @@ from dhkit_cli.commands.serve import (
     err_console,
     weights_option,
 )
+from dhkit_cli.commands.sea import MRU_HELP
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, print_json, solver_from_spec
 
 DEVICES = ("auto", "joystick", "keyboard", "script")
@@ -328,7 +329,8 @@ async def live_session(
             if headless:
                 def feed(theta, command, view) -> None:
                     if on_vessel is not None:
-                        on_vessel(plant.mru())
+                        for sample in plant.mru_samples():  # every MRU output since the last tick
+                            on_vessel(sample)
 
                 view = ViewClient(robot, local, bound_port, token=token, lag=lag, on_status=status,
                                   on_state=feed if plant is not None else None)
@@ -485,6 +487,7 @@ def register(app: typer.Typer) -> None:
         compensation: Annotated[
             str, typer.Option("--compensation", help="At sea: off, tip or tip+winch.")
         ] = "tip+winch",
+        mru: Annotated[str | None, typer.Option("--mru", help=MRU_HELP)] = None,
         frame: Annotated[
             str, typer.Option("--frame", help="At sea: the operator commands in the earth or the vessel frame.")
         ] = "earth",
@@ -522,9 +525,9 @@ def register(app: typer.Typer) -> None:
         weight_params = weights_option(weights)
         r = load(robot)
         the_solver = solver_from_spec(solver, r, **weight_params)  # NAME[:KEY=VALUE,...], as ik and bench take it
-        at_sea = _at_sea_options(r, plant, sea, compensation, frame)
+        at_sea = _at_sea_options(r, plant, sea, compensation, frame, mru)
         if anti_sway == "feedback" and at_sea is None:
-            at_sea = _at_sea_options(r, "mujoco", sea, compensation, frame)  # feedback measures the plant's hook
+            at_sea = _at_sea_options(r, "mujoco", sea, compensation, frame, mru)  # feedback measures the plant's hook
         sway = anti_sway_option(r, anti_sway, swing_measured=True)
         device, why = choose_device(input_, keyboard=keyboard)
         if device == "script":  # a bad path, radius or period fails here, not after the server started
@@ -568,13 +571,16 @@ def register(app: typer.Typer) -> None:
             console.print(f"stopped: {summary.get('inputs', 0)} inputs sent")
 
 
-def _at_sea_options(robot, plant: str, sea: str | None, compensation: str, frame: str) -> dict | None:
-    """``--plant``/``--sea``/``--compensation``/``--frame`` checked and turned into the plant (or None)."""
+def _at_sea_options(robot, plant: str, sea: str | None, compensation: str, frame: str,
+                    mru: str | None = None) -> dict | None:
+    """``--plant``/``--sea``/``--compensation``/``--frame``/``--mru`` checked and turned into the plant (or None)."""
     from dhkit.control.compensation import FRAMES, MODES, Compensator
     from dhkit.errors import InvalidParameterError
 
     if plant not in ("kinematic", "mujoco"):
         raise InvalidParameterError(f"--plant '{plant}' is not one of kinematic, mujoco")
+    if mru is not None and sea is None:
+        raise InvalidParameterError("--mru needs --sea: without a vessel there is no motion to measure")
     if compensation not in MODES:
         raise InvalidParameterError(f"--compensation '{compensation}' is not one of {', '.join(MODES)}")
     if frame not in FRAMES:
@@ -603,4 +609,12 @@ def _at_sea_options(robot, plant: str, sea: str | None, compensation: str, frame
         description = (f"Hs {state.hs:g} m, Tp {state.tp:g} s, seed {seed}; compensation {compensation}, "
                        f"{frame} frame")
     comp = Compensator(robot, compensation if frame == "earth" else "off", frame) if motion is not None else None
-    return {"plant": MujocoPlant(robot, vessel=motion), "compensator": comp, "description": description}
+    spec = None
+    if mru is not None:
+        from dhkit.sea.mru import MRUSpec
+
+        spec = MRUSpec.parse(mru)
+        if motion is None:
+            raise InvalidParameterError("--mru needs --sea: without a vessel there is no motion to measure")
+        description += f"; MRU {spec.name}"
+    return {"plant": MujocoPlant(robot, vessel=motion, mru=spec), "compensator": comp, "description": description}

@@ -12,6 +12,11 @@ from rich.table import Table
 
 from dhkit_cli.common import console, errors_to_exit, fail, load, print_json
 
+MRU_HELP = ("The MRU the plant reports through: a preset (perfect, mru5, mru5plus, mrue), KEY=VALUE,... or "
+            "PRESET,KEY=VALUE,...; keys latency [s], rate [Hz], heave_noise [m], angle_noise [deg], heave_gain "
+            "[fraction], heave_error [m], angle_error [deg], heave_bias [m], bias_period [s], heave_period [s], "
+            "lever / lever_error [m, 'x y z'], band [s, 'lo hi'], seed (docs/reports.md). Default: the exact pose.")
+
 
 def register(app: typer.Typer) -> None:
     @app.command("sea-report")
@@ -36,6 +41,9 @@ def register(app: typer.Typer) -> None:
         mru_log: Annotated[
             Path | None, typer.Option("--mru-log", help="Replay a recorded MRU log CSV instead of a sea state.")
         ] = None,
+        mru: Annotated[
+            str | None, typer.Option("--mru", help=MRU_HELP)
+        ] = None,
         out: Annotated[Path, typer.Option("--out", "-o", help="Output folder; created if missing.")] = Path(
             "reports/sea"
         ),
@@ -48,6 +56,7 @@ def register(app: typer.Typer) -> None:
         No sockets; per run: efficiency per axis, saturation, limit violations, hook swing; CSV, JSON, PNG, HTML.
         """
         from dhkit.reports.sea import AXES, sea_report
+        from dhkit.sea.mru import MRUSpec
         from dhkit.sea.spectrum import SeaState
         from dhkit.sea.vessel import read_mru_log, read_rao_csv
 
@@ -61,8 +70,9 @@ def register(app: typer.Typer) -> None:
         sea = SeaState(hs, tp, gamma=gamma, heading=math.radians(heading))
         table = read_rao_csv(rao) if rao is not None else None
         motion = read_mru_log(mru_log) if mru_log is not None else None
+        spec = MRUSpec.parse(mru) if mru is not None else None
         summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out,
-                             mode=mode)
+                             mode=mode, mru=spec)
         if json_out:
             print_json(summary)
             return

@@ -10,6 +10,7 @@ import typer
 from rich.console import Console
 
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
+from dhkit_cli.commands.sea import MRU_HELP
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, fmt, load, solver_from_spec
 
 # Status lines must not be hard-wrapped when stdout is a pipe or a file (a log, `make demo | tee`).
@@ -446,6 +447,7 @@ def register(app: typer.Typer) -> None:
             typer.Option("--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150]"
                          "[,seed=1]; the plant's MRU pose goes to the server as 'vessel' messages."),
         ] = None,
+        mru: Annotated[str | None, typer.Option("--mru", help=MRU_HELP)] = None,
     ) -> None:
         """A view client: simulated joints reporting theta_a to the server (Meshcat unless --headless).
 
@@ -465,7 +467,7 @@ def register(app: typer.Typer) -> None:
             if r is None:
                 raise InvalidParameterError(f"--plant {'mujoco' if sea else plant} needs --robot: the plant is "
                                             "built from the robot file")
-            at_sea = _at_sea_options(r, plant, sea, "off", "earth")
+            at_sea = _at_sea_options(r, plant, sea, "off", "earth", mru)
             the_plant = at_sea["plant"] if at_sea else None
         publish = the_plant is not None and getattr(the_plant, "vessel_motion", None) is not None
         publish_swing = the_plant is not None and the_plant.state().swing is not None  # a hanging hook: 'swing'

@@ -2,19 +2,22 @@
 
 Each of the six channels (the sensor point's surge, sway, heave [m], roll, pitch, yaw [rad]) is modelled
 as a slow level with a trend (an integrated random walk: heading, static heel and trim, slow drift)
-plus ``K`` damped oscillators (the wave motion)::
+plus ``K`` wave components, each a damped oscillator driven through a second one (a 4th-order shaping
+filter, so the model's spectrum falls as ``w^-8`` above the waves as a sea's does, not as ``w^-4``)::
 
-    y = L + sum_k x_k + v,    L' = T,  T' = w_T,    x_k'' + 2 z_k w_k x_k' + w_k^2 x_k = w_k(t)
+    y = L + sum_k x_k + v,   L' = T,  T' = w_T,
+    x_k'' + 2 z_k w_k x_k' + w_k^2 x_k = w_k^2 u_k,   u_k'' + 2 (0.7) w_k u_k' + w_k^2 u_k = w_k(t)
 
 ``v`` is the sensor's white noise, its variance measured online from the second differences of the
 samples (``var(y_i - 2 y_(i-1) + y_(i-2)) = 6 sigma^2`` for white noise; the waves add ``(w^2 h^2)^2``
-of their variance, nothing at 100 Hz). The oscillators are tuned online to the dominant frequencies:
+of their variance, nothing at 100 Hz). The components are tuned online to the dominant frequencies:
 every ``retune_every`` [s] the spectrum of the last ``window`` [s] (less its noise floor) is cut into
-``K`` bands of equal energy; oscillator ``k`` sits at its band's energy centroid, with the band's width
-as its damping (``2 z w`` is the half-power width) and the band's variance as its own
-(``q_k = 4 z_k w_k^3 P_k``). So the filter passes the wave band with no lag (the model's own dynamics)
-and rejects the noise outside it. A measurement is valid at its time stamp; :meth:`predict` propagates
-the state to any later time with the model's exact transition, which extrapolates a known latency.
+``K`` bands of equal energy; component ``k`` sits at its band's energy centroid, with the band's width
+as its damping (``2 z w`` is the half-power width) and the band's variance as its own (the forcing's
+intensity from the stationary Lyapunov solution). So the filter passes the wave band with no lag (the
+model's own dynamics) and rejects the noise outside it. A measurement is valid at its time stamp;
+:meth:`predict` propagates the state to any later time with the model's exact transition (``expm``
+by eigen-decomposition), which extrapolates a known latency.
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ BAND = (0.2, 3.0)  # [rad/s] where a vessel's wave motion lives (periods 2-30 s)
 FLOOR_BAND = (4.0, 11.0)  # [rad/s] above it: the spectrum there is the sensor's noise
 SLOW = 2 * math.pi / 100.0  # [rad/s] below this the level and trend take over from the oscillators
 GRID_RATE = 4.0  # [Hz] the history is resampled to this for the spectrum
+SHAPING_DAMPING = 0.7  # the shaping stage's damping (a Butterworth pair: no peak of its own)
+Q_SCALE = 1.0
 
 
 def _wrap(a):
@@ -47,11 +52,11 @@ class WaveEstimator:
         self.k = oscillators
         self.window, self.retune_every = float(window), float(retune_every)
         self.warmup, self.min_samples = float(warmup), int(min_samples)
-        n = 2 + 2 * oscillators
+        n = 2 + 4 * oscillators
         self._h = np.zeros(n)
-        self._h[0], self._h[2::2] = 1.0, 1.0  # y = L + sum x_k
+        self._h[0], self._h[2::4] = 1.0, 1.0  # y = L + sum x_k
         self._hv = np.zeros(n)
-        self._hv[1], self._hv[3::2] = 1.0, 1.0  # y' = T + sum x_k'
+        self._hv[1], self._hv[3::4] = 1.0, 1.0  # y' = T + sum x_k'
         self.reset()
 
     def reset(self) -> None:
@@ -78,9 +83,23 @@ class WaveEstimator:
         self._set_noise()
 
     def _set_noise(self) -> None:
-        self._q = 4.0 * self.zeta * self.omega**3 * self.variance  # (C, K) oscillator noise intensities
-        tail = (4.0 * self.zeta * self.variance / self.omega).sum(axis=1)  # the oscillators' density as w -> 0
-        self._q_trend = tail * SLOW**4
+        w, z = self.omega, self.zeta
+        a = np.zeros((CHANNELS, self.k, 4, 4))  # each component's [x, x', u, u'] dynamics
+        a[..., 0, 1] = a[..., 2, 3] = 1.0
+        a[..., 1, 0], a[..., 1, 1], a[..., 1, 2] = -(w**2), -2 * z * w, w**2
+        a[..., 3, 2], a[..., 3, 3] = -(w**2), -2 * SHAPING_DAMPING * w
+        lam, vec = np.linalg.eig(a)
+        self._eig = (lam, vec, np.linalg.inv(vec))
+        # stationary covariance for a unit forcing: A S + S A' + e4 e4' = 0 (Kronecker form)
+        eye = np.eye(4)
+        kron = np.einsum("ij,ckab->ckiajb", eye, a).reshape(CHANNELS, self.k, 16, 16) + \
+            np.einsum("ckij,ab->ckiajb", a, eye).reshape(CHANNELS, self.k, 16, 16)
+        rhs = np.zeros((CHANNELS, self.k, 16))
+        rhs[..., 15] = -1.0
+        unit = np.linalg.solve(kron, rhs[..., None])[..., 0].reshape(CHANNELS, self.k, 4, 4)
+        self._q = self.variance / unit[..., 0, 0] * Q_SCALE  # (C, K) forcing intensities giving each its variance
+        self._stationary = unit * self._q[..., None, None]
+        self._q_trend = (self._q / w**8).sum(axis=1) * w.mean(axis=1) ** 4 * SLOW**4
         self._phi_cache = None
 
     @property
@@ -105,30 +124,26 @@ class WaveEstimator:
         cache = self._phi_cache
         if cache is not None and cache[0] == h:
             return cache[1]
-        n = 2 + 2 * self.k
+        n = 2 + 4 * self.k
         phi = np.zeros((CHANNELS, n, n))
         phi[:, 0, 0] = phi[:, 1, 1] = 1.0
         phi[:, 0, 1] = h
-        w, z = self.omega, self.zeta
-        s, wd = z * w, w * np.sqrt(1.0 - z**2)
-        e, c, sn = np.exp(-s * h), np.cos(wd * h), np.sin(wd * h)
-        i = 2 + 2 * np.arange(self.k)
-        phi[:, i, i] = e * (c + s / wd * sn)
-        phi[:, i, i + 1] = e * sn / wd
-        phi[:, i + 1, i] = -e * w**2 / wd * sn
-        phi[:, i + 1, i + 1] = e * (c - s / wd * sn)
+        lam, vec, inv = self._eig
+        blocks = np.einsum("ckij,ckj,ckjl->ckil", vec, np.exp(lam * h), inv).real
+        for k in range(self.k):
+            j = 2 + 4 * k
+            phi[:, j:j + 4, j:j + 4] = blocks[:, k]
         self._phi_cache = (h, phi)
         return phi
 
     def _process(self, h: float) -> np.ndarray:
-        """Process noise ``(C, n, n)`` over ``h`` [s]: white acceleration on the trend and each oscillator."""
-        n = 2 + 2 * self.k
+        """Process noise ``(C, n, n)`` over ``h`` [s]: white acceleration on the trend and each shaping stage."""
+        n = 2 + 4 * self.k
         q = np.zeros((CHANNELS, n, n))
-        block = np.array([[h**3 / 3, h**2 / 2], [h**2 / 2, h]])
-        q[:, 0:2, 0:2] = self._q_trend[:, None, None] * block
+        q[:, 0:2, 0:2] = self._q_trend[:, None, None] * np.array([[h**3 / 3, h**2 / 2], [h**2 / 2, h]])
         for k in range(self.k):
-            j = 2 + 2 * k
-            q[:, j:j + 2, j:j + 2] = self._q[:, k, None, None] * block
+            j = 5 + 4 * k
+            q[:, j, j] = self._q[:, k] * h
         return q
 
     # ---- the stream ------------------------------------------------------------------------------
@@ -164,7 +179,7 @@ class WaveEstimator:
             self._next_tune = t + self.retune_every
 
     def _start(self, t: float, y: np.ndarray) -> None:
-        n = 2 + 2 * self.k
+        n = 2 + 4 * self.k
         self._first = t
         self._x = np.zeros((CHANNELS, n))
         self._x[:, 0] = y
@@ -173,9 +188,8 @@ class WaveEstimator:
         p[:, 0, 0] = total  # the first sample: level or wave, the next ones tell
         p[:, 1, 1] = total * SLOW**2
         for k in range(self.k):
-            j = 2 + 2 * k
-            p[:, j, j] = self.variance[:, k]
-            p[:, j + 1, j + 1] = self.variance[:, k] * self.omega[:, k] ** 2
+            j = 2 + 4 * k
+            p[:, j:j + 4, j:j + 4] = self._stationary[:, k]
         self._p = p
 
     def _noise_sample(self, t: float, y: np.ndarray) -> None:
@@ -224,17 +238,15 @@ class WaveEstimator:
             total = energy[-1] if energy.size else 0.0
             if total <= 10 * R_FLOOR[c]:
                 continue  # nothing in the wave band (a calm channel): keep what it has
-            edges = np.interp(np.linspace(0.05, 0.95, self.k + 1), energy / total, wb)
-            edges[0], edges[-1] = wb[0], wb[-1]
+            lo, hi = np.interp([0.03, 0.97], energy / total, wb)
+            edges = np.geomspace(lo, max(hi, 1.05 * lo), self.k + 1)  # log-spaced over where the energy is
+            edges[0], edges[-1] = min(edges[0], wb[0]), max(edges[-1], wb[-1])
             for k in range(self.k):
-                part = (wb >= edges[k]) & (wb <= edges[k + 1])
-                if not part.any() or s[part].sum() <= 0:
-                    continue
-                wk = float((wb[part] * s[part]).sum() / s[part].sum())
-                lo = np.interp((k + 0.25) / self.k, energy / total, wb)
-                hi = np.interp((k + 0.75) / self.k, energy / total, wb)
+                part = (wb >= edges[k]) & (wb < edges[k + 1])
+                wk = math.sqrt(max(edges[k], lo) * min(edges[k + 1], hi))
+                width = min(edges[k + 1], hi) - max(edges[k], lo)
                 self.omega[c, k] = wk
-                self.zeta[c, k] = float(np.clip((hi - lo) / (2 * wk), 0.03, 0.5))
+                self.zeta[c, k] = float(np.clip(width / (2 * wk), 0.03, 0.5))
                 self.variance[c, k] = max(float(s[part].sum() * dw), float(R_FLOOR[c]))
         self.tuned = True
         self._set_noise()

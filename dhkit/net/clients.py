@@ -435,7 +435,9 @@ class ViewClient:
             return
         act = self.actuators
         if self.publish_vessel:
-            await self._conn.send(proto.vessel_message(act.mru()))
+            samples = act.mru_samples() if hasattr(act, "mru_samples") else [act.mru()]
+            for sample in samples:  # every MRU output since the last state (100-200 Hz units: several)
+                await self._conn.send(proto.vessel_message(sample))
         if self.publish_swing:
             from dhkit.control.shaping import SwingMeasurement
 

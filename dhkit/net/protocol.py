@@ -281,6 +281,8 @@ class VesselMsg:
     pose: np.ndarray
     velocity: np.ndarray
     t: float | None = None
+    latency: float = 0.0  # [s] the measurement's age when sent (the sensor's delay), 0: the pose now
+    lever: np.ndarray | None = None  # (3,) [m] the vessel-frame point pose[:3] is of (the MRU's place)
 
 
 def _vessel(obj: dict, dims: Dimensions) -> VesselMsg:
@@ -292,7 +294,14 @@ def _vessel(obj: dict, dims: Dimensions) -> VesselMsg:
     for i, name in ((3, "roll"), (4, "pitch")):
         if abs(pose[i]) > VESSEL_MAX_ANGLE:
             raise ProtocolError(f"{name} {pose[i]:g} rad is beyond +-pi/2", field=f"pose[{i}]")
-    return VesselMsg(pose=pose, velocity=np.zeros(6) if vel is None else vel, t=_time(obj))
+    latency = obj.get("latency", 0.0)
+    if not _is_number(latency) or not 0.0 <= latency <= 10.0:
+        raise ProtocolError(f"must be a number 0 to 10 [s], got {latency!r}", field="latency")
+    lever = _numbers(obj, "lever", min_len=3, max_len=3)
+    if lever is not None and np.any(np.abs(lever) > 500.0):
+        raise ProtocolError("is beyond +-500 m of the centre of motion", field="lever")
+    return VesselMsg(pose=pose, velocity=np.zeros(6) if vel is None else vel, t=_time(obj), latency=float(latency),
+                     lever=lever)
 
 
 def _time(obj: dict) -> float | None:
@@ -310,8 +319,14 @@ def _time(obj: dict) -> float | None:
 
 def vessel_message(state) -> dict:
     """The ``vessel`` message for a ``VesselState`` (what the MuJoCo plant's MRU publishes)."""
-    return {"type": "vessel", "t": float(state.t), "pose": [float(v) for v in state.pose],
-            "velocity": [float(v) for v in state.velocity]}
+    msg = {"type": "vessel", "t": float(state.t), "pose": [float(v) for v in state.pose],
+           "velocity": [float(v) for v in state.velocity]}
+    if getattr(state, "latency", 0.0):
+        msg["latency"] = float(state.latency)
+    lever = getattr(state, "lever", None)
+    if lever is not None and np.any(lever):
+        msg["lever"] = [float(v) for v in lever]
+    return msg
 
 
 _PARSERS["vessel"] = _vessel

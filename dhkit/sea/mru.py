@@ -264,7 +264,7 @@ class MRU:
         out[:, 2] *= 1.0 + spec.heave_gain
         vel[:, 2] *= 1.0 + spec.heave_gain
         if np.any(self._amp > 0):
-            out += np.einsum("ck,nck->nc", self._amp, np.cos(t[:, None, None] * self._w + self._phi))
+            out += np.einsum("c,nck->nc", self._amp, np.cos(t[:, None, None] * self._w + self._phi))
         if spec.heave_bias > 0:
             out[:, 2] += spec.heave_bias * np.sin(2 * math.pi * t / spec.bias_period + self._bias_phase)
         return out, vel

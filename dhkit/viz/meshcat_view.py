@@ -917,7 +917,8 @@ async def run_view_async(
 
     ``plant`` (a :class:`~dhkit.sim.plant.MujocoPlant`) replaces the simulated joints: the view then
     draws the sea, the deck riding on it and the hook where the plant says, and calls
-    ``on_vessel(plant.mru())`` after each command (the MRU's pose, for the controller's compensation).
+    ``on_vessel(sample)`` for each of ``plant.mru_samples()`` after each command (the MRU's output, for the
+    controller's compensation).
     ``publish_vessel`` also sends that pose to the server as a ``vessel`` message before each state;
     ``publish_swing`` the plant's hook swing as a ``swing`` message (for ``serve --anti-sway feedback``).
     The server's anti-sway status (welcome, ``anti_sway`` events) is drawn as a label over the scene.
@@ -929,9 +930,10 @@ async def run_view_async(
     def on_state(theta, command, view) -> None:
         sea = None
         if plant is not None:
-            mru = plant.mru()
             if on_vessel is not None:
-                on_vessel(mru)
+                for sample in plant.mru_samples():  # every MRU output since the last command
+                    on_vessel(sample)
+            mru = plant.vessel_state()  # the scene draws the vessel where it is, not where the MRU says
             motion = getattr(plant, "vessel_motion", None)
             waves = getattr(motion, "waves", None)
             sea = (mru.pose, float(waves.elevation(plant.t)) if waves is not None else 0.0, plant.hook_position())
