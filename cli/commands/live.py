@@ -15,6 +15,7 @@ from rich.live import Live
 from rich.table import Table
 
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
+from dhkit_cli.commands.sea import MRU_HELP
 from dhkit_cli.commands.serve import (
     WeightsOpt,
     _run,
@@ -25,7 +26,6 @@ from dhkit_cli.commands.serve import (
     err_console,
     weights_option,
 )
-from dhkit_cli.commands.sea import MRU_HELP
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, print_json, solver_from_spec
 
 DEVICES = ("auto", "joystick", "keyboard", "script")

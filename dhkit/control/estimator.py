@@ -12,12 +12,12 @@ filter, so the model's spectrum falls as ``w^-8`` above the waves as a sea's doe
 samples (``var(y_i - 2 y_(i-1) + y_(i-2)) = 6 sigma^2`` for white noise; the waves add ``(w^2 h^2)^2``
 of their variance, nothing at 100 Hz). The components are tuned online to the dominant frequencies:
 every ``retune_every`` [s] the spectrum of the last ``window`` [s] (less its noise floor) is cut into
-``K`` bands of equal energy; component ``k`` sits at its band's energy centroid, with the band's width
-as its damping (``2 z w`` is the half-power width) and the band's variance as its own (the forcing's
-intensity from the stationary Lyapunov solution). So the filter passes the wave band with no lag (the
-model's own dynamics) and rejects the noise outside it. A measurement is valid at its time stamp;
-:meth:`predict` propagates the state to any later time with the model's exact transition (``expm``
-by eigen-decomposition), which extrapolates a known latency.
+``K`` log-spaced bands between its 3 % and 97 % energy quantiles; component ``k`` sits at its band's
+centre, with the band's width as its damping (``2 z w`` is the half-power width) and the band's
+variance as its own (the forcing's intensity from the stationary Lyapunov solution). So the filter
+passes the wave band with no lag (the model's own dynamics) and rejects the noise outside it. A
+measurement is valid at its time stamp; :meth:`predict` propagates the state to any later time with
+the model's exact transition (``expm`` by eigen-decomposition), which extrapolates a known latency.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ FLOOR_BAND = (4.0, 11.0)  # [rad/s] above it: the spectrum there is the sensor's
 SLOW = 2 * math.pi / 100.0  # [rad/s] below this the level and trend take over from the oscillators
 GRID_RATE = 4.0  # [Hz] the history is resampled to this for the spectrum
 SHAPING_DAMPING = 0.7  # the shaping stage's damping (a Butterworth pair: no peak of its own)
-Q_SCALE = 1.0
+ENERGY_TAILS = 0.03  # the components cover the spectrum between its 3 % and 97 % energy quantiles
 
 
 def _wrap(a):
@@ -97,7 +97,7 @@ class WaveEstimator:
         rhs = np.zeros((CHANNELS, self.k, 16))
         rhs[..., 15] = -1.0
         unit = np.linalg.solve(kron, rhs[..., None])[..., 0].reshape(CHANNELS, self.k, 4, 4)
-        self._q = self.variance / unit[..., 0, 0] * Q_SCALE  # (C, K) forcing intensities giving each its variance
+        self._q = self.variance / unit[..., 0, 0]  # (C, K) forcing intensities giving each its variance
         self._stationary = unit * self._q[..., None, None]
         self._q_trend = (self._q / w**8).sum(axis=1) * w.mean(axis=1) ** 4 * SLOW**4
         self._phi_cache = None
@@ -238,7 +238,7 @@ class WaveEstimator:
             total = energy[-1] if energy.size else 0.0
             if total <= 10 * R_FLOOR[c]:
                 continue  # nothing in the wave band (a calm channel): keep what it has
-            lo, hi = np.interp([0.03, 0.97], energy / total, wb)
+            lo, hi = np.interp([ENERGY_TAILS, 1 - ENERGY_TAILS], energy / total, wb)
             edges = np.geomspace(lo, max(hi, 1.05 * lo), self.k + 1)  # log-spaced over where the energy is
             edges[0], edges[-1] = min(edges[0], wb[0]), max(edges[-1], wb[-1])
             for k in range(self.k):
@@ -257,9 +257,9 @@ class WaveEstimator:
         if self._x is None:
             raise ValueError("no MRU sample yet")
         x = np.einsum("cij,cj->ci", self._phi_for_predict(float(t) - self._t), self._x)
-        pose = x @ self._h
+        pose, vel = x @ self._h, x @ self._hv
         pose = np.where(ANGLE, _wrap(pose), pose)
-        return pose, x @ self._hv
+        return pose, vel
 
     def _phi_for_predict(self, h: float) -> np.ndarray:
         cache = self._phi_cache  # keep the update's cached step
