@@ -123,8 +123,9 @@ class MRUSpec:
 
 DEGREES = ("angle_noise", "angle_error")
 LIMITS = (("rate", 1.0, 1000.0), ("latency", 0.0, 1.0), ("heave_noise", 0.0, 1.0),
-          ("angle_noise", 0.0, math.radians(5)), ("heave_gain", -0.5, 0.5), ("heave_error", 0.0, 1.0), ("angle_error", 0.0, math.radians(5)),
-          ("heave_bias", 0.0, 1.0), ("bias_period", 1.0, 3600.0), ("heave_period", 0.0, 3600.0))
+          ("angle_noise", 0.0, math.radians(5)), ("heave_gain", -0.5, 0.5), ("heave_error", 0.0, 1.0),
+          ("angle_error", 0.0, math.radians(5)), ("heave_bias", 0.0, 1.0), ("bias_period", 1.0, 3600.0),
+          ("heave_period", 0.0, 3600.0))
 UNITS = {"rate": "Hz", "latency": "s", "heave_noise": "m", "angle_noise": "deg", "heave_gain": "(fraction)",
          "heave_error": "m", "angle_error": "deg", "heave_bias": "m", "bias_period": "s", "heave_period": "s"}
 KEYS = tuple(k for k, _, _ in LIMITS) + ("lever", "lever_error", "band", "seed")
