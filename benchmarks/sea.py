@@ -172,10 +172,13 @@ def mru_main() -> None:
         motion = VesselMotion(wave_components(SeaState(2.5, 9.0), 101))
         plant = MujocoPlant(robot, vessel=motion, mru=text)
         plant.advance(0.5)
-        start = time.perf_counter()
-        plant.advance(20.0)
+        start, cpu = time.perf_counter(), time.process_time()
+        for _ in range(400):  # 20 s in control ticks, every MRU sample taken as the report's loop does
+            plant.advance(0.05)
+            plant.mru_samples()
         console.print(f"plant real-time factor, MRU {text or 'none'}: {20.0 / (time.perf_counter() - start):.1f}x "
-                      "(shared CPU; goal >= 20x)")
+                      f"wall, {20.0 / (time.process_time() - cpu):.1f}x of this process's CPU time (shared machine; "
+                      "goal >= 20x)")
     mru_table(console, [int(x) for x in args.seeds.split(",") if x.strip()], args.duration, rows)
 
 

@@ -169,27 +169,30 @@ PRESETS = {
 
 def rotations(angles: np.ndarray) -> np.ndarray:
     """``Rz(yaw) Ry(pitch) Rx(roll)`` ``(n, 3, 3)`` for ``angles`` ``(n, 3)`` [rad]."""
-    r, p, y = angles[:, 0], angles[:, 1], angles[:, 2]
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.stack([np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-                     np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-                     np.stack([-sp, cp * sr, cp * cr], -1)], -2)
+    c, s = np.cos(angles), np.sin(angles)
+    cr, sr, cp, sp, cy, sy = c[:, 0], s[:, 0], c[:, 1], s[:, 1], c[:, 2], s[:, 2]
+    out = np.empty((angles.shape[0], 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = -sp, cp * sr, cp * cr
+    return out
 
 
 def angular_velocity(angles: np.ndarray, rates: np.ndarray) -> np.ndarray:
     """Earth-frame angular velocity ``(n, 3)`` [rad/s] of ``Rz Ry Rx`` from Euler ``rates`` ``(n, 3)``."""
-    p, y = angles[:, 1], angles[:, 2]
+    cp, sp, cy, sy = np.cos(angles[:, 1]), np.sin(angles[:, 1]), np.cos(angles[:, 2]), np.sin(angles[:, 2])
     dr, dp, dy = rates[:, 0], rates[:, 1], rates[:, 2]
-    return np.stack([np.cos(y) * np.cos(p) * dr - np.sin(y) * dp,
-                     np.sin(y) * np.cos(p) * dr + np.cos(y) * dp,
-                     -np.sin(p) * dr + dy], -1)
+    return np.column_stack([cy * cp * dr - sy * dp, sy * cp * dr + cy * dp, -sp * dr + dy])
 
 
 def sensor_point(pose: np.ndarray, velocity: np.ndarray, lever) -> tuple[np.ndarray, np.ndarray]:
     """Earth position and velocity ``(n, 3)`` of the vessel-frame point ``lever`` for centre-of-motion
     ``pose``/``velocity`` ``(n, 6)``: ``p + R l`` and ``v + w x (R l)`` (rigid body)."""
     arm = rotations(pose[:, 3:]) @ np.asarray(lever, float)
-    return pose[:, :3] + arm, velocity[:, :3] + np.cross(angular_velocity(pose[:, 3:], velocity[:, 3:]), arm)
+    w = angular_velocity(pose[:, 3:], velocity[:, 3:])
+    turn = np.column_stack([w[:, 1] * arm[:, 2] - w[:, 2] * arm[:, 1], w[:, 2] * arm[:, 0] - w[:, 0] * arm[:, 2],
+                            w[:, 0] * arm[:, 1] - w[:, 1] * arm[:, 0]])
+    return pose[:, :3] + arm, velocity[:, :3] + turn
 
 
 def centre_of_motion(pose: np.ndarray, lever) -> np.ndarray:
@@ -239,7 +242,8 @@ class MRU:
     def reset(self) -> None:
         self._k = 0  # the next sample's index (valid at k / rate)
         self._lp_state = np.zeros((3, 2))  # the low-pass of each translation starts at a zero mean
-        self._queue: list[VesselState] = []
+        self._queue: list[tuple] = []  # (t, pose (6,), velocity (6,)) not yet out of the unit
+        self._lever = self.spec.reported_lever
         self.last: VesselState | None = None
 
     def sample_times(self, until: float) -> np.ndarray:
@@ -277,9 +281,7 @@ class MRU:
         out, vel = self.deterministic(t, pose, velocity, state=self._lp_state)
         if np.any(self._white > 0):
             out = out + self._noise_rng.standard_normal(out.shape) * self._white
-        lever = self.spec.reported_lever
-        for i in range(t.size):
-            self._queue.append(VesselState(float(t[i]), out[i], vel[i], lever=lever))
+        self._queue.extend(zip(t.tolist(), out, vel))
         self._k += t.size
 
     def output(self, now: float) -> list[VesselState]:
@@ -287,10 +289,11 @@ class MRU:
         each stamped with its validity time ``t`` and its ``latency``, the age it has ``now``."""
         cut = now - self.spec.latency + 1e-9
         n = 0
-        while n < len(self._queue) and self._queue[n].t <= cut:
+        while n < len(self._queue) and self._queue[n][0] <= cut:
             n += 1
-        out, self._queue = self._queue[:n], self._queue[n:]
-        out = [replace(s, latency=max(0.0, now - s.t)) for s in out]
+        ready, self._queue = self._queue[:n], self._queue[n:]
+        lever = self._lever
+        out = [VesselState(t, p, v, latency=max(0.0, now - t), lever=lever) for t, p, v in ready]
         if out:
             self.last = out[-1]
         return out

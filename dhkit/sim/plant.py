@@ -353,8 +353,8 @@ class MujocoPlant:
         return out
 
     def _record_truth(self) -> None:
-        truth = self.vessel_state()
-        self._truth.append((truth.t, truth.pose, truth.velocity))
+        d = self.data  # MuJoCo's order (surge, sway, heave, yaw, pitch, roll): reordered once per batch
+        self._truth.append((self.t, d.qpos[self._ves_q], d.qvel[self._ves_v]))
 
     def _feed_mru(self) -> None:
         """Sample the recorded truth at the sensor's own times (linear between physics steps) and collect
@@ -362,9 +362,10 @@ class MujocoPlant:
         model, rec = self.mru_model, self._truth
         t = model.sample_times(self.t)
         if t.size:
+            order = [0, 1, 2, 5, 4, 3]
             times = np.array([r[0] for r in rec])
-            pose = np.array([r[1] for r in rec])
-            vel = np.array([r[2] for r in rec])
+            pose = np.array([r[1] for r in rec])[:, order]
+            vel = np.array([r[2] for r in rec])[:, order]
             t = t[t <= times[-1] + 1e-9]
             if times.size == 1:
                 at_p, at_v = np.repeat(pose, t.size, 0), np.repeat(vel, t.size, 0)
