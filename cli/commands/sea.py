@@ -85,4 +85,13 @@ def register(app: typer.Typer) -> None:
             t.add_row(run["compensation"], *(f"{100 * eff[a]:.1f} %" for a in AXES), f"{100 * run['saturation']:.1f} %",
                       str(run["limit_violations"]), f"{run['swing_max_deg']:.2f}°")
         console.print(t)
+        for run in summary["runs"]:
+            est, raw = run.get("estimator_error"), run.get("mru_error")
+            if spec is not None and run["compensation"] == "tip+winch" and est and raw:
+                bound = run.get("mru_bound_hook_z_m")
+                console.print(f"MRU {summary['mru']['name']}: the compensator's heave error "
+                              f"{1000 * est['heave_m']:.1f} mm "
+                              f"(the MRU's latest sample {1000 * raw['heave_m']:.1f} mm); hook_z std "
+                              f"{100 * run['std']['hook_z']:.2f} cm against {100 * (bound or 0):.2f} cm that its "
+                              "in-band error alone forces")
         console.print(f"files in {out}: summary.json, timeseries.csv, sea.png, report.html")
