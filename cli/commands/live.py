@@ -14,8 +14,8 @@ import typer
 from rich.live import Live
 from rich.table import Table
 
+from dhkit.sea.mru import CLI_HELP as MRU_HELP
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
-from dhkit_cli.commands.sea import MRU_HELP
 from dhkit_cli.commands.serve import (
     WeightsOpt,
     _run,
@@ -29,6 +29,8 @@ from dhkit_cli.commands.serve import (
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, print_json, solver_from_spec
 
 DEVICES = ("auto", "joystick", "keyboard", "script")
+RUN_DRAW_RATE = 20.0  # [Hz] dhkit run: the view draws in the control loop's process (`dhkit view`: 30 Hz)
+SWITCH_INTERVAL = 0.001  # [s] dhkit run: how long a thread waits for the GIL before asking the holder for it
 
 
 # ---- input devices -----------------------------------------------------------------------------------------
@@ -273,6 +275,15 @@ async def live_session(
         if not quiet and msg.get("type") == "status" and msg.get("event") != "stopping":
             out.print(f"[cyan]server[/]: {msg.get('message')}", highlight=False)
 
+    import sys
+
+    # Server, view (its Meshcat drawer thread, the plant) and input share this process and its GIL: the
+    # solver's worker thread gets it back within 1 ms, not Python's default 5 ms (a tick is 20 ms at 50 Hz).
+    sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
+    import logging
+
+    # the server logs its notices (out of reach, falling behind) for `dhkit serve`; here status() prints them
+    logging.getLogger("dhkit.net.server").addFilter(lambda record: not hasattr(record, "notice"))
     config = ServerConfig(host=host, port=port, rate=rate, token=token, tls_cert=tls_cert, tls_key=tls_key)
     if tls_cert:  # this process's own view and input trust the server's certificate (self-signed)
         import os
@@ -353,6 +364,7 @@ async def live_session(
                         on_status=status,
                         plant=plant,
                         on_vessel=on_vessel,
+                        draw_rate=RUN_DRAW_RATE,
                     )
                 )
             waiter = asyncio.create_task(ready.wait())
@@ -386,6 +398,7 @@ async def live_session(
                 except (asyncio.CancelledError, Exception):  # stopping: the view's own errors were reported
                     pass
             summary["stats"] = dict(server.stats)
+            summary["cpu_s"] = time.process_time()  # this process's CPU time [s] (all its threads)
             await server.stop()
     return summary
 
@@ -481,7 +494,8 @@ def register(app: typer.Typer) -> None:
         sea: Annotated[
             str | None,
             typer.Option(
-                "--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150][,seed=1]."
+                "--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150][,seed=1], "
+                "or a vessel FMU: fmu=FILE.fmu[,map=DOF:NAME;...]."
             ),
         ] = None,
         compensation: Annotated[
@@ -590,7 +604,14 @@ def _at_sea_options(robot, plant: str, sea: str | None, compensation: str, frame
     from dhkit.sim.plant import MujocoPlant
 
     motion, description = None, "MuJoCo plant on fixed ground"
-    if sea is not None:
+    if sea is not None and sea.strip().lower().startswith("fmu="):  # a vessel FMU (dhkit.fmi.seafmu)
+        from dhkit.fmi.seafmu import motion_from_spec
+
+        if robot.mount is None:
+            raise InvalidParameterError(f"--sea: robot '{robot.name}' has no <mount>; it stands on fixed ground")
+        motion = motion_from_spec(sea)
+        description = f"{motion.source}; compensation {compensation}, {frame} frame"
+    elif sea is not None:
         from dhkit.sea.spectrum import SeaState, wave_components
         from dhkit.sea.vessel import VesselMotion
 

@@ -10,12 +10,9 @@ import typer
 from rich import box
 from rich.table import Table
 
+from dhkit.sea.mru import CLI_HELP as MRU_HELP
+from dhkit_cli.commands.reports import progress_bar
 from dhkit_cli.common import console, errors_to_exit, fail, load, print_json
-
-MRU_HELP = ("The MRU the plant reports through: a preset (perfect, mru5, mru5plus, mrue), KEY=VALUE,... or "
-            "PRESET,KEY=VALUE,...; keys latency [s], rate [Hz], heave_noise [m], angle_noise [deg], heave_gain "
-            "[fraction], heave_error [m], angle_error [deg], heave_bias [m], bias_period [s], heave_period [s], "
-            "lever / lever_error [m, 'x y z'], band [s, 'lo hi'], seed (docs/reports.md). Default: the exact pose.")
 
 
 def register(app: typer.Typer) -> None:
@@ -29,7 +26,9 @@ def register(app: typer.Typer) -> None:
         heading: Annotated[
             float, typer.Option("--heading", help="Wave direction of travel vs the bow \\[deg] (180: head seas).")
         ] = 150.0,
-        duration: Annotated[float, typer.Option("--duration", help="Simulated time per run \\[s].")] = 300.0,
+        duration: Annotated[float, typer.Option(
+            "--duration", help="Simulated time per run \\[s], more than 10 and at most 3600; the three runs take "
+            "about as long again to compute (300 s: about 5 min on a 2-core machine).")] = 300.0,
         seed: Annotated[int, typer.Option("--seed", help="Seed of the wave record (>= 0).")] = 1,
         dt: Annotated[float, typer.Option("--dt", help="Control tick \\[s].")] = 0.05,
         mode: Annotated[
@@ -44,6 +43,10 @@ def register(app: typer.Typer) -> None:
         mru: Annotated[
             str | None, typer.Option("--mru", help=MRU_HELP)
         ] = None,
+        sea_fmu: Annotated[
+            str | None, typer.Option("--sea", help="A vessel FMU instead of the sea state: fmu=FILE.fmu[,map=DOF:NAME;"
+                                     "...] (docs/fmi.md).")
+        ] = None,
         out: Annotated[Path, typer.Option("--out", "-o", help="Output folder; created if missing.")] = Path(
             "reports/sea"
         ),
@@ -55,7 +58,8 @@ def register(app: typer.Typer) -> None:
 
         No sockets; per run: efficiency per axis, saturation, limit violations, hook swing; CSV, JSON, PNG, HTML.
         """
-        from dhkit.reports.sea import AXES, sea_report
+        from dhkit.control.compensation import MODES
+        from dhkit.reports.sea import MAX_DURATION, SETTLE, efficiency_text, sea_report
         from dhkit.sea.mru import MRUSpec
         from dhkit.sea.spectrum import SeaState
         from dhkit.sea.vessel import read_mru_log, read_rao_csv
@@ -66,24 +70,46 @@ def register(app: typer.Typer) -> None:
             fail(f"--seed must be >= 0, got {seed}")
         if not (math.isfinite(dt) and 0.005 <= dt <= 0.2):
             fail(f"--dt must be within 0.005 to 0.2 s, got {dt}")
+        if not (math.isfinite(duration) and SETTLE < duration <= MAX_DURATION):
+            fail(f"--duration must be more than {SETTLE:g} s (the settling time) and at most {MAX_DURATION:g} s per "
+                 f"run, got {duration:g}")
         r = load(robot)
         sea = SeaState(hs, tp, gamma=gamma, heading=math.radians(heading))
         table = read_rao_csv(rao) if rao is not None else None
         motion = read_mru_log(mru_log) if mru_log is not None else None
         spec = MRUSpec.parse(mru) if mru is not None else None
-        summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out,
-                             mode=mode, mru=spec)
+        if sea_fmu is not None:
+            from dhkit.fmi.seafmu import motion_from_spec
+
+            if mru_log is not None:
+                fail("--sea fmu=... and --mru-log both give the vessel's motion: use one")
+            motion = motion_from_spec(sea_fmu)
+        try:
+            with progress_bar("s simulated", terminal_only=True) as bar:  # on stderr: stdout carries the table/JSON
+                tasks = {m: bar.add_task(f"{r.name} at sea · compensation {m}", total=round(duration))
+                         for m in MODES}
+                summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out,
+                                     mode=mode, mru=spec,
+                                     progress=lambda m, t: bar.update(tasks[m], completed=round(t)))
+        finally:
+            if hasattr(motion, "close"):  # a vessel FMU: its instance and unpacked files
+                motion.close()
         if json_out:
             print_json(summary)
             return
         t = Table(title=f"{r.name} at sea: Hs {hs:g} m, Tp {tp:g} s, heading {heading:g}°, seed {seed}, "
                         f"{duration:g} s, {mode} mode", box=box.SIMPLE)
-        for col in ("compensation", *(f"eff {a}" for a in AXES), "saturation", "limit viol.", "max swing"):
+        axes, hook = summary["axes"], summary["hook"]
+        for col in ("compensation", *(f"eff {a}" for a in axes), "saturation", "limit viol.") + (
+                ("max swing",) if hook else ()):
             t.add_column(col, justify="right")
         for run in summary["runs"]:
             eff = run["efficiency"]
-            t.add_row(run["compensation"], *(f"{100 * eff[a]:.1f} %" for a in AXES), f"{100 * run['saturation']:.1f} %",
-                      str(run["limit_violations"]), f"{run['swing_max_deg']:.2f}°")
+            t.add_row(run["compensation"], *(efficiency_text(eff[a]) for a in axes), f"{100 * run['saturation']:.1f} %",
+                      str(run["limit_violations"]), *([f"{run['swing_max_deg']:.2f}°"] if hook else []))
+        t.caption = (f"eff = 1 - std(compensated) / std(off), earth frame; n/a for off and where off moves less "
+                     f"than {1000 * summary['efficiency_floor_m']:g} mm (std)")
+        t.caption_justify = "left"
         console.print(t)
         for run in summary["runs"]:
             est, raw = run.get("estimator_error"), run.get("mru_error")

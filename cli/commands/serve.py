@@ -9,8 +9,8 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from dhkit.sea.mru import CLI_HELP as MRU_HELP
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
-from dhkit_cli.commands.sea import MRU_HELP
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, fmt, load, solver_from_spec
 
 # Status lines must not be hard-wrapped when stdout is a pipe or a file (a log, `make demo | tee`).
@@ -445,7 +445,8 @@ def register(app: typer.Typer) -> None:
         sea: Annotated[
             str | None,
             typer.Option("--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150]"
-                         "[,seed=1]; the plant's MRU pose goes to the server as 'vessel' messages."),
+                         "[,seed=1] or fmu=FILE.fmu[,map=...]; the plant's MRU pose goes to the server as 'vessel' "
+                         "messages."),
         ] = None,
         mru: Annotated[str | None, typer.Option("--mru", help=MRU_HELP)] = None,
     ) -> None:
@@ -556,8 +557,13 @@ class _Described:
         return self._source.finished(t)
 
 
+WARNING_EVENTS = ("out_of_reach", "falling_behind")  # the operator's warnings: on stderr, in yellow
+
+
 def _print_status(msg: dict) -> None:
-    if msg.get("type") == "status":
+    if msg.get("type") == "status" and msg.get("event") in WARNING_EVENTS:
+        err_console.print(f"[yellow]server[/]: {msg.get('message')}", highlight=False)
+    elif msg.get("type") == "status":
         console.print(f"[cyan]server[/]: {msg.get('message')}", highlight=False)
     elif msg.get("type") == "error":
         field = msg.get("field")

@@ -48,6 +48,7 @@ from dhkit.control.mapping import ControlInput, Mapping
 from dhkit.errors import DHKitError, InvalidParameterError, ProtocolError
 from dhkit.jsonable import jsonable
 from dhkit.net import protocol as proto
+from dhkit.net.notices import LagWatch, ReachWatch
 
 log = logging.getLogger(__name__)
 
@@ -349,10 +350,15 @@ class ControlServer:
         self._handlers: set[asyncio.Task] = set()
         self._phases = 0  # the next watcher's phase (spreads the watchers over the ticks)
         self._bad_tokens: dict[str, tuple[int, float]] = {}  # address -> (wrong tokens, last time)
+        self._robot_file = proto.robot_file(robot)  # the views' welcome carries it: they build the robot from it
+        # what the operator is told about the loop (dhkit.net.notices): out of reach, falling behind
+        self._reach = ReachWatch(self.controller.solver.tolerance)
+        self._lag = LagWatch(self.config.period)
         self.stats = {
             "ticks": 0,
             "overruns": 0,
             "stale": 0,
+            "late": 0,
             "errors": 0,
             "refused": 0,
             "full": 0,
@@ -753,6 +759,7 @@ class ControlServer:
             "watch_rate": self.config.rate / self.config.watch_every,
             "max_clients": self.config.max_clients,
             "anti_sway": self.anti_sway_status(),
+            **({"robot_file": self._robot_file} if client.role == "view" else {}),
         }
 
     def _on_input(self, client: _Client, msg: proto.InputMsg) -> None:
@@ -945,6 +952,11 @@ class ControlServer:
 
     async def _tick(self, loop, dt: float) -> None:
         self.stats["ticks"] += 1
+        if self._driver is None:  # counted while an input drives (not while the parts start up)
+            self._lag.pause()
+        else:
+            self._notify(self._lag.tick(time.monotonic()))  # slots the loop keeps, repeats stale, or misses
+        self.stats["late"] = self._lag.totals["late"]
         state = self._state
         theta = state.theta_a if state is not None else None
         theta_sub = state.theta_sub_a if state is not None else None
@@ -980,6 +992,8 @@ class ControlServer:
             self.stats["overruns"] += 1
             if self._last is not None:
                 self.stats["stale"] += 1
+                if self._driver is not None:
+                    self._notify(self._lag.tick(time.monotonic(), stale=True))
                 self._emit(
                     replace(
                         self._last,
@@ -1000,7 +1014,19 @@ class ControlServer:
         self._sway_event()
         if cmd.event:  # the branch guard starts or ends a deliberate change of branch
             self._broadcast_status(cmd.event, cmd.event_message)
+        self._notify(self._reach.update(cmd))
         self._emit(cmd, call)
+
+    def _notify(self, msg: dict | None) -> None:
+        """A status message (dhkit.net.notices: out of reach, falling behind) to every client, logged and recorded."""
+        if msg is None:
+            return
+        for c in list(self._clients):
+            if c.hello:
+                c.send(msg)
+        warn = msg["event"] in ("out_of_reach", "falling_behind")
+        log.log(logging.WARNING if warn else logging.INFO, "%s", msg["message"], extra={"notice": msg["event"]})
+        self._record("event", event=msg["event"], message=msg["message"])
 
     def _control(self, call: dict) -> Command:
         if call["kind"] == "hold":

@@ -38,6 +38,11 @@ import numpy as np
 from dhkit.sea.errors import SeaStateError
 from dhkit.sea.vessel import VesselState
 
+# the --mru option's help (sea-report, run, view)
+CLI_HELP = ("The MRU the plant reports through: a preset (perfect, mru5, mru5plus, mrue), KEY=VALUE,... or "
+            "PRESET,KEY=VALUE,...; keys latency [s], rate [Hz], heave_noise [m], angle_noise [deg], heave_gain "
+            "[fraction], heave_error [m], angle_error [deg], heave_bias [m], bias_period [s], heave_period [s], "
+            "lever / lever_error [m, 'x y z'], band [s, 'lo hi'], seed (docs/reports.md). Default: the exact pose.")
 PRESET_LEVER = (5.0, 0.0, 2.0)  # [m] an MRU near midship, in the instrument room below the bridge
 BAND_SINES = 24  # sinusoids per band-limited error channel
 

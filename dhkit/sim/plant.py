@@ -16,6 +16,7 @@ the vessel; without a mount robot and earth coincide.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -29,11 +30,17 @@ MRU_KEEP = 10000  # MRU samples kept for mru_samples() (100 s at 100 Hz) when no
 TRACKING_TIME = 0.05  # [s] a servo closes its position error with this time constant when far from it
 
 
+def _mujoco_warning(message: str) -> None:
+    logging.getLogger(__name__).warning("MuJoCo: %s", message.strip())
+
+
 def _mujoco():
     try:
         import mujoco
     except ImportError:  # pragma: no cover - a dependency of dhkit, but say so clearly
         raise MissingDependencyError("the physics plant needs MuJoCo: pip install mujoco") from None
+    if mujoco.get_mju_user_warning() is None:  # else MuJoCo appends to MUJOCO_LOG.TXT in the current folder
+        mujoco.set_mju_user_warning(_mujoco_warning)
     return mujoco
 
 
