@@ -10,6 +10,7 @@ import typer
 from rich import box
 from rich.table import Table
 
+from dhkit.sea.mru import CLI_HELP as MRU_HELP
 from dhkit_cli.commands.reports import progress_bar
 from dhkit_cli.common import console, errors_to_exit, fail, load, print_json
 
@@ -39,6 +40,9 @@ def register(app: typer.Typer) -> None:
         mru_log: Annotated[
             Path | None, typer.Option("--mru-log", help="Replay a recorded MRU log CSV instead of a sea state.")
         ] = None,
+        mru: Annotated[
+            str | None, typer.Option("--mru", help=MRU_HELP)
+        ] = None,
         sea_fmu: Annotated[
             str | None, typer.Option("--sea", help="A vessel FMU instead of the sea state: fmu=FILE.fmu[,map=DOF:NAME;"
                                      "...] (docs/fmi.md).")
@@ -56,6 +60,7 @@ def register(app: typer.Typer) -> None:
         """
         from dhkit.control.compensation import MODES
         from dhkit.reports.sea import MAX_DURATION, SETTLE, efficiency_text, sea_report
+        from dhkit.sea.mru import MRUSpec
         from dhkit.sea.spectrum import SeaState
         from dhkit.sea.vessel import read_mru_log, read_rao_csv
 
@@ -72,6 +77,7 @@ def register(app: typer.Typer) -> None:
         sea = SeaState(hs, tp, gamma=gamma, heading=math.radians(heading))
         table = read_rao_csv(rao) if rao is not None else None
         motion = read_mru_log(mru_log) if mru_log is not None else None
+        spec = MRUSpec.parse(mru) if mru is not None else None
         if sea_fmu is not None:
             from dhkit.fmi.seafmu import motion_from_spec
 
@@ -83,7 +89,8 @@ def register(app: typer.Typer) -> None:
                 tasks = {m: bar.add_task(f"{r.name} at sea · compensation {m}", total=round(duration))
                          for m in MODES}
                 summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out,
-                                     mode=mode, progress=lambda m, t: bar.update(tasks[m], completed=round(t)))
+                                     mode=mode, mru=spec,
+                                     progress=lambda m, t: bar.update(tasks[m], completed=round(t)))
         finally:
             if hasattr(motion, "close"):  # a vessel FMU: its instance and unpacked files
                 motion.close()
@@ -104,4 +111,13 @@ def register(app: typer.Typer) -> None:
                      f"than {1000 * summary['efficiency_floor_m']:g} mm (std)")
         t.caption_justify = "left"
         console.print(t)
+        for run in summary["runs"]:
+            est, raw = run.get("estimator_error"), run.get("mru_error")
+            if spec is not None and run["compensation"] == "tip+winch" and est and raw:
+                bound = run.get("mru_bound_hook_z_m")
+                console.print(f"MRU {summary['mru']['name']}: the compensator's heave error "
+                              f"{1000 * est['heave_m']:.1f} mm "
+                              f"(the MRU's latest sample {1000 * raw['heave_m']:.1f} mm); hook_z std "
+                              f"{100 * run['std']['hook_z']:.2f} cm against {100 * (bound or 0):.2f} cm that its "
+                              "in-band error alone forces")
         console.print(f"files in {out}: summary.json, timeseries.csv, sea.png, report.html")

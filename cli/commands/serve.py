@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from dhkit.sea.mru import CLI_HELP as MRU_HELP
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, fmt, load, solver_from_spec
 
@@ -447,6 +448,7 @@ def register(app: typer.Typer) -> None:
                          "[,seed=1] or fmu=FILE.fmu[,map=...]; the plant's MRU pose goes to the server as 'vessel' "
                          "messages."),
         ] = None,
+        mru: Annotated[str | None, typer.Option("--mru", help=MRU_HELP)] = None,
     ) -> None:
         """A view client: simulated joints reporting theta_a to the server (Meshcat unless --headless).
 
@@ -466,7 +468,7 @@ def register(app: typer.Typer) -> None:
             if r is None:
                 raise InvalidParameterError(f"--plant {'mujoco' if sea else plant} needs --robot: the plant is "
                                             "built from the robot file")
-            at_sea = _at_sea_options(r, plant, sea, "off", "earth")
+            at_sea = _at_sea_options(r, plant, sea, "off", "earth", mru)
             the_plant = at_sea["plant"] if at_sea else None
         publish = the_plant is not None and getattr(the_plant, "vessel_motion", None) is not None
         publish_swing = the_plant is not None and the_plant.state().swing is not None  # a hanging hook: 'swing'
