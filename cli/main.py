@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.markup import escape
 
-from dhkit_cli.commands import ik, importer, live, reports, robots, sea, serve
+from dhkit_cli.commands import ik, importer, live, rao, reports, robots, sea, serve
 from dhkit_cli.commands import sway as sway_commands
 from dhkit_cli.commands import sweep as sweep_command
 from dhkit_cli.common import err_console
@@ -40,6 +40,7 @@ for module in (robots, ik, serve, reports, live):
     module.register(app)
 robots.register_tour(app)
 sea.register(app)  # dhkit sea-report
+rao.register(app)  # dhkit rao (Capytaine)
 importer.register(app)
 sweep_command.register(app)
 sway_commands.register(app)  # dhkit sway-report

@@ -24,6 +24,10 @@ def register(app: typer.Typer) -> None:
         heading: Annotated[
             float, typer.Option("--heading", help="Wave direction of travel vs the bow \\[deg] (180: head seas).")
         ] = 150.0,
+        spread: Annotated[
+            float | None,
+            typer.Option("--spread", help="Short-crested seas: the cos-2s spreading exponent s (e.g. 4); default long-crested."),
+        ] = None,
         duration: Annotated[float, typer.Option("--duration", help="Simulated time per run \\[s].")] = 300.0,
         seed: Annotated[int, typer.Option("--seed", help="Seed of the wave record (>= 0).")] = 1,
         dt: Annotated[float, typer.Option("--dt", help="Control tick \\[s].")] = 0.05,
@@ -31,7 +35,8 @@ def register(app: typer.Typer) -> None:
             str, typer.Option("--mode", help="Controller mode: position (stick holds x_w) or velocity (released).")
         ] = "position",
         rao: Annotated[
-            Path | None, typer.Option("--rao", help="Your vessel's RAO CSV (docs/reports.md); default: the 90 m table.")
+            Path | None, typer.Option("--rao", help="Your vessel's RAO CSV (docs/reports.md), or 'box' for the box-hull stand-in; "
+                                                "default: the 90 m vessel's Capytaine table.")
         ] = None,
         mru_log: Annotated[
             Path | None, typer.Option("--mru-log", help="Replay a recorded MRU log CSV instead of a sea state.")
@@ -49,7 +54,7 @@ def register(app: typer.Typer) -> None:
         """
         from dhkit.reports.sea import AXES, sea_report
         from dhkit.sea.spectrum import SeaState
-        from dhkit.sea.vessel import read_mru_log, read_rao_csv
+        from dhkit.sea.vessel import box_hull_rao, read_mru_log, read_rao_csv
 
         if mode not in ("position", "velocity"):
             fail(f"--mode must be position or velocity, got '{mode}'")
@@ -58,15 +63,16 @@ def register(app: typer.Typer) -> None:
         if not (math.isfinite(dt) and 0.005 <= dt <= 0.2):
             fail(f"--dt must be within 0.005 to 0.2 s, got {dt}")
         r = load(robot)
-        sea = SeaState(hs, tp, gamma=gamma, heading=math.radians(heading))
-        table = read_rao_csv(rao) if rao is not None else None
+        sea = SeaState(hs, tp, gamma=gamma, heading=math.radians(heading), spreading=spread)
+        table = None if rao is None else box_hull_rao() if str(rao) == "box" else read_rao_csv(rao)
         motion = read_mru_log(mru_log) if mru_log is not None else None
         summary = sea_report(r, sea, duration=duration, seed=seed, dt=dt, rao=table, motion=motion, out=out,
                              mode=mode)
         if json_out:
             print_json(summary)
             return
-        t = Table(title=f"{r.name} at sea: Hs {hs:g} m, Tp {tp:g} s, heading {heading:g}°, seed {seed}, "
+        crests = "" if sea.spreading is None else f" (spread s={sea.spreading:g})"
+        t = Table(title=f"{r.name} at sea: Hs {hs:g} m, Tp {tp:g} s, heading {heading:g}°{crests}, seed {seed}, "
                         f"{duration:g} s, {mode} mode", box=box.SIMPLE)
         for col in ("compensation", *(f"eff {a}" for a in AXES), "saturation", "limit viol.", "max swing"):
             t.add_column(col, justify="right")

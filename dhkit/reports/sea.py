@@ -23,7 +23,7 @@ from dhkit.control.mapping import ControlInput
 from dhkit.errors import InvalidParameterError
 from dhkit.jsonable import jsonable
 from dhkit.sea.spectrum import SeaState, wave_components
-from dhkit.sea.vessel import RAOTable, VesselMotion
+from dhkit.sea.vessel import RAOTable, VesselMotion, default_rao
 from dhkit.sim.plant import MujocoPlant
 
 DEFAULT_DT = 0.05  # [s] 20 Hz, the control loop's tick
@@ -166,10 +166,11 @@ def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, 
         })
     summary = {
         "robot": robot.name,
-        "sea": {"hs": sea.hs, "tp": sea.tp, "gamma": sea.gamma, "heading_deg": math.degrees(sea.heading)},
+        "sea": {"hs": sea.hs, "tp": sea.tp, "gamma": sea.gamma, "heading_deg": math.degrees(sea.heading),
+                "spreading": sea.spreading},
         "seed": seed, "duration_s": duration, "dt_s": dt, "settle_s": SETTLE, "mode": mode,
         "vessel_source": (motion.source if hasattr(motion, "source")
-                          else (rao.source if rao is not None else "default RAO table")),
+                          else (rao or default_rao()).source),
         "runs": summary_runs,
     }
     if out is not None:

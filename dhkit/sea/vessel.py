@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from dhkit.sea.errors import SeaStateError
-from dhkit.sea.spectrum import SeaState, WaveComponents, jonswap
+from dhkit.sea.spectrum import SeaState, WaveComponents, jonswap, spreading_angles
 
 DOFS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 ROTATIONS = np.array([False, False, False, True, True, True])
@@ -70,6 +70,24 @@ class RAOTable:
             im = np.interp(w, self.omega, table[:, j].imag, right=0.0)
             out[:, j] = re + 1j * im
         return out * sign
+
+    def at_directions(self, omega, directions) -> np.ndarray:
+        """Complex RAOs ``(N, 6)``, component ``i`` at ``omega[i]`` [rad/s] travelling to ``directions[i]`` [rad]."""
+        w = np.asarray(omega, dtype=float)
+        beta = np.pi - np.remainder(np.pi - np.asarray(directions, dtype=float), 2 * np.pi)  # (-pi, pi] as at()
+        sign = np.where((beta < 0)[:, None], MIRROR[None, :], 1.0)
+        beta = np.abs(beta)
+        hi = np.clip(np.searchsorted(self.headings, beta), 1, len(self.headings) - 1)
+        lo = hi - 1
+        span = self.headings[hi] - self.headings[lo]
+        f = np.clip(np.divide(beta - self.headings[lo], span, out=np.zeros_like(beta), where=span > 0), 0.0, 1.0)
+        rows = np.empty((len(self.headings), w.size, 6), dtype=complex)  # every heading at every omega
+        for h in range(len(self.headings)):
+            for j in range(6):
+                rows[h, :, j] = (np.interp(w, self.omega, self.rao[h, :, j].real, right=0.0)
+                                 + 1j * np.interp(w, self.omega, self.rao[h, :, j].imag, right=0.0))
+        n = np.arange(w.size)
+        return ((1 - f)[:, None] * rows[lo, n] + f[:, None] * rows[hi, n]) * sign
 
 
 # ---- the shipped default: a box-hull first-order model ------------------------------------------
@@ -273,7 +291,10 @@ class VesselMotion:
     def __init__(self, waves: WaveComponents, rao: RAOTable | None = None):
         self.waves = waves
         self.rao = rao or default_rao()
-        h = self.rao.at(waves.omega, waves.sea.heading)  # (N, 6)
+        if waves.direction is None:
+            h = self.rao.at(waves.omega, waves.sea.heading)  # (N, 6)
+        else:  # short-crested: each component from its own direction
+            h = self.rao.at_directions(waves.omega, waves.direction)
         self._r = h * (waves.amplitude * np.exp(1j * waves.phase))[:, None]  # complex amplitude per component
         self._w = waves.omega
         # Re(e^{iwt} c) = cos(wt) Re c - sin(wt) Im c, for pose, velocity (c iw) and acceleration (-c w^2):
@@ -314,12 +335,24 @@ class VesselMotion:
         return e
 
     def predicted_std(self) -> np.ndarray:
-        """Standard deviation ``(6,)`` each dof should have: ``sqrt(int S(w) |H(w)|^2 dw)`` (fine quadrature)."""
+        """Standard deviation ``(6,)`` each dof should have: ``sqrt(int int S(w) D(theta) |H(w, theta)|^2 dw dtheta)``
+        (fine quadrature; ``D`` the cos-2s spreading of a short-crested sea, a single direction otherwise)."""
         sea = self.sea
         w = np.linspace(0.05, 6.0 * sea.wp, 20000)
-        h = self.rao.at(w, sea.heading)
-        density = jonswap(w, sea)[:, None] * np.abs(h) ** 2
-        return np.sqrt(np.trapezoid(density, w, axis=0))
+        spectrum = jonswap(w, sea)[:, None]
+        if sea.spreading is None:
+            return np.sqrt(np.trapezoid(spectrum * np.abs(self.rao.at(w, sea.heading)) ** 2, w, axis=0))
+        directions = sea.heading + spreading_angles(sea.spreading, (np.arange(90) + 0.5) / 90)  # equal weights
+        beta = np.abs(np.pi - np.remainder(np.pi - directions, 2 * np.pi))  # |H| is the same mirrored
+        rows = np.array([self.rao.at(w, h) for h in self.rao.headings])  # (H, W, 6): every table heading
+        hi = np.clip(np.searchsorted(self.rao.headings, beta), 1, len(self.rao.headings) - 1)
+        span = self.rao.headings[hi] - self.rao.headings[hi - 1]
+        frac = np.clip(np.divide(beta - self.rao.headings[hi - 1], span, out=np.zeros_like(beta), where=span > 0), 0, 1)
+        var = np.zeros(6)
+        for lo, f in zip(hi - 1, frac):
+            h = (1 - f) * rows[lo] + f * rows[lo + 1]
+            var += np.trapezoid(spectrum * np.abs(h) ** 2, w, axis=0) / directions.size
+        return np.sqrt(var)
 
 
 class MotionLog:
