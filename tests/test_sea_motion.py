@@ -68,11 +68,13 @@ def test_velocity_and_acceleration_are_the_derivatives_of_the_pose():
     assert np.allclose((v1 - v0) / h, a0, atol=1e-3)
 
 
-def test_shipped_rao_table_is_the_documented_box_hull_model():
+@pytest.mark.parametrize("which", ["shipped BEM", "box stand-in"])
+def test_shipped_rao_table_and_the_box_alternative(which):
     text = (resources.files("dhkit.sea") / "rao_default_90m.csv").read_text()
-    assert text == rao_to_csv(box_hull_rao())
-    table = default_rao()
-    assert "90 m" in table.source
+    assert text.startswith("# Capytaine 3.0.0 linear potential-flow BEM (dhkit rao")  # its source, in the header
+    table = default_rao() if which == "shipped BEM" else box_hull_rao()
+    assert "90 m x 20 m x 6.5 m" in table.source
+    assert parse_rao_csv(rao_to_csv(box_hull_rao()), "box.csv").source == box_hull_rao().source
     # long waves: the hull follows the surface (heave RAO 1), short waves: nothing moves it
     long_, short = table.at([2 * np.pi / 25.0, 2 * np.pi / 3.0], math.radians(180.0))
     assert abs(long_[2]) == pytest.approx(1.0, abs=0.15) and abs(short[2]) < 0.05

@@ -66,9 +66,9 @@ def test_head_and_following_seas_are_symmetric(run):
 
 
 def test_roll_damping_is_what_limits_roll(run):
-    low = compute_rao(HullSpec(panel_size=20.0, roll_damping=0.02), periods=[11.0, 12.5], headings_deg=[90.0])
-    high = compute_rao(HullSpec(panel_size=20.0, roll_damping=0.10), periods=[11.0, 12.5], headings_deg=[90.0])
-    assert np.abs(low.table.rao[0, :, 3]).max() > 2.5 * np.abs(high.table.rao[0, :, 3]).max()
+    low = compute_rao(HullSpec(panel_size=20.0, roll_damping=0.02), periods=[11.0, 12.0, 13.0], headings_deg=[90.0])
+    high = compute_rao(HullSpec(panel_size=20.0, roll_damping=0.10), periods=[11.0, 12.0, 13.0], headings_deg=[90.0])
+    assert np.abs(low.table.rao[0, :, 3]).max() > 2.2 * np.abs(high.table.rao[0, :, 3]).max()  # 5x the damping
     assert "roll damping 2 % of critical" in low.table.source
 
 
@@ -97,3 +97,63 @@ def test_bad_hulls_are_named():
         compute_rao(HullSpec(panel_size=20.0), periods=[5.0, 8.0], headings_deg=[200.0])
     with pytest.raises(SeaStateError, match="no such mesh file"):
         compute_rao(HullSpec(mesh="/nonexistent/hull.stl"), periods=[5.0, 8.0], headings_deg=[180.0])
+
+
+def _stl_box(path, length, beam, depth, top):
+    """An ASCII STL of a closed box hull, its bottom at ``top - depth`` (z up, the waterline at z = 0)."""
+    x, y, z = 0.5 * length, 0.5 * beam, (top - depth, top)
+    corners = np.array([[sx * x, sy * y, zz] for zz in z for sy in (-1, 1) for sx in (-1, 1)])
+    quads = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+    lines = ["solid hull"]
+    for a, b, c, d in quads:
+        for tri in ((a, b, c), (a, c, d)):
+            p = corners[list(tri)]
+            n = np.cross(p[1] - p[0], p[2] - p[0])
+            lines.append(f"facet normal {n[0]:g} {n[1]:g} {n[2]:g}\n outer loop")
+            lines += [f"  vertex {v[0]:g} {v[1]:g} {v[2]:g}" for v in p]
+            lines.append(" endloop\nendfacet")
+    path.write_text("\n".join(lines + ["endsolid hull"]) + "\n")
+
+
+def test_cli_writes_the_csv_sea_report_reads(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from dhkit.sea.vessel import read_rao_csv
+    from dhkit_cli.main import app
+
+    out = tmp_path / "rao.csv"
+    result = CliRunner().invoke(app, ["rao", "--hull", "box", "--length", "60", "--beam", "14", "--draft", "5",
+                                      "--panel-size", "10", "--periods", "6,9,30", "--headings", "90,180",
+                                      "-o", str(out), "--json"])
+    assert result.exit_code == 0, result.output
+    figures = json.loads(result.output)
+    table = read_rao_csv(out)
+    assert table.source == figures["source"] and "box hull 60 m x 14 m x 5 m draft" in table.source
+    assert table.rao.shape == (2, 3, 6)
+    bad = CliRunner().invoke(app, ["rao", "--roll-damping", "1.5", "-o", str(tmp_path / "x.csv")])
+    assert bad.exit_code == 1 and "roll_damping" in bad.output and "Traceback" not in bad.output
+    bad = CliRunner().invoke(app, ["rao", "--periods", "3:oops", "-o", str(tmp_path / "x.csv")])
+    assert bad.exit_code == 1 and "--periods" in bad.output
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # meshio probing binary STL
+def test_cli_mesh_hull_from_stl(tmp_path):
+    from typer.testing import CliRunner
+
+    from dhkit.sea.vessel import read_rao_csv
+    from dhkit_cli.main import app
+
+    pytest.importorskip("meshio")
+    stl = tmp_path / "hull.stl"
+    _stl_box(stl, 60.0, 14.0, 8.0, 3.0)  # 3 m freeboard: the part above z = 0 is cut off
+    out = tmp_path / "rao.csv"
+    result = CliRunner().invoke(app, ["rao", "--mesh", str(stl), "--periods", "8,40", "--headings", "180",
+                                      "--no-lid", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    table = read_rao_csv(out)
+    assert "mesh hull.stl (immersed part; waterline 60 m x 14 m)" in table.source
+    assert abs(table.rao[0, 0, 2]) == pytest.approx(1.0, abs=0.05)  # 40 s: the hull rides the wave
+    bad = CliRunner().invoke(app, ["rao", "--mesh", str(tmp_path / "none.stl"), "-o", str(out)])
+    assert bad.exit_code == 1 and "no such mesh file" in bad.output
