@@ -26,7 +26,8 @@ def register(app: typer.Typer) -> None:
         ] = 150.0,
         spread: Annotated[
             float | None,
-            typer.Option("--spread", help="Short-crested seas: the cos-2s spreading exponent s (e.g. 4); default long-crested."),
+            typer.Option("--spread", help="Short-crested seas: the cos-2s spreading exponent s (e.g. 4); "
+                                          "default long-crested."),
         ] = None,
         duration: Annotated[float, typer.Option("--duration", help="Simulated time per run \\[s].")] = 300.0,
         seed: Annotated[int, typer.Option("--seed", help="Seed of the wave record (>= 0).")] = 1,
@@ -35,8 +36,8 @@ def register(app: typer.Typer) -> None:
             str, typer.Option("--mode", help="Controller mode: position (stick holds x_w) or velocity (released).")
         ] = "position",
         rao: Annotated[
-            Path | None, typer.Option("--rao", help="Your vessel's RAO CSV (docs/reports.md), or 'box' for the box-hull stand-in; "
-                                                "default: the 90 m vessel's Capytaine table.")
+            Path | None, typer.Option("--rao", help="Your vessel's RAO CSV (docs/reports.md), or 'box' for the "
+                                                    "box-hull stand-in; default: the 90 m vessel's Capytaine table.")
         ] = None,
         mru_log: Annotated[
             Path | None, typer.Option("--mru-log", help="Replay a recorded MRU log CSV instead of a sea state.")
