@@ -44,3 +44,72 @@ def test_deck_and_robot_ride_with_the_vessel_and_the_hook_swings(browser):  # no
             assert hook is not None and "hook" in hook["children"]
         finally:
             page.close()
+
+
+JS_SEA = """() => {
+    const sea = window.viewer.scene_tree.children["meshcat"].children["dhkit"].children["sea"];
+    let mesh = null;
+    sea.object.traverse((o) => { if (o.geometry !== undefined && mesh === null) mesh = o; });
+    if (mesh === null) return null;
+    const p = mesh.geometry.getAttribute("position");
+    const z = []; for (let i = 0; i < p.count; i++) z.push(p.getZ(i));
+    return {count: p.count, z: z, normals: mesh.geometry.getAttribute("normal") !== undefined};
+}"""
+
+
+def sea_scene(browser, t: float = 12.0, path=None):  # noqa: F811
+    """The knuckle at sea (Hs 2.5 m, Tp 9 s, heading 150 deg, seed 1) at plant time ``t``: the hull, the
+    wave surface from the plant's record and the hook; a screenshot to ``path`` if given. Returns the
+    page's sea-surface heights and the record's."""
+    from dhkit.viz.meshcat_view import open_view
+
+    robot = dhkit.load_robot("knuckle")
+    q, q_sub = robot.home, robot.end_effector.home
+    waves = wave_components(SeaState(2.5, 9.0), 1)
+    plant = MujocoPlant(robot, vessel=VesselMotion(waves), q0=q, q_sub0=q_sub)
+    plant.advance(t)
+    with open_view(robot) as view:
+        view.scene.build_sea(waves)
+        page = open_page(browser, view.web_url)
+        try:
+            view.scene.update(plant.theta, plant.theta_sub)
+            view.scene._sea_scene._drawn_at = -np.inf  # draw this instant's surface now
+            view.scene.update_sea(plant.mru().pose, float(waves.elevation(plant.t)), plant.hook_position(), plant.t)
+            sea = view.scene._sea_scene
+            expected = waves.surface(plant.t, sea._x, sea._y).ravel()
+            # the page first shows the surface built at t = 0, then this instant's
+            found = wait_for(lambda: (f := page.evaluate(JS_SEA)) is not None and f["count"] == expected.size
+                             and np.corrcoef(f["z"], expected)[0, 1] > 0.95 and f, what="the wave surface at t")
+            if path is not None:  # further out than frame_camera's: the whole hull and the waves round it
+                eye = np.array([0.5, -1.5, 0.38]) * 1.05 * robot.workspace.reach
+                view.scene.vis["/Cameras/default/rotated/<object>"].set_property(
+                    "position", [float(eye[0]), float(eye[2]), float(-eye[1])])
+            page.wait_for_timeout(500)
+            if path is not None:
+                page.screenshot(path=str(path))
+        finally:
+            page.close()
+    return np.array(found["z"]), expected, found["normals"]
+
+
+def test_sea_surface_is_the_plant_record_and_the_hull_is_drawn(browser):  # noqa: F811
+    z, expected, normals = sea_scene(browser)
+    # the grid draws the record's components longer than four cells: within a few cm of the full record
+    assert np.abs(z - expected).max() < 0.15 * np.ptp(expected)
+    assert np.ptp(z) > 0.5 and normals
+
+
+def main() -> None:
+    """Regenerate docs/screenshots/knuckle-sea.png (the crane on its hull in the Hs 2.5 m sea)."""
+    from playwright.sync_api import sync_playwright
+    from test_viz_browser import ARGS, CHROMIUM, SCREENSHOTS
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+        sea_scene(b, path=SCREENSHOTS / "knuckle-sea.png")
+        b.close()
+    print(SCREENSHOTS / "knuckle-sea.png")
+
+
+if __name__ == "__main__":
+    main()

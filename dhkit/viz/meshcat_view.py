@@ -44,9 +44,6 @@ HOOK_COLOR = 0x1F4E79
 TARGET_COLOR = 0x2CA02C
 TRAIL_COLOR = 0x00B4D8
 BOX_COLOR = 0x8C8C8C
-SEA_COLOR = 0x1B6CA8  # at sea: the surface and the deck
-DECK_COLOR = 0x9A8F7A
-HULL_DEPTH = 6.0  # [m] drawn below the centre of motion (the hull's draft, for the picture only)
 ZONE_COLOR = 0x9B59D0  # keep-out zones, translucent violet (no link yellow); the one that stopped a command lit red
 ZONE_LIT_COLOR = 0xE0001B
 ZONE_OPACITY, ZONE_LIT_OPACITY = 0.22, 0.6
@@ -550,29 +547,23 @@ class RobotScene:
         camera.set_property("far", 40.0 * reach)
 
     # -- at sea: the sea surface, the deck, the base riding on it, the hook as the plant says
-    def build_sea(self) -> None:
-        """Draw the sea surface and the vessel's deck (robots with a ``<mount>``); see :meth:`update_sea`."""
-        import meshcat.geometry as g
+    def build_sea(self, waves=None) -> None:
+        """Draw the sea surface (from ``waves``, the plant's wave record, if given) and the vessel's hull
+        (robots with a ``<mount>``; :mod:`dhkit.viz.scene_sea`); see :meth:`update_sea`."""
+        from dhkit.viz.scene_sea import SeaScene
 
         mount = self.robot.mount
         if mount is None:
             return
-        size = 4.0 * max(mount.length, self.sizes.reach)
-        self.vis[self.path("sea")].set_object(
-            g.Box([size, size, 0.05]), g.MeshPhongMaterial(color=SEA_COLOR, opacity=0.55, transparent=True)
-        )
-        depth = mount.deck + HULL_DEPTH
-        self.vis[self.path("vessel", "hull")].set_object(
-            g.Box([mount.length, mount.beam, depth]), g.MeshPhongMaterial(color=DECK_COLOR, reflectivity=0.2)
-        )
-        self.vis[self.path("vessel", "hull")].set_transform(trans(z=mount.deck - 0.5 * depth))
+        self._sea_scene = SeaScene(self.vis, self.path, mount, waves, extent=3.0 * max(mount.length, self.sizes.reach))
+        self._sea_scene.build()
         self._sea_inv = np.linalg.inv(mount.placement)  # drawn in the robot's calm-sea frame
         self.update_sea(np.zeros(6), 0.0)
 
-    def update_sea(self, vessel_pose, elevation: float, hook=None) -> None:
-        """Move the deck and the robot with ``vessel_pose`` (6,) (surge..yaw, earth frame), the sea surface
-        to ``elevation`` [m] at the centre of motion; draw the rope to ``hook`` (3,) (robot frame) when the
-        plant says where the hook is (it swings)."""
+    def update_sea(self, vessel_pose, elevation: float, hook=None, t: float | None = None) -> None:
+        """Move the hull and the robot with ``vessel_pose`` (6,) (surge..yaw, earth frame), the sea surface
+        to ``elevation`` [m] at the centre of motion (or its waves to plant time ``t`` [s], a few times a
+        second); draw the rope to ``hook`` (3,) (robot frame) when the plant says where the hook is."""
         from dhkit.model.dh import pose as placement
 
         if self.robot.mount is None:
@@ -580,7 +571,8 @@ class RobotScene:
         p = np.asarray(vessel_pose, dtype=float)
         vessel = self._sea_inv @ placement(p[:3], p[3:])  # the vessel frame in the calm robot frame
         self._place(self.path("vessel"), vessel)
-        self._place(self.path("sea"), self._sea_inv @ trans(z=float(elevation)))
+        self._place(self.path("sea"), self._sea_inv @ trans(z=self._sea_scene.offset(elevation)))
+        self._sea_scene.update(t)
         riding = vessel @ self.robot.mount.placement
         for part in ("robot", "target", "zones") + ((self.sub.name,) if self.sub is not None else ()):
             self._place(self.path(part), riding)
@@ -826,7 +818,7 @@ class SceneDrawer:
         self._thread.start()
 
     def submit(self, q, q_sub=None, target=None, sea=None) -> None:
-        """The newest state; ``sea`` is ``(vessel_pose (6,), elevation [m], hook (3,) or None)`` at sea."""
+        """The newest state; ``sea`` is ``(vessel_pose (6,), elevation [m], hook (3,) or None[, t [s]])`` at sea."""
         with self._cv:
             self._latest = (
                 np.array(q, dtype=float),
@@ -934,7 +926,8 @@ async def run_view_async(
                 on_vessel(mru)
             motion = getattr(plant, "vessel_motion", None)
             waves = getattr(motion, "waves", None)
-            sea = (mru.pose, float(waves.elevation(plant.t)) if waves is not None else 0.0, plant.hook_position())
+            sea = (mru.pose, float(waves.elevation(plant.t)) if waves is not None else 0.0, plant.hook_position(),
+                   plant.t)
         if drawer is not None:
             drawer.scene.stopped_zone = getattr(command, "keepout", None)  # lit on the next drawing
             drawer.submit(theta, view.actuators.theta_sub, command.target, sea)
@@ -976,7 +969,7 @@ async def run_view_async(
             scene.q_sub = client.actuators.theta_sub
         scene.build()
         if plant is not None:
-            scene.build_sea()
+            scene.build_sea(getattr(getattr(plant, "vessel_motion", None), "waves", None))
         drawer = SceneDrawer(scene, rate=draw_rate)
         welcome_sway = (client.welcome or {}).get("anti_sway")
         if sway_text[0] is None and welcome_sway:
