@@ -10,8 +10,9 @@ forward, y to port, z up, the origin at the centre of motion), its heights
 ``eta(x, y, t) = sum_i a_i cos(w_i t + phi_i - k_i (x cos theta_i + y sin theta_i))`` from the same
 components that move the vessel (:meth:`dhkit.sea.spectrum.WaveComponents.surface`), so crests pass
 the hull as it heaves and pitches to them. Only the components longer than four grid cells are drawn
-(shorter ones would alias on the grid; they carry a few per cent of the variance), and the grid is
-recomputed and sent at most ``rate`` times a second (4 Hz), never once per control tick.
+(shorter ones would alias on the grid; they carry a few per cent of the variance), the largest of
+those that carry 99 % of their variance, and the grid is recomputed and sent at most ``rate`` times a
+second (4 Hz), never once per control tick.
 """
 
 from __future__ import annotations
@@ -40,9 +41,9 @@ def _normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return out / np.where(length > 0, length, 1.0)
 
 
-def _mesh(g, vertices: np.ndarray, faces: np.ndarray, color=None):
+def _mesh(g, vertices: np.ndarray, faces: np.ndarray, color=None, normals=None):
     """A Meshcat triangle mesh that carries its vertex normals (smooth Phong shading of the waves)."""
-    normals = _normals(vertices, faces).astype(np.float32)
+    normals = (_normals(vertices, faces) if normals is None else normals).astype(np.float32)
 
     class Shaded(g.TriangularMeshGeometry):
         def lower(self, object_data):
@@ -105,10 +106,20 @@ class SeaScene:
         a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
         self._faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
         self._drawn = None
-        if waves is not None:  # drawable components: four cells per wavelength at least
-            cell = self.extent / (grid - 1)
+        if waves is not None:  # drawable components: four cells per wavelength at least, and of those
+            cell = self.extent / (grid - 1)  # the largest that carry 99 % of the variance (the drawing's cost)
             k = waves.omega**2 / 9.81
-            self._keep = 2 * math.pi / k >= 4 * cell
+            energy = np.where(2 * math.pi / k >= 4 * cell, waves.amplitude**2, 0.0)
+            order = np.argsort(-energy)
+            count = int(np.searchsorted(np.cumsum(energy[order]), 0.99 * energy.sum())) + 1
+            keep = order[:count]
+            d, k = waves.directions[keep], k[keep]
+            # the grid is a tensor product: exp(-i k (x cos + y sin)) = exp(-i k x cos) exp(-i k y sin),
+            # so a surface is one (grid x n) @ (n x grid) product instead of grid^2 n cosines
+            ex = np.exp(-1j * np.multiply.outer(axis, k * np.cos(d)))  # (grid, n)
+            self._ex = (np.ascontiguousarray(ex.real.T), np.ascontiguousarray(ex.imag.T))  # (n, grid) each
+            self._ey = np.exp(-1j * np.multiply.outer(axis, k * np.sin(d)))
+            self._keep = keep
 
     def build(self) -> None:
         import meshcat.geometry as g
@@ -150,15 +161,17 @@ class SeaScene:
             z = np.zeros(self._x.shape)
         else:
             w, keep = self.waves, self._keep
-            d = w.directions[keep]
-            k = w.omega[keep] ** 2 / 9.81
-            along = np.multiply.outer(self._x, k * np.cos(d)) + np.multiply.outer(self._y, k * np.sin(d))
-            z = np.cos(w.omega[keep] * float(t) + w.phase[keep] - along) @ w.amplitude[keep]
+            c = w.amplitude[keep] * np.exp(1j * (w.omega[keep] * float(t) + w.phase[keep]))
+            ec = self._ey * c  # real products: a complex one here is 100x slower (threaded zgemm on a busy machine)
+            z = ec.real @ self._ex[0] - ec.imag @ self._ex[1]  # z[j, i] at (x_i, y_j), as meshgrid lays them out
         vertices = np.stack([self._x.ravel(), self._y.ravel(), z.ravel()], 1).astype(np.float32)
+        dz_dy, dz_dx = np.gradient(z, self._y[:, 0], self._x[0])
+        normals = np.stack([-dz_dx.ravel(), -dz_dy.ravel(), np.ones(z.size)], 1)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
         shade = np.clip(0.5 + z.ravel() / (2.5 * max(float(np.abs(z).max()), 0.25)), 0.0, 1.0)[:, None]
         colors = (1 - shade) * _rgb(0x0B3D66) + shade * _rgb(0x5FA8D3)  # troughs deep blue, crests light
         self.vis[self.path("sea")].set_object(
-            _mesh(g, vertices, self._faces, colors.astype(np.float32)),
+            _mesh(g, vertices, self._faces, colors.astype(np.float32), normals),
             g.MeshPhongMaterial(vertexColors=True, opacity=0.85, transparent=True, reflectivity=0.4, shininess=60),
         )
         self._drawn = "waves" if self.waves is not None and t is not None else "flat"
