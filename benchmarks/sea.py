@@ -23,7 +23,7 @@ from rich.table import Table
 from dhkit.model.robot import load_robot, shipped_robots
 from dhkit.reports.sea import AXES, sea_report
 from dhkit.sea.spectrum import SeaState, wave_components
-from dhkit.sea.vessel import VesselMotion
+from dhkit.sea.vessel import VesselMotion, box_hull_rao, read_rao_csv
 from dhkit.sim.mjcf import DEFAULT_TIMESTEP
 from dhkit.sim.plant import MujocoPlant
 
@@ -46,7 +46,9 @@ def main() -> None:
     ap.add_argument("--more-seeds", default="201,202,203,204,205",
                     help="comma-separated seeds for part 3 (empty: skip); not the tune set 0-19")
     ap.add_argument("--rtf-seconds", type=float, default=20.0, help="simulated seconds for the real-time factor")
+    ap.add_argument("--rao", default=None, help="box: the box-hull stand-in, or an RAO CSV (default: the shipped)")
     args = ap.parse_args()
+    rao = None if args.rao is None else box_hull_rao() if args.rao == "box" else read_rao_csv(args.rao)
     console = Console(width=150)
 
     rtf = Table(title=f"MuJoCo plant, timestep {DEFAULT_TIMESTEP * 1000:g} ms (shared CPU: indicative)")
@@ -60,13 +62,13 @@ def main() -> None:
     console.print(rtf)
 
     eff = Table(title=f"knuckle: compensation efficiency, {args.duration:g} s per run, seed {args.seed}, "
-                      "heading 150°, dt 0.05 s")
+                      f"heading 150°, dt 0.05 s, RAOs: {(rao.source if rao else 'shipped (Capytaine BEM)')[:40]}")
     for col in ("Hs [m]", "Tp [s]", "compensation", *(f"{a}" for a in AXES), "saturation", "limit viol.",
                 "max swing"):
         eff.add_column(col, justify="right")
     robot = load_robot("knuckle")
     for hs, tp in SEAS:
-        summary = sea_report(robot, SeaState(hs, tp), duration=args.duration, seed=args.seed)
+        summary = sea_report(robot, SeaState(hs, tp), duration=args.duration, seed=args.seed, rao=rao)
         for run in summary["runs"]:
             if run["compensation"] == "off":
                 std = run["std"]
@@ -90,7 +92,8 @@ def main() -> None:
     for hs, tp in SEAS:
         cells = []
         for k in seeds:
-            summary = sea_report(robot, SeaState(hs, tp), duration=args.duration, seed=k, modes=("off", "tip+winch"))
+            summary = sea_report(robot, SeaState(hs, tp), duration=args.duration, seed=k, modes=("off", "tip+winch"),
+                                 rao=rao)
             off, on = summary["runs"]
             e = on["efficiency"]
             cells.append(f"{100 * e['tip_z']:.1f} / {100 * e['hook_z']:.1f} % ({100 * on['saturation']:.1f} %); "

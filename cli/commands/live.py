@@ -479,7 +479,8 @@ def register(app: typer.Typer) -> None:
         sea: Annotated[
             str | None,
             typer.Option(
-                "--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150][,seed=1]."
+                "--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150][,spread=4]"
+                "[,seed=1]."
             ),
         ] = None,
         compensation: Annotated[
