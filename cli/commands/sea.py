@@ -26,6 +26,11 @@ def register(app: typer.Typer) -> None:
         heading: Annotated[
             float, typer.Option("--heading", help="Wave direction of travel vs the bow \\[deg] (180: head seas).")
         ] = 150.0,
+        spread: Annotated[
+            float | None,
+            typer.Option("--spread", help="Short-crested seas: the cos-2s spreading exponent s (e.g. 4); "
+                                          "default long-crested."),
+        ] = None,
         duration: Annotated[float, typer.Option(
             "--duration", help="Simulated time per run \\[s], more than 10 and at most 3600; the three runs take "
             "about as long again to compute (300 s: about 5 min on a 2-core machine).")] = 300.0,
@@ -35,7 +40,8 @@ def register(app: typer.Typer) -> None:
             str, typer.Option("--mode", help="Controller mode: position (stick holds x_w) or velocity (released).")
         ] = "position",
         rao: Annotated[
-            Path | None, typer.Option("--rao", help="Your vessel's RAO CSV (docs/reports.md); default: the 90 m table.")
+            Path | None, typer.Option("--rao", help="Your vessel's RAO CSV (docs/reports.md), or 'box' for the "
+                                                    "box-hull stand-in; default: the 90 m vessel's Capytaine table.")
         ] = None,
         mru_log: Annotated[
             Path | None, typer.Option("--mru-log", help="Replay a recorded MRU log CSV instead of a sea state.")
@@ -62,7 +68,7 @@ def register(app: typer.Typer) -> None:
         from dhkit.reports.sea import MAX_DURATION, SETTLE, efficiency_text, sea_report
         from dhkit.sea.mru import MRUSpec
         from dhkit.sea.spectrum import SeaState
-        from dhkit.sea.vessel import read_mru_log, read_rao_csv
+        from dhkit.sea.vessel import box_hull_rao, read_mru_log, read_rao_csv
 
         if mode not in ("position", "velocity"):
             fail(f"--mode must be position or velocity, got '{mode}'")
@@ -74,8 +80,8 @@ def register(app: typer.Typer) -> None:
             fail(f"--duration must be more than {SETTLE:g} s (the settling time) and at most {MAX_DURATION:g} s per "
                  f"run, got {duration:g}")
         r = load(robot)
-        sea = SeaState(hs, tp, gamma=gamma, heading=math.radians(heading))
-        table = read_rao_csv(rao) if rao is not None else None
+        sea = SeaState(hs, tp, gamma=gamma, heading=math.radians(heading), spreading=spread)
+        table = None if rao is None else box_hull_rao() if str(rao) == "box" else read_rao_csv(rao)
         motion = read_mru_log(mru_log) if mru_log is not None else None
         spec = MRUSpec.parse(mru) if mru is not None else None
         if sea_fmu is not None:
@@ -97,7 +103,8 @@ def register(app: typer.Typer) -> None:
         if json_out:
             print_json(summary)
             return
-        t = Table(title=f"{r.name} at sea: Hs {hs:g} m, Tp {tp:g} s, heading {heading:g}°, seed {seed}, "
+        crests = "" if sea.spreading is None else f" (spread s={sea.spreading:g})"
+        t = Table(title=f"{r.name} at sea: Hs {hs:g} m, Tp {tp:g} s, heading {heading:g}°{crests}, seed {seed}, "
                         f"{duration:g} s, {mode} mode", box=box.SIMPLE)
         axes, hook = summary["axes"], summary["hook"]
         for col in ("compensation", *(f"eff {a}" for a in axes), "saturation", "limit viol.") + (

@@ -445,8 +445,8 @@ def register(app: typer.Typer) -> None:
         sea: Annotated[
             str | None,
             typer.Option("--sea", help="At sea (implies --plant mujoco): hs=2.5,tp=9[,gamma=3.3][,heading=150]"
-                         "[,seed=1] or fmu=FILE.fmu[,map=...]; the plant's MRU pose goes to the server as 'vessel' "
-                         "messages."),
+                         "[,spread=4][,seed=1] or fmu=FILE.fmu[,map=...]; the plant's MRU pose goes to the server as "
+                         "'vessel' messages."),
         ] = None,
         mru: Annotated[str | None, typer.Option("--mru", help=MRU_HELP)] = None,
     ) -> None:

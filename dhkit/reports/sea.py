@@ -27,7 +27,7 @@ from dhkit.control.mapping import ControlInput
 from dhkit.errors import InvalidParameterError
 from dhkit.jsonable import jsonable
 from dhkit.sea.spectrum import SeaState, wave_components
-from dhkit.sea.vessel import RAOTable, VesselMotion, VesselState
+from dhkit.sea.vessel import RAOTable, VesselMotion, VesselState, default_rao
 from dhkit.sim.plant import MujocoPlant
 
 DEFAULT_DT = 0.05  # [s] 20 Hz, the control loop's tick
@@ -249,7 +249,7 @@ def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, 
                           mode=mode, mru=spec, estimator=estimator,
                           progress=None if progress is None else (lambda t, m=m: progress(m, t)))
             for m in modes}
-    source = motion.source if hasattr(motion, "source") else (rao.source if rao is not None else "default RAO table")
+    source = motion.source if hasattr(motion, "source") else (rao or default_rao()).source
     summary = summarize(robot, sea, runs, seed=seed, duration=duration, dt=dt, mode=mode, vessel_source=source,
                         mru=spec, estimator=estimator)
     if out is not None:
@@ -287,7 +287,8 @@ def summarize(robot, sea: SeaState, runs: dict[str, SeaRun], *, seed: int, durat
         })
     summary = {
         "robot": robot.name,
-        "sea": {"hs": sea.hs, "tp": sea.tp, "gamma": sea.gamma, "heading_deg": math.degrees(sea.heading)},
+        "sea": {"hs": sea.hs, "tp": sea.tp, "gamma": sea.gamma, "heading_deg": math.degrees(sea.heading),
+                "spreading": sea.spreading},
         "seed": seed, "duration_s": duration, "dt_s": dt, "settle_s": settle, "mode": mode,
         "axes": list(axes), "hook": hook, "efficiency_floor_m": EFFICIENCY_FLOOR,
         "vessel_source": vessel_source,
