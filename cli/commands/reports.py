@@ -447,5 +447,8 @@ def register(app: typer.Typer) -> None:
             "limit violations (position / velocity)",
             f"{summary['limit_violations']} / {summary['velocity_violations']}",
         )
+        if result.mode == "velocity":
+            table.add_row("of which tool step / command step", f"{summary['step_violations']} / "
+                          f"{summary['stream_violations']} (guarded ticks {summary['guarded_steps']})")
         print_table(table)
         console.print(f"report: [bold]{escape(str(files['html']))}[/] (CSV, JSON and PNGs beside it)", highlight=False)

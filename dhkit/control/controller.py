@@ -26,6 +26,7 @@ import numpy as np
 
 from dhkit.control.branch import BranchGuard, GuardLimits
 from dhkit.control.mapping import CHAINS, MODES, NEUTRAL, ControlInput, Mapping
+from dhkit.control.velocity_guard import VelocityGuard, stream_limit
 from dhkit.errors import InvalidConfigurationError, InvalidParameterError
 from dhkit.model.dh import matrix_rpy, rpy_matrix
 
@@ -133,6 +134,7 @@ class Controller:
                 f"sub_axes has {len(self.sub_axes)} entries; the sub-chain has {m} joints"
             )
         self.branch_guard = BranchGuard(robot, GuardLimits.for_robot(robot, float(getattr(solver, "tolerance", 1e-3))))
+        self.velocity_guard = VelocityGuard(robot)
         self.reset()
 
     # ---- state ------------------------------------------------------------------------------------
@@ -145,6 +147,7 @@ class Controller:
         self._t = 0.0
         self.solver.reset()
         self.branch_guard.reset()
+        self.velocity_guard.reset()
         self._keep_out_zone = self._keep_out_pending = self._keep_out_sent = self._keep_out_qdot = None
 
     def warm_up(self) -> None:
@@ -159,6 +162,7 @@ class Controller:
         """Resume from the robot's actual state (a view (re)connected): the next command starts there."""
         self._q = self.robot.clamp(self.robot.check_q(theta_a))
         self.branch_guard.reset()
+        self.velocity_guard.reset()
         self._keep_out_sent = self._keep_out_qdot = None
         if self.sub is not None:
             self._q_sub = self._sub_state(theta_sub_a)
@@ -308,9 +312,16 @@ class Controller:
             np.where(np.isfinite(res.qdot), res.qdot, 0.0) if res.qdot is not None else np.zeros(self.robot.n)
         )
         qdot = _scale_to_limits(qdot, self.robot.velocity_limit)
-        q = self.robot.clamp(theta_a + qdot * dt)
+        # The velocity guard: the tool moves as commanded or less, consecutive commands within one tick of
+        # joint motion; else a damped step, a slide along the boundary or a hold (dhkit.control.velocity_guard).
+        verdict = self.velocity_guard.check(
+            theta_a, self.robot.clamp(theta_a + qdot * dt), xdot, dt, q_prev=self._q,
+            rotation=rpy_matrix(*rpy) if rpy is not None else None,
+            weight=self._orientation_weight() if rpy is not None else 0.0, turn=dt / horizon,
+        )
+        q = verdict.q
         target = self.robot.fk_batch(theta_a[None])[0] + xdot * dt
-        return {
+        out = {
             "q": q,
             "qdot": (q - theta_a) / dt,
             "target": target,
@@ -320,7 +331,13 @@ class Controller:
             "success": res.success,
             "solve_time_s": solve_time,
             "iterations": res.iterations,
+            "guard": verdict.source,
         }
+        if verdict.reason:
+            out["reason"] = verdict.reason
+        if verdict.event is not None:
+            out["event"], out["event_message"] = verdict.event.event, verdict.event.message
+        return out
 
     def _horizon(self, xdot: np.ndarray, dt: float) -> float:
         """How far ahead [s] the velocity solve looks.
@@ -337,7 +354,8 @@ class Controller:
 
     def _hold_arm(self, theta_a: np.ndarray, dt: float, reason: str) -> dict:
         # Velocity mode stops where the robot is; position mode stays where it was last told to be.
-        q = theta_a.copy() if self.mode == "velocity" else self._q.copy()
+        q = stream_limit(theta_a, theta_a, self._q, self.robot.velocity_limit * dt)[0] if self.mode == "velocity" \
+            else self._q.copy()  # velocity mode: theta_a, or as near as one tick from the last command gets
         return {"q": q, "qdot": np.zeros(self.robot.n), "hold": True, "reason": reason}
 
     def _use_rpy(self, s: ControlInput) -> bool:

@@ -211,7 +211,7 @@ def tracking_report(result, summary: dict[str, Any], images: list[Path], path: s
             "value": " / ".join(_ms(s["solve_time_s"][k]) for k in ("median", "p95", "max")),
         },
         {
-            "quantity": "joint position / velocity limit violations",
+            "quantity": "limit violations (joint position, tool step, command step) / joint velocity",
             "value": f"{s['limit_violations']} / {s['velocity_violations']}",
         },
     ]

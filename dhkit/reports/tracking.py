@@ -75,6 +75,9 @@ class TrackingResult:
     hold: np.ndarray
     limit_violations: int
     velocity_violations: int
+    step_violations: int = 0  # velocity mode: commands moving the tool further than commanded or backwards
+    stream_violations: int = 0  # commands more than v_max dt from the previous one
+    guarded_steps: int = 0  # velocity mode: ticks whose solver answer the velocity guard did not take
 
     @property
     def error(self) -> np.ndarray:
@@ -155,6 +158,9 @@ class TrackingResult:
             "hold_steps": int(self.hold.sum()),
             "limit_violations": self.limit_violations,
             "velocity_violations": self.velocity_violations,
+            "step_violations": self.step_violations,
+            "stream_violations": self.stream_violations,
+            "guarded_steps": self.guarded_steps,
         }
 
 
@@ -463,12 +469,16 @@ def run_tracking(
     q, qdot = np.empty((steps, n)), np.empty((steps, n))
     q_cmd, qdot_cmd = np.empty((steps, n)), np.empty((steps, n))
     solve_time, hold = np.zeros(steps), np.zeros(steps, dtype=bool)
+    xdot, guarded = np.zeros((steps, 3)), np.zeros(steps, dtype=bool)
     theta_a, thetadot_a = actuators.theta, actuators.thetadot
     for k in range(steps):
         q[k], qdot[k] = theta_a, thetadot_a
         cmd = controller.step(script(t[k]), theta_a, dt, theta_sub_a=actuators.theta_sub)
         q_cmd[k], qdot_cmd[k] = cmd.q, cmd.qdot
         solve_time[k], hold[k] = cmd.solve_time_s, cmd.hold
+        if cmd.xdot is not None:
+            xdot[k] = cmd.xdot
+        guarded[k] = cmd.mode == "velocity" and cmd.guard not in ("", "solver")
         theta_a, thetadot_a = actuators.step(cmd, dt)
         if progress:
             progress(1, steps)
@@ -479,6 +489,7 @@ def run_tracking(
     tol = 1e-9
     outside = np.any((q_cmd < robot.lower - tol) | (q_cmd > robot.upper + tol), axis=1)
     too_fast = np.any(np.abs(qdot_cmd) > robot.velocity_limit * (1 + 1e-9) + tol, axis=1)
+    bad_step, bad_stream = step_violations(robot, q, q_cmd, xdot * dt, dt, moving=(~hold) & (mode == "velocity"))
     # the controller's rule: the given budget or a share of the tick, never above the solver's limit
     budget = min(time_budget if time_budget is not None else DEFAULT_BUDGET_FRACTION * dt, solver_obj.time_limit)
     settings = {
@@ -520,14 +531,32 @@ def run_tracking(
         settings=settings,
         seed=seed,
         mapping=mapping.to_json(),
-        limit_violations=int(outside.sum()),
+        limit_violations=int((outside | bad_step | bad_stream).sum()),
         velocity_violations=int(too_fast.sum()),
+        step_violations=int(bad_step.sum()),
+        stream_violations=int(bad_stream.sum()),
+        guarded_steps=int(guarded.sum()),
         **arrays,
     )
     if phase:
         phase("lag")
     result.lag_fit  # noqa: B018 - computed now, under its phase, and cached for the summary
     return result
+
+
+def step_violations(robot, theta_a, q_cmd, commanded, dt: float, moving) -> tuple[np.ndarray, np.ndarray]:
+    """``(tool, stream)`` ``(N,)`` booleans per tick: the command's tool step ``FK(q_cmd) - FK(theta_a)``
+    longer than ``commanded`` ``(N, 3)`` [m] + 1 mm or more than 90 deg off it (only where ``moving``), and
+    a command more than ``v_max dt`` from the previous one (the velocity guard's rules, measured)."""
+    from dhkit.control.velocity_guard import BACKWARD, STEP_SLACK
+
+    step = robot.fk_batch(q_cmd) - robot.fk_batch(theta_a)
+    wanted = np.linalg.norm(commanded, axis=1)
+    backward = -np.einsum("ij,ij->i", step, commanded) / np.maximum(wanted, 1e-300)
+    tool = moving & ((np.linalg.norm(step, axis=1) > wanted + STEP_SLACK + 1e-9) | ((wanted > 0) & (backward > BACKWARD)))
+    stream = np.zeros(len(q_cmd), dtype=bool)
+    stream[1:] = np.any(np.abs(np.diff(q_cmd, axis=0)) > robot.velocity_limit * dt * (1 + 1e-9) + 1e-12, axis=1)
+    return tool, stream
 
 
 def write_csv(result: TrackingResult, path: str | Path) -> Path:
