@@ -1,16 +1,27 @@
-"""The branch guard on a busy CPU, without sockets: every solver, with and without the guard.
+"""The branch guard and the velocity guard on a busy CPU, without sockets: every solver, with and without.
 
-    .venv/bin/python benchmarks/branch_loop.py
+    .venv/bin/python benchmarks/branch_loop.py [--part position|velocity|all] [--seconds 6]
 
-The scenario of tests/test_control_branch.py (figure 8 at the default period, 50 Hz, the default
-budget of half a tick, two busy processes): the youBot from home, the knuckle crane from the path's
+Position mode, the scenario of tests/test_control_branch.py (figure 8 at the default period, 50 Hz, the
+default budget of half a tick, two busy processes): the youBot from home, the knuckle crane from the path's
 start. "without" replaces the guard by one that hands every answer over (the controller before
 issue 15). Reported once the commanded tool first came within 10 mm of its target: the largest
 distance, the ticks beyond 50 mm, joint 1's range, and how the guard's choices split.
+
+Velocity mode (issue 19), the track-report's scenario: the UR5e, Panda, iiwa 14 and youBot start at the
+best configuration for ``x_w`` and follow a velocity-mode circle and line of radius 0.25 (they leave the
+UR5e's and the Panda's reach) at the default period, and the circle at half of it (twice the speed), for
+``--seconds`` at 50 Hz with the default budget; exact actuators (``theta_a`` is the last command).
+"without" hands every answer over (the controller before issue 19: no guard, no limit against the
+previous command). Per run: the largest tool step beyond the commanded one ``|FK(q) - FK(theta_a)| -
+|xdot dt|``, the largest angle between the two (steps over 1 um), the largest command-to-command step in
+units of ``v_max dt``, the ticks breaking a rule (step > commanded + 1 mm, > 90 deg off, or command
+step > ``v_max dt``) and the ticks the guard replaced.
 """
 
 from __future__ import annotations
 
+import argparse
 import collections
 import subprocess
 import sys
@@ -21,9 +32,12 @@ from rich.table import Table
 
 import dhkit
 from dhkit.control import Controller, Mapping
+from dhkit.control.actuators import SimulatedActuators
 from dhkit.control.branch import Verdict
 from dhkit.control.mapping import dexterous_configuration
+from dhkit.control.velocity_guard import BACKWARD, STEP_SLACK, StepVerdict
 from dhkit.devices.script import default_period, make_path
+from dhkit.reports.tracking import _start_configuration, plan_tracking
 from dhkit.solvers.base import available_solvers, make_solver
 
 DT = 0.02
@@ -70,27 +84,108 @@ def run(robot_name: str, solver: str, guard: bool) -> dict:
             "sources": dict(sources)}
 
 
-def main() -> None:
-    code = "import time\nend = time.monotonic() + 900\nwhile time.monotonic() < end:\n    pass\n"
-    busy = [subprocess.Popen([sys.executable, "-c", code]) for _ in range(2)]
+VELOCITY_ROBOTS = ("ur5e", "panda", "iiwa14", "youbot")
+VELOCITY_PATHS = (("circle", 1.0), ("line", 1.0), ("circle", 0.5))  # (path, share of the default period)
+VELOCITY_RADIUS = 0.25  # [input units] the issue's circle
+
+
+class NoVelocityGuard:
+    """Hands every answer over, as the velocity step did before issue 19."""
+
+    active = False
+
+    def check(self, theta_a, candidate, xdot, dt, **_):
+        return StepVerdict(np.asarray(candidate, dtype=float), "solver", np.zeros(3), np.zeros(3))
+
+    def reset(self):
+        pass
+
+
+def run_velocity(robot, path: str, share: float, solver: str, guard: bool, seconds: float) -> dict:
+    options = dict(mode="velocity", solver=solver, radius=VELOCITY_RADIUS, duration=seconds)
+    plan = plan_tracking(robot, path, **options)
+    if share != 1.0:
+        plan = plan_tracking(robot, path, period=plan.period * share, **options)
+    q0 = _start_configuration(robot, plan.mapping.x_w)
+    controller = Controller(robot, make_solver(solver, robot), plan.mapping, mode="velocity")
+    if not guard:
+        controller.velocity_guard = NoVelocityGuard()
+    controller.warm_up()
+    controller.sync(q0)
+    actuators = SimulatedActuators(robot, q0=q0)
+    theta_a, q_prev, max_step = actuators.theta, None, robot.velocity_limit * DT
+    excess, angle, jump, broken, guarded = 0.0, 0.0, 0.0, 0, 0
+    for k in range(plan.steps):
+        cmd = controller.step(plan.script(k * DT), theta_a, DT)
+        step = robot.fk_batch(np.array(cmd.q)[None])[0] - robot.fk_batch(theta_a[None])[0]
+        commanded = np.zeros(3) if cmd.xdot is None else np.array(cmd.xdot) * DT
+        length, wanted = float(np.linalg.norm(step)), float(np.linalg.norm(commanded))
+        off = np.degrees(np.arccos(np.clip(step @ commanded / (length * wanted), -1, 1))) \
+            if length > 1e-6 and wanted > 0 else 0.0
+        stride = 0.0 if q_prev is None else float(np.max(np.abs(np.array(cmd.q) - q_prev) / max_step))
+        backward = wanted > 0 and -float(step @ commanded) / wanted > BACKWARD
+        broken += int(length > wanted + STEP_SLACK or backward or stride > 1 + 1e-9)
+        excess, angle, jump = max(excess, length - wanted), max(angle, off), max(jump, stride)
+        guarded += cmd.guard not in ("", "solver")
+        q_prev = np.array(cmd.q)
+        theta_a, _ = actuators.step(cmd, DT)
+    return {"excess": excess, "angle": angle, "jump": jump, "broken": broken, "guarded": guarded, "ticks": plan.steps}
+
+
+def velocity_table(seconds: float) -> Table:
+    table = Table(title=f"Velocity mode, radius {VELOCITY_RADIUS}, {seconds:g} s at 50 Hz, default budget, "
+                        "2 busy processes: every tick's command")
+    for col in ("robot", "path", "solver", "guard", "max step beyond commanded [mm]", "max angle off [deg]",
+                "max command step / (v_max dt)", "ticks breaking a rule", "ticks guarded"):
+        table.add_column(col, justify="right")
+    for robot_name in VELOCITY_ROBOTS:
+        robot = dhkit.load_robot(robot_name)
+        for path, share in VELOCITY_PATHS:
+            label = path if share == 1.0 else f"{path} x{1 / share:g} speed"
+            for solver in available_solvers():
+                for guard in (False, True):
+                    r = run_velocity(robot, path, share, solver, guard, seconds)
+                    table.add_row(robot_name, label, solver, "with" if guard else "without",
+                                  f"{max(r['excess'], 0.0) * 1000:.1f}", f"{r['angle']:.0f}", f"{r['jump']:.2f}",
+                                  f"{r['broken']} / {r['ticks']}", str(r["guarded"]))
+    return table
+
+
+def position_table() -> Table:
     table = Table(title="Figure 8, 50 Hz, default budget, 2 busy processes: commanded tool once on the path")
     for col in ("robot", "solver", "guard", "reached at", "max error [mm]", "ticks > 50 mm", "joint 1 [deg]",
                 "solver / local ticks"):
         table.add_column(col, justify="right")
+    for robot_name in CASES:
+        for solver in available_solvers():
+            for guard in (False, True):
+                r = run(robot_name, solver, guard)
+                q1 = f"{r['q1'][0]:.0f} .. {r['q1'][1]:.0f}" if r["q1"] else "-"
+                split = f"{r['sources'].get('solver', 0)} / {r['sources'].get('local', 0)}"
+                table.add_row(robot_name, solver, "with" if guard else "without", str(r["reached"]),
+                              f"{r['max'] * 1000:.1f}", str(r["beyond"]), q1, split)
+    return table
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--part", choices=("position", "velocity", "all"), default="all")
+    parser.add_argument("--seconds", type=float, default=6.0, help="velocity-mode run length [s]")
+    args = parser.parse_args()
+    code = "import time\nend = time.monotonic() + 1800\nwhile time.monotonic() < end:\n    pass\n"
+    busy = [subprocess.Popen([sys.executable, "-c", code]) for _ in range(2)]
+    tables = []
     try:
-        for robot_name in CASES:
-            for solver in available_solvers():
-                for guard in (False, True):
-                    r = run(robot_name, solver, guard)
-                    q1 = f"{r['q1'][0]:.0f} .. {r['q1'][1]:.0f}" if r["q1"] else "-"
-                    split = f"{r['sources'].get('solver', 0)} / {r['sources'].get('local', 0)}"
-                    table.add_row(robot_name, solver, "with" if guard else "without", str(r["reached"]),
-                                  f"{r['max'] * 1000:.1f}", str(r["beyond"]), q1, split)
+        if args.part in ("position", "all"):
+            tables.append(position_table())
+        if args.part in ("velocity", "all"):
+            tables.append(velocity_table(args.seconds))
     finally:
         for p in busy:
             p.kill()
             p.wait()
-    Console(width=140).print(table)
+    for table in tables:
+        Console(width=160).print(table)
 
 
 if __name__ == "__main__":

@@ -75,11 +75,11 @@ def test_stream_limit_keeps_within_a_tick_of_both_and_the_direction():
     assert not shortened and np.array_equal(q, inside)
 
 
-def test_stream_limit_with_joints_lagging_more_than_a_tick_goes_as_near_the_joints_as_the_stream_allows():
+def test_stream_limit_with_joints_lagging_goes_as_near_the_joints_as_the_stream_allows():
     max_step = np.array([0.1, 0.1])
-    # more than two ticks behind: one tick from the last command, towards theta_a, whatever the candidate
+    # more than two ticks apart (the joints were moved): what they can reach wins, the command holds there
     q, _ = stream_limit(np.zeros(2), np.array([0.5, 0.0]), np.array([0.35, 0.02]), max_step)
-    np.testing.assert_allclose(q, [0.25, 0.0])
+    np.testing.assert_array_equal(q, [0.0, 0.0])
     # 1.5 ticks behind: the step starts one tick from the last command and stays within both reaches
     q, shortened = stream_limit(np.zeros(2), np.array([0.3, 0.05]), np.array([0.15, 0.0]), max_step)
     assert shortened

@@ -6,13 +6,15 @@ the :class:`Mapping` (eq. 1 or 2), handed to the solver's ``position`` (eq. 3) o
 returned. In position mode the :class:`~dhkit.control.branch.BranchGuard` stands between the two: it
 keeps the arm on its branch (an answer on another branch, or a cut solve worse than the best answer
 near the last command, is not commanded; a change of branch is a deliberate, slower move announced
-by ``Command.event``). The server, the reports and the tests all use this same step.
+by ``Command.event``). In velocity mode the :class:`~dhkit.control.velocity_guard.VelocityGuard` does: a
+command moves the tool at most the commanded step + 1 mm, never more than 90 deg off it (else a damped
+step, a slide along the boundary or a hold). The server, the reports and the tests all use this same step.
 
 Guarantees of every :class:`Command` (the property the tests check over every solver):
 
 - ``lower <= q <= upper`` and ``|qdot| <= velocity_limit`` (the same for the sub-chain);
-- ``|q - q_ref| <= velocity_limit * dt``, where ``q_ref`` is the previous command in position mode
-  and ``theta_a`` in velocity mode, so a command is always reachable within one tick.
+- ``|q - q_ref| <= velocity_limit * dt``, where ``q_ref`` is the previous command (both modes) and, in
+  velocity mode, also ``theta_a``, so a command is always reachable within one tick.
 - with ``<keepout>`` zones in the robot file: no command inside a zone, no step through one from a clear
   start (the last stage, :mod:`dhkit.control.keepout`, cuts it and names the zone in ``Command.keepout``).
 """
@@ -44,8 +46,10 @@ class Command:
     FK(``q``). ``hold`` is true when the arm was told to stay where it is (dead man, chain switched to
     the end effector, released stick in velocity mode); ``reason`` says why (and, in position mode,
     why the solver's answer was not taken). ``guard`` says what position mode moved towards
-    (``solver``, ``local``: the best answer near the last command, ``branch_change``); ``event``
-    (``branch_change``, ``branch_changed``) and ``event_message`` are for a status message.
+    (``solver``, ``local``: the best answer near the last command, ``branch_change``) or what velocity
+    mode commanded (``solver``, ``damped``, ``slide``, ``hold``); ``event`` (``branch_change``,
+    ``branch_changed``, ``velocity_guard``, ``velocity_guard_clear``) and ``event_message`` are for a
+    status message.
     """
 
     seq: int
@@ -68,8 +72,8 @@ class Command:
     iterations: int = 0
     hold: bool = False
     reason: str = ""
-    guard: str = ""  # position mode: whose joints were wanted: solver, local or branch_change (see branch.py)
-    event: str | None = None  # branch_change / branch_changed: to be announced as a status event
+    guard: str = ""  # whose joints: solver, local, branch_change (branch.py); solver, damped, slide, hold (velocity_guard.py)
+    event: str | None = None  # branch_change(d), velocity_guard(_clear): to be announced as a status event
     event_message: str = ""
     keepout: str | None = None  # the keep-out zone this command was stopped at (None: not stopped)
 

@@ -14,7 +14,9 @@ motion in another direction. The guard stands between the solver and the command
    by more than ``v_max dt``; the command never runs away from the joints either. Should ``theta_a``
    itself be further than a tick from ``q_prev`` (joints lagging), the step starts from the point of the
    stream's reach nearest ``theta_a``; then the hold (3c) may have to move the tool a little
-   (towards the last command, at most the lag beyond one tick), and its reason says so.
+   (towards the last command, at most the lag beyond one tick), and its reason says so. More than two
+   ticks apart no command is within a tick of both: the joints win (``|q - theta_a| <= v_max dt`` is
+   never broken) and the command holds at ``theta_a``.
 2. **The step check.** A candidate is taken only if its tool step ``FK(q) - FK(theta_a)`` is at most
    ``|xdot dt| + STEP_SLACK`` long and at most 90 deg off the commanded direction (its component
    against ``xdot`` at most ``BACKWARD``); with no commanded translation (orientation only) only the
@@ -82,8 +84,9 @@ def stream_limit(theta_a, candidate, q_prev, max_step) -> tuple[np.ndarray, bool
     until it is within ``max_step`` ``(n,)`` of both ``theta_a`` and ``q_prev`` (None: ``theta_a`` only).
 
     Joints lagging the last command by more than a tick (``theta_a`` out of ``q_prev``'s reach): the step
-    starts from the reachable point nearest ``theta_a`` instead (per joint), which is also the command when
-    the reaches do not overlap at all."""
+    starts from the reachable point nearest ``theta_a`` instead (per joint). More than two ticks apart (no
+    command is within a tick of both: the joints were moved or reported otherwise), ``theta_a``: what the
+    joints can do wins over the stream, and the command holds where they are."""
     theta_a = np.asarray(theta_a, dtype=float)
     candidate = np.asarray(candidate, dtype=float)
     max_step = np.asarray(max_step, dtype=float)
@@ -91,9 +94,8 @@ def stream_limit(theta_a, candidate, q_prev, max_step) -> tuple[np.ndarray, bool
     if q_prev is not None:
         q_prev = np.asarray(q_prev, dtype=float)
         lo, hi = np.maximum(lo, q_prev - max_step), np.minimum(hi, q_prev + max_step)
-        if np.any(lo > hi):  # the joints lag more than two ticks: stay within the stream's reach
-            near = np.clip(theta_a, q_prev - max_step, q_prev + max_step)
-            return near, bool(np.any(near != candidate))
+        if np.any(lo > hi):  # more than two ticks apart: hold where the joints are
+            return theta_a.copy(), bool(np.any(theta_a != candidate))
     base = np.clip(theta_a, lo, hi)
     d = candidate - theta_a
     with np.errstate(divide="ignore", invalid="ignore"):
