@@ -8,18 +8,15 @@ answer on another branch).
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from armutil import busy_processes, two_link
 
 import dhkit
 from dhkit.control import Controller, Mapping
 from dhkit.control.branch import LOCAL_ITERATIONS, LOCAL_TRUST, BranchGuard, GuardLimits, local_refine
 from dhkit.control.mapping import dexterous_configuration
 from dhkit.devices.script import default_period, make_path
-from dhkit.model.robot import robot_from_string
 from dhkit.solvers.base import Solver, available_solvers, make_solver
 
 DT = 0.02  # [s] the server's default tick
@@ -27,21 +24,12 @@ TRACK = 0.05  # [m] the issue's bound: after reaching the path the commanded too
 REACHED = 0.01  # [m] the arm has reached the path once its commanded tool is this close to its target
 LOAD_SECONDS = 240  # [s] the busy processes end by themselves after this, whatever happens to the test
 
+
 # Two links of 1 m in the plane; the shoulder may only turn from 0 to 90 deg, so the elbow-down
 # branch (elbow < 0) cannot reach targets near the y axis that elbow-up reaches.
-TWO_LINK = """<?xml version="1.0"?>
-<robot name="twolink" format="1">
-  <kinematics convention="standard" angle="deg" length="m">
-    <joint name="shoulder" type="revolute" theta="0" d="0" a="1" alpha="0" min="0" max="90" velocity="90"/>
-    <joint name="elbow" type="revolute" theta="0" d="0" a="1" alpha="0" min="-170" max="170" velocity="90"/>
-  </kinematics>
-</robot>
-"""
-
-
 @pytest.fixture(scope="module")
 def twolink():
-    return robot_from_string(TWO_LINK)
+    return two_link((0.0, 90.0))
 
 
 def _branches(angle: float, radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -167,18 +155,9 @@ def test_a_hold_or_velocity_mode_stops_a_change_of_branch(twolink):
 # ---- every solver, on a busy machine ------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def busy_cores():
-    """Two busy processes, one per core (a laptop compiling something), for this module's load tests.
-
-    Each ends by itself after ``LOAD_SECONDS`` even if this process dies; the fixture kills them."""
-    code = f"import time\nend = time.monotonic() + {LOAD_SECONDS}\nwhile time.monotonic() < end:\n    pass\n"
-    procs = [subprocess.Popen([sys.executable, "-c", code]) for _ in range(2)]
-    try:
+    """Two busy processes, one per core (a laptop compiling something), for this module's load tests."""
+    with busy_processes(LOAD_SECONDS) as procs:
         yield procs
-    finally:
-        for p in procs:
-            p.kill()
-        for p in procs:
-            p.wait(timeout=10)
 
 
 # The paper's GA stops at a cost of 1 % of the workspace diagonal: 1.3 m on the crane, by design and

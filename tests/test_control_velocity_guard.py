@@ -9,11 +9,9 @@ commanded one + 1 mm, never more than 90 deg off it, and consecutive commands di
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from armutil import busy_processes, two_link
 
 import dhkit
 from dhkit.control import Controller, Mapping
@@ -22,26 +20,15 @@ from dhkit.control.branch import local_refine
 from dhkit.control.mapping import ControlInput, dexterous_configuration
 from dhkit.control.velocity_guard import BACKWARD, STEP_SLACK, VelocityGuard, lagging, stream_limit
 from dhkit.errors import InvalidParameterError
-from dhkit.model.robot import robot_from_string
 from dhkit.solvers.base import Solver, available_solvers, make_solver
 
 DT = 0.02  # [s] the server's default tick
 LOAD_SECONDS = 120  # [s] the busy processes end by themselves after this, whatever happens to the test
 
-# Two links of 1 m in the plane, 90 deg/s each: the workspace boundary is the circle of radius 2.
-TWO_LINK = """<?xml version="1.0"?>
-<robot name="twolink" format="1">
-  <kinematics convention="standard" angle="deg" length="m">
-    <joint name="shoulder" type="revolute" theta="0" d="0" a="1" alpha="0" min="-170" max="170" velocity="90"/>
-    <joint name="elbow" type="revolute" theta="0" d="0" a="1" alpha="0" min="-170" max="170" velocity="90"/>
-  </kinematics>
-</robot>
-"""
-
-
 @pytest.fixture(scope="module")
 def twolink():
-    return robot_from_string(TWO_LINK)
+    """Two links of 1 m in the plane, 90 deg/s each: the workspace boundary is the circle of radius 2."""
+    return two_link((-170.0, 170.0))
 
 
 def _tool(robot, q):
@@ -111,7 +98,8 @@ def test_an_answer_that_moves_the_tool_further_or_backwards_is_not_taken(twolink
         assert verdict.event is not None and verdict.event.event == "velocity_guard"
         assert _step_ok(twolink, theta_a, verdict.q, xdot * DT)[0]
     # an answer 0.9 mm longer than commanded, on the commanded line, is within the slack
-    ok = local_refine(twolink, theta_a, _tool(twolink, theta_a) + xdot * DT * (1 + 0.9e-3 / np.linalg.norm(xdot * DT)))[0]
+    longer = xdot * DT * (1 + 0.9e-3 / np.linalg.norm(xdot * DT))
+    ok = local_refine(twolink, theta_a, _tool(twolink, theta_a) + longer)[0]
     assert VelocityGuard(twolink).check(theta_a, ok, xdot, DT, q_prev=theta_a).source == "solver"
 
 
@@ -222,17 +210,9 @@ def test_controller_guards_every_velocity_step_and_announces_it(twolink):
 # ---- every solver, every robot, on a busy machine --------------------------------------------------------
 @pytest.fixture(scope="module")
 def busy_cores():
-    """Two busy processes, one per core, for this module's load test; each ends by itself after
-    ``LOAD_SECONDS`` even if this process dies; the fixture kills them."""
-    code = f"import time\nend = time.monotonic() + {LOAD_SECONDS}\nwhile time.monotonic() < end:\n    pass\n"
-    procs = [subprocess.Popen([sys.executable, "-c", code]) for _ in range(2)]
-    try:
+    """Two busy processes, one per core, for this module's load test."""
+    with busy_processes(LOAD_SECONDS) as procs:
         yield procs
-    finally:
-        for p in procs:
-            p.kill()
-        for p in procs:
-            p.wait(timeout=10)
 
 
 ROBOTS = ("ur5e", "panda", "iiwa14", "youbot")

@@ -72,7 +72,7 @@ class Command:
     iterations: int = 0
     hold: bool = False
     reason: str = ""
-    guard: str = ""  # whose joints: solver, local, branch_change (branch.py); solver, damped, slide, hold (velocity_guard.py)
+    guard: str = ""  # solver, local, branch_change (branch.py); solver, damped, slide, hold (velocity_guard.py)
     event: str | None = None  # branch_change(d), velocity_guard(_clear): to be announced as a status event
     event_message: str = ""
     keepout: str | None = None  # the keep-out zone this command was stopped at (None: not stopped)

@@ -553,7 +553,8 @@ def step_violations(robot, theta_a, q_cmd, commanded, dt: float, moving) -> tupl
     step = robot.fk_batch(q_cmd) - robot.fk_batch(theta_a)
     wanted = np.linalg.norm(commanded, axis=1)
     backward = -np.einsum("ij,ij->i", step, commanded) / np.maximum(wanted, 1e-300)
-    tool = moving & ((np.linalg.norm(step, axis=1) > wanted + STEP_SLACK + 1e-9) | ((wanted > 0) & (backward > BACKWARD)))
+    longer = np.linalg.norm(step, axis=1) > wanted + STEP_SLACK + 1e-9
+    tool = moving & (longer | ((wanted > 0) & (backward > BACKWARD)))
     stream = np.zeros(len(q_cmd), dtype=bool)
     stream[1:] = np.any(np.abs(np.diff(q_cmd, axis=0)) > robot.velocity_limit * dt * (1 + 1e-9) + 1e-12, axis=1)
     return tool, stream
