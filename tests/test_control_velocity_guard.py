@@ -18,7 +18,7 @@ from dhkit.control import Controller, Mapping
 from dhkit.control.actuators import SimulatedActuators
 from dhkit.control.branch import local_refine
 from dhkit.control.mapping import ControlInput, dexterous_configuration
-from dhkit.control.velocity_guard import BACKWARD, STEP_SLACK, VelocityGuard, lagging, stream_limit
+from dhkit.control.velocity_guard import BACKWARD, STEP_SLACK, VelocityGuard, damped_step, lagging, stream_limit
 from dhkit.errors import InvalidParameterError
 from dhkit.solvers.base import Solver, available_solvers, make_solver
 
@@ -143,15 +143,22 @@ def test_hold_when_no_fallback_passes(twolink):
 
 
 def test_damped_step_never_pushes_a_joint_through_its_limit(twolink):
-    """On the shoulder's 170 deg limit, told to go where only more shoulder would take it: the damped
-    step leaves the shoulder where it is (active set), so the clamp does not bend the step backwards."""
+    """On the shoulder's 170 deg limit, told to go where more shoulder would take the tool: the damped
+    step leaves the shoulder out (active set) and serves what the elbow can, rather than a step the clamp
+    would cut to a different one."""
     theta_a = np.radians([170.0, 30.0])
-    commanded_dir = np.cross([0.0, 0.0, 1.0], _tool(twolink, theta_a))  # where more shoulder turns the tool
-    xdot = 0.1 * commanded_dir / np.linalg.norm(commanded_dir)
+    tangent = np.cross([0.0, 0.0, 1.0], _tool(twolink, theta_a))  # where more shoulder turns the tool
+    xdot = 0.1 * tangent / np.linalg.norm(tangent)
+    jac = twolink.jacobian(theta_a)[:3]
+    free = (np.array([True, True]), np.array([False, True]))  # the shoulder cannot go up
+    assert damped_step(jac, xdot * DT)[0] > 0  # unconstrained, the shoulder would go on up
+    du = damped_step(jac, xdot * DT, free)
+    assert du[0] == 0.0 and du[1] != 0.0
+    assert (jac @ du) @ xdot > 0  # the elbow alone still moves the tool forwards
     jump = theta_a - twolink.velocity_limit * DT
     verdict = VelocityGuard(twolink, fallbacks=("damped",)).check(theta_a, jump, xdot, DT, q_prev=theta_a)
-    assert verdict.q[0] == pytest.approx(theta_a[0])
-    assert _step_ok(twolink, theta_a, verdict.q, xdot * DT)[0]
+    assert verdict.source == "damped" and verdict.q[0] == pytest.approx(theta_a[0])
+    assert verdict.step @ xdot > 0 and _step_ok(twolink, theta_a, verdict.q, xdot * DT)[0]
 
 
 # ---- rule 4: the events -----------------------------------------------------------------------------
