@@ -1,6 +1,6 @@
 """The branch guard and the velocity guard on a busy CPU, without sockets: every solver, with and without.
 
-    .venv/bin/python benchmarks/branch_loop.py [--part position|velocity|all] [--seconds 6]
+    .venv/bin/python benchmarks/branch_loop.py [--part position|velocity|all] [--seconds 5] [--variants ...]
 
 Position mode, the scenario of tests/test_control_branch.py (figure 8 at the default period, 50 Hz, the
 default budget of half a tick, two busy processes): the youBot from home, the knuckle crane from the path's
@@ -10,8 +10,8 @@ distance, the ticks beyond 50 mm, joint 1's range, and how the guard's choices s
 
 Velocity mode (issue 19), the track-report's scenario: the UR5e, Panda, iiwa 14 and youBot start at the
 best configuration for ``x_w`` and follow a velocity-mode circle and line of radius 0.25 (they leave the
-UR5e's and the Panda's reach) at the default period, and the circle at half of it (twice the speed), for
-``--seconds`` at 50 Hz with the default budget; exact actuators (``theta_a`` is the last command).
+UR5e's reach) at the default period, and the same circle at twice the speed (input radius 0.5, half the
+period), for ``--seconds`` at 50 Hz with the default budget; exact actuators (``theta_a`` is the last command).
 "without" hands every answer over (the controller before issue 19: no guard, no limit against the
 previous command). Per run: the largest tool step beyond the commanded one ``|FK(q) - FK(theta_a)| -
 |xdot dt|``, the largest angle between the two (steps over 1 um), the largest command-to-command step in
@@ -85,7 +85,7 @@ def run(robot_name: str, solver: str, guard: bool) -> dict:
 
 
 VELOCITY_ROBOTS = ("ur5e", "panda", "iiwa14", "youbot")
-VELOCITY_PATHS = (("circle", 1.0), ("line", 1.0), ("circle", 0.5))  # (path, share of the default period)
+VELOCITY_PATHS = {"circle": ("circle", 1.0), "line": ("line", 1.0), "circle-fast": ("circle", 2.0)}  # (path, speed)
 VELOCITY_RADIUS = 0.25  # [input units] the issue's circle
 
 
@@ -101,11 +101,12 @@ class NoVelocityGuard:
         pass
 
 
-def run_velocity(robot, path: str, share: float, solver: str, guard: bool, seconds: float) -> dict:
-    options = dict(mode="velocity", solver=solver, radius=VELOCITY_RADIUS, duration=seconds)
-    plan = plan_tracking(robot, path, **options)
-    if share != 1.0:
-        plan = plan_tracking(robot, path, period=plan.period * share, **options)
+def run_velocity(robot, path: str, speed: float, solver: str, guard: bool, seconds: float) -> dict:
+    """``speed`` times the input (and 1 / ``speed`` times the period): the same path, ``speed`` times as fast."""
+    options = dict(mode="velocity", solver=solver, duration=seconds)
+    plan = plan_tracking(robot, path, radius=VELOCITY_RADIUS, **options)
+    if speed != 1.0:
+        plan = plan_tracking(robot, path, radius=VELOCITY_RADIUS * speed, period=plan.period / speed, **options)
     q0 = _start_configuration(robot, plan.mapping.x_w)
     controller = Controller(robot, make_solver(solver, robot), plan.mapping, mode="velocity")
     if not guard:
@@ -132,7 +133,7 @@ def run_velocity(robot, path: str, share: float, solver: str, guard: bool, secon
     return {"excess": excess, "angle": angle, "jump": jump, "broken": broken, "guarded": guarded, "ticks": plan.steps}
 
 
-def velocity_table(seconds: float) -> Table:
+def velocity_table(seconds: float, variants) -> Table:
     table = Table(title=f"Velocity mode, radius {VELOCITY_RADIUS}, {seconds:g} s at 50 Hz, default budget, "
                         "2 busy processes: every tick's command")
     for col in ("robot", "path", "solver", "guard", "max step beyond commanded [mm]", "max angle off [deg]",
@@ -140,11 +141,12 @@ def velocity_table(seconds: float) -> Table:
         table.add_column(col, justify="right")
     for robot_name in VELOCITY_ROBOTS:
         robot = dhkit.load_robot(robot_name)
-        for path, share in VELOCITY_PATHS:
-            label = path if share == 1.0 else f"{path} x{1 / share:g} speed"
+        for variant in variants:
+            path, speed = VELOCITY_PATHS[variant]
+            label = path if speed == 1.0 else f"{path} x{speed:g} speed"
             for solver in available_solvers():
                 for guard in (False, True):
-                    r = run_velocity(robot, path, share, solver, guard, seconds)
+                    r = run_velocity(robot, path, speed, solver, guard, seconds)
                     table.add_row(robot_name, label, solver, "with" if guard else "without",
                                   f"{max(r['excess'], 0.0) * 1000:.1f}", f"{r['angle']:.0f}", f"{r['jump']:.2f}",
                                   f"{r['broken']} / {r['ticks']}", str(r["guarded"]))
@@ -170,7 +172,9 @@ def position_table() -> Table:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", choices=("position", "velocity", "all"), default="all")
-    parser.add_argument("--seconds", type=float, default=6.0, help="velocity-mode run length [s]")
+    parser.add_argument("--seconds", type=float, default=5.0, help="velocity-mode run length [s]")
+    parser.add_argument("--variants", nargs="+", choices=list(VELOCITY_PATHS), default=list(VELOCITY_PATHS),
+                        help="velocity-mode paths (circle-fast: the circle at twice the speed)")
     args = parser.parse_args()
     code = "import time\nend = time.monotonic() + 1800\nwhile time.monotonic() < end:\n    pass\n"
     busy = [subprocess.Popen([sys.executable, "-c", code]) for _ in range(2)]
@@ -179,7 +183,7 @@ def main() -> None:
         if args.part in ("position", "all"):
             tables.append(position_table())
         if args.part in ("velocity", "all"):
-            tables.append(velocity_table(args.seconds))
+            tables.append(velocity_table(args.seconds, args.variants))
     finally:
         for p in busy:
             p.kill()
