@@ -6,13 +6,15 @@ the :class:`Mapping` (eq. 1 or 2), handed to the solver's ``position`` (eq. 3) o
 returned. In position mode the :class:`~dhkit.control.branch.BranchGuard` stands between the two: it
 keeps the arm on its branch (an answer on another branch, or a cut solve worse than the best answer
 near the last command, is not commanded; a change of branch is a deliberate, slower move announced
-by ``Command.event``). The server, the reports and the tests all use this same step.
+by ``Command.event``). In velocity mode the :class:`~dhkit.control.velocity_guard.VelocityGuard` does: a
+command moves the tool at most the commanded step + 1 mm, never more than 90 deg off it (else a damped
+step, a slide along the boundary or a hold). The server, the reports and the tests all use this same step.
 
 Guarantees of every :class:`Command` (the property the tests check over every solver):
 
 - ``lower <= q <= upper`` and ``|qdot| <= velocity_limit`` (the same for the sub-chain);
-- ``|q - q_ref| <= velocity_limit * dt``, where ``q_ref`` is the previous command in position mode
-  and ``theta_a`` in velocity mode, so a command is always reachable within one tick.
+- ``|q - q_ref| <= velocity_limit * dt``, where ``q_ref`` is the previous command (both modes) and, in
+  velocity mode, also ``theta_a``, so a command is always reachable within one tick.
 - with ``<keepout>`` zones in the robot file: no command inside a zone, no step through one from a clear
   start (the last stage, :mod:`dhkit.control.keepout`, cuts it and names the zone in ``Command.keepout``).
 """
@@ -26,6 +28,7 @@ import numpy as np
 
 from dhkit.control.branch import BranchGuard, GuardLimits
 from dhkit.control.mapping import CHAINS, MODES, NEUTRAL, ControlInput, Mapping
+from dhkit.control.velocity_guard import VelocityGuard, stream_limit
 from dhkit.errors import InvalidConfigurationError, InvalidParameterError
 from dhkit.model.dh import matrix_rpy, rpy_matrix
 
@@ -43,8 +46,10 @@ class Command:
     FK(``q``). ``hold`` is true when the arm was told to stay where it is (dead man, chain switched to
     the end effector, released stick in velocity mode); ``reason`` says why (and, in position mode,
     why the solver's answer was not taken). ``guard`` says what position mode moved towards
-    (``solver``, ``local``: the best answer near the last command, ``branch_change``); ``event``
-    (``branch_change``, ``branch_changed``) and ``event_message`` are for a status message.
+    (``solver``, ``local``: the best answer near the last command, ``branch_change``) or what velocity
+    mode commanded (``solver``, ``damped``, ``slide``, ``hold``); ``event`` (``branch_change``,
+    ``branch_changed``, ``velocity_guard``, ``velocity_guard_clear``) and ``event_message`` are for a
+    status message.
     """
 
     seq: int
@@ -67,8 +72,8 @@ class Command:
     iterations: int = 0
     hold: bool = False
     reason: str = ""
-    guard: str = ""  # position mode: whose joints were wanted: solver, local or branch_change (see branch.py)
-    event: str | None = None  # branch_change / branch_changed: to be announced as a status event
+    guard: str = ""  # solver, local, branch_change (branch.py); solver, damped, slide, hold (velocity_guard.py)
+    event: str | None = None  # branch_change(d), velocity_guard(_clear): to be announced as a status event
     event_message: str = ""
     keepout: str | None = None  # the keep-out zone this command was stopped at (None: not stopped)
 
@@ -133,6 +138,7 @@ class Controller:
                 f"sub_axes has {len(self.sub_axes)} entries; the sub-chain has {m} joints"
             )
         self.branch_guard = BranchGuard(robot, GuardLimits.for_robot(robot, float(getattr(solver, "tolerance", 1e-3))))
+        self.velocity_guard = VelocityGuard(robot)
         self.reset()
 
     # ---- state ------------------------------------------------------------------------------------
@@ -145,6 +151,7 @@ class Controller:
         self._t = 0.0
         self.solver.reset()
         self.branch_guard.reset()
+        self.velocity_guard.reset()
         self._keep_out_zone = self._keep_out_pending = self._keep_out_sent = self._keep_out_qdot = None
 
     def warm_up(self) -> None:
@@ -159,6 +166,7 @@ class Controller:
         """Resume from the robot's actual state (a view (re)connected): the next command starts there."""
         self._q = self.robot.clamp(self.robot.check_q(theta_a))
         self.branch_guard.reset()
+        self.velocity_guard.reset()
         self._keep_out_sent = self._keep_out_qdot = None
         if self.sub is not None:
             self._q_sub = self._sub_state(theta_sub_a)
@@ -308,9 +316,16 @@ class Controller:
             np.where(np.isfinite(res.qdot), res.qdot, 0.0) if res.qdot is not None else np.zeros(self.robot.n)
         )
         qdot = _scale_to_limits(qdot, self.robot.velocity_limit)
-        q = self.robot.clamp(theta_a + qdot * dt)
+        # The velocity guard: the tool moves as commanded or less, consecutive commands within one tick of
+        # joint motion; else a damped step, a slide along the boundary or a hold (dhkit.control.velocity_guard).
+        verdict = self.velocity_guard.check(
+            theta_a, self.robot.clamp(theta_a + qdot * dt), xdot, dt, q_prev=self._q,
+            rotation=rpy_matrix(*rpy) if rpy is not None else None,
+            weight=self._orientation_weight() if rpy is not None else 0.0, turn=dt / horizon,
+        )
+        q = verdict.q
         target = self.robot.fk_batch(theta_a[None])[0] + xdot * dt
-        return {
+        out = {
             "q": q,
             "qdot": (q - theta_a) / dt,
             "target": target,
@@ -320,7 +335,13 @@ class Controller:
             "success": res.success,
             "solve_time_s": solve_time,
             "iterations": res.iterations,
+            "guard": verdict.source,
         }
+        if verdict.reason:
+            out["reason"] = verdict.reason
+        if verdict.event is not None:
+            out["event"], out["event_message"] = verdict.event.event, verdict.event.message
+        return out
 
     def _horizon(self, xdot: np.ndarray, dt: float) -> float:
         """How far ahead [s] the velocity solve looks.
@@ -337,7 +358,8 @@ class Controller:
 
     def _hold_arm(self, theta_a: np.ndarray, dt: float, reason: str) -> dict:
         # Velocity mode stops where the robot is; position mode stays where it was last told to be.
-        q = theta_a.copy() if self.mode == "velocity" else self._q.copy()
+        q = stream_limit(theta_a, theta_a, self._q, self.robot.velocity_limit * dt)[0] if self.mode == "velocity" \
+            else self._q.copy()  # velocity mode: theta_a, or as near as one tick from the last command gets
         return {"q": q, "qdot": np.zeros(self.robot.n), "hold": True, "reason": reason}
 
     def _use_rpy(self, s: ControlInput) -> bool:
