@@ -47,13 +47,25 @@ def errors_to_exit(fn):
 
 
 def load(robot: str):
-    """A robot by shipped name or path, with errors turned into one red line."""
+    """A robot by shipped name or path, with errors turned into one red line (and what dhkit assumed for it,
+    e.g. default accelerations at sea, one yellow line each)."""
+    import warnings
+
     from dhkit import load_robot
+    from dhkit.errors import DHKitWarning
 
     try:
-        return load_robot(robot)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", DHKitWarning)
+            r = load_robot(robot)
     except DHKitError as exc:
         fail(str(exc))
+    for w in caught:
+        if issubclass(w.category, DHKitWarning):
+            err_console.print(f"[bold yellow]warning:[/] {escape(' '.join(str(w.message).split()))}", highlight=False)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return r
 
 
 SOLVER_HELP = (

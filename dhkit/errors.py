@@ -7,6 +7,14 @@ class DHKitError(Exception):
     """Base class of every error dhkit raises on purpose."""
 
 
+class DHKitWarning(UserWarning):
+    """Something dhkit assumed on the user's behalf (a documented default): worth one line, not a stop."""
+
+
+class SimulationError(DHKitError):
+    """The physics plant diverged (a non-finite state, MuJoCo's instability warning): the message names why."""
+
+
 class RobotFileError(DHKitError):
     """A robot file is malformed: the message names the file, the line, the field and what is valid."""
 

@@ -10,6 +10,7 @@ the workspace are all built from the same factorised chain (see :mod:`dhkit.mode
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from functools import cached_property
 from importlib import resources
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dhkit.errors import InvalidConfigurationError, RobotNotFoundError
+from dhkit.errors import DHKitWarning, InvalidConfigurationError, RobotNotFoundError
 from dhkit.model.dh import DHJoint, chain_constants
 from dhkit.model.robotfile import RobotSpec, SubChainSpec, parse_robot, read_robot_file
 
@@ -29,6 +30,10 @@ def _check_q(q, n: int, what: str = "q") -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise InvalidConfigurationError(f"{what} has a non-finite value: {arr.tolist()}")
     return arr
+
+
+DEFAULT_ACCELERATION_RAMP = 2.0  # [s] at sea, a joint without an acceleration limit reaches full speed in this
+#                                  time (the ramp of hydraulic offshore crane drives, 2-3 s; see docs/robot-format.md)
 
 
 class Chain:
@@ -54,6 +59,13 @@ class Chain:
     @property
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joints)
+
+    def _default_accelerations(self, ramp: float) -> tuple[str, ...]:
+        """Joints without an acceleration limit get ``velocity / ramp``; their names."""
+        missing = ~np.isfinite(self.acceleration_limit)
+        self.acceleration_limit = np.where(missing, self.velocity_limit / ramp, self.acceleration_limit)
+        self.acceleration_limit.setflags(write=False)
+        return tuple(n for n, m in zip(self.joint_names, missing) if m)
 
     @property
     def home(self) -> np.ndarray:
@@ -210,6 +222,17 @@ class Robot(Chain):
         self.path = spec.path
         self.end_effector = SubChain(spec.end_effector, spec.convention) if spec.end_effector else None
         self.mount = spec.mount  # MountSpec (base on a vessel) or None (fixed ground)
+        # At sea every joint needs an acceleration limit (the plant's servos, the compensation's shaping and
+        # the keep-out braking all plan with it): a mounted robot's joints without one get velocity / ramp.
+        self.default_accelerations: tuple[str, ...] = ()
+        if self.mount is not None:
+            chains = (self,) if self.end_effector is None else (self, self.end_effector)
+            self.default_accelerations = sum((c._default_accelerations(DEFAULT_ACCELERATION_RAMP) for c in chains), ())
+            if self.default_accelerations:
+                warnings.warn(f"{self.path or self.name}: no acceleration limit on "
+                              f"{', '.join(self.default_accelerations)}: at sea they ramp to full speed in "
+                              f"{DEFAULT_ACCELERATION_RAMP:g} s (acceleration = velocity / {DEFAULT_ACCELERATION_RAMP:g} s; "
+                              "docs/robot-format.md)", DHKitWarning, stacklevel=2)
         self.angle_scale = 1.0 if spec.angle_unit == "rad" else np.pi / 180.0
         self.length_scale = 1.0 if spec.length_unit == "m" else 1e-3
 

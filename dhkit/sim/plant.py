@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dhkit.errors import InvalidParameterError, MissingDependencyError
+from dhkit.errors import InvalidParameterError, MissingDependencyError, SimulationError
 from dhkit.sea.vessel import VesselState
 from dhkit.sim.mjcf import DEFAULT_TIMESTEP, DRIVE_INERTIA, VESSEL_INERTIA, build_mjcf
 
@@ -60,7 +60,11 @@ class ServoReference:
 
     def command(self, q, qdot=None, duration: float = 0.0) -> None:
         """Reach ``q`` in ``duration`` [s] at ``qdot`` (None or a duration of 0: go to ``q`` and hold it)."""
-        self.target = np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
+        q = np.asarray(q, dtype=float)
+        if not (np.all(np.isfinite(q)) and (qdot is None or np.all(np.isfinite(qdot)))):
+            raise SimulationError(f"a servo command has a non-finite value: q {q.tolist()}"
+                                  + ("" if qdot is None else f", qdot {np.asarray(qdot, float).tolist()}"))
+        self.target = np.clip(q, self.lower, self.upper)
         self.feed = np.zeros_like(self.q) if qdot is None else np.clip(np.asarray(qdot, float), -self.vmax, self.vmax)
         self.remaining = max(0.0, float(duration)) if qdot is not None else 0.0
 
@@ -299,6 +303,31 @@ class MujocoPlant:
                 self._hang_vel = (new - self._hang_ref) / h
                 self._hang_ref = new
         self._mj.mj_forward(self.model, self.data)  # positions and velocities of the state just reached
+        self._check_finite()
+
+    _UNSTABLE = (("mjWARN_BADQACC", "acceleration", "DOF"), ("mjWARN_BADQVEL", "velocity", "DOF"),
+                 ("mjWARN_BADQPOS", "position", "DOF"), ("mjWARN_BADCTRL", "control", "actuator"))
+
+    def _check_finite(self) -> None:
+        """Stop a diverging simulation with one line naming the cause. MuJoCo, on a non-finite or huge
+        state, warns and resets the model to its initial state (the robot would jump there and run on as if
+        nothing happened), so its warning counters are checked as well as the state itself."""
+        d, m, mj = self.data, self.model, self._mj
+        for key, what, kind in self._UNSTABLE:
+            stat = d.warning[int(getattr(mj.mjtWarning, key))]
+            if stat.number:
+                i = int(stat.lastinfo)
+                name = self._dof_name(i) if kind == "DOF" else (m.actuator(i).name if 0 <= i < m.nu else str(i))
+                raise SimulationError(f"the MuJoCo plant diverged near t = {self.t:.3f} s: a non-finite or huge "
+                                      f"{what} at {kind} {i} ({name}); the simulation is unstable")
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            bad = int(np.flatnonzero(~np.isfinite(np.concatenate([d.qvel, d.qpos[:m.nv]])))[0] % m.nv)
+            raise SimulationError(f"the MuJoCo plant diverged near t = {self.t:.3f} s: a non-finite state at "
+                                  f"DOF {bad} ({self._dof_name(bad)})")
+
+    def _dof_name(self, i: int) -> str:
+        m = self.model
+        return m.joint(int(m.dof_jntid[i])).name if 0 <= i < m.nv else "?"
 
     def mru(self) -> VesselState:
         """The vessel's pose and velocity as read from the simulation (what an MRU would send)."""
