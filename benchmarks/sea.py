@@ -4,18 +4,27 @@ Part 1 steps the MuJoCo plant of each shipped robot (the crane on its vessel in 
 fixed ground) and prints simulated seconds per wall-clock second at the default timestep. Part 2 runs
 ``dhkit sea-report``'s loop (no sockets) at Hs 1, 2.5 and 4 m (Tp 7, 9 and 11 s) and prints the
 efficiency ``1 - std(compensated) / std(off)`` per axis with the share of saturated ticks. Part 3 repeats
-part 2's hook and tip figures on more seeds (``--more-seeds``).
+part 2's hook and tip figures on more seeds (``--more-seeds``). Part 4 (``--headings``) is the graceful
+degradation table: every wave heading 0-180 deg (every 30) x the three sea states x three report seeds,
+tip+winch against off: hook_z efficiency (never below 0 %: compensation never moves the hook more than
+none), the hook's max swing against off's, limit violations (always 0) and the lowest compensation
+authority (dhkit/control/authority.py), with the cells that fail the goal counted.
 
 Seeds: the compensation's constants (``ACCEL_SHARE``, ``CATCH_UP`` in dhkit/control/compensation.py, and
-the report starting with the crane on its compensated target) were chosen on seeds 0-19 (the tune set);
-101 and 201-205 (the defaults here) were not looked at while choosing them.
-Run: ``.venv/bin/python benchmarks/sea.py [--duration 120] [--seed 101] [--more-seeds 201,202,203,204,205]``.
+the report starting with the crane on its compensated target) and the authority's (SHARE, RELEASE, ...)
+were chosen on seeds 0-19 (the tune set); 101, 202, 303 and 201-205 (the defaults here) were not looked at
+while choosing them.
+Run: ``.venv/bin/python benchmarks/sea.py [--duration 120] [--seed 101] [--more-seeds 201,202,203,204,205]
+[--headings 0,30,60,90,120,150,180] [--heading-seeds 101,202,303] [--heading-duration 120] [--jobs 2]``
+(``--headings ''`` skips part 4, ``--only-headings`` runs only it).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 from rich.console import Console
 from rich.table import Table
@@ -30,6 +39,42 @@ from dhkit.sim.plant import MujocoPlant
 SEAS = ((1.0, 7.0), (2.5, 9.0), (4.0, 11.0))
 
 
+def heading_cell(args: tuple) -> dict:
+    """One cell of part 4: tip+winch against off at one heading, sea state and seed."""
+    hs, tp, heading, seed, duration = args
+    summary = sea_report(load_robot("knuckle"), SeaState(hs, tp, heading=math.radians(heading)), duration=duration,
+                         seed=seed, modes=("off", "tip+winch"))
+    off, on = summary["runs"]
+    return {"hs": hs, "tp": tp, "heading": heading, "seed": seed, "hook_z": on["efficiency"]["hook_z"],
+            "swing": on["swing_max_deg"], "swing_off": off["swing_max_deg"], "authority": on["authority_min"],
+            "violations": on["limit_violations"] + off["limit_violations"], "saturation": on["saturation"]}
+
+
+def heading_table(console: Console, headings: list[int], seeds: list[int], duration: float, jobs: int) -> None:
+    cells = [(hs, tp, h, k, duration) for hs, tp in SEAS for h in headings for k in seeds]
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        results = list(pool.map(heading_cell, cells))
+    table = Table(title=f"knuckle, tip+winch vs off by wave heading ({duration:g} s per run, seeds "
+                        f"{', '.join(map(str, seeds))}): hook_z efficiency / max swing (off's) / lowest authority")
+    for col in ("Hs [m]", "Tp [s]", "heading", *(f"seed {k}" for k in seeds)):
+        table.add_column(col, justify="right")
+    bad = 0
+    for hs, tp in SEAS:
+        for h in headings:
+            row = [r for r in results if r["hs"] == hs and r["heading"] == h]
+            cells_txt = []
+            for r in row:
+                fail = r["hook_z"] < 0 or r["swing"] > r["swing_off"] + 1e-9 or r["violations"] > 0
+                bad += int(fail)
+                txt = (f"{100 * r['hook_z']:.1f} % / {r['swing']:.1f}° ({r['swing_off']:.1f}°) / "
+                       f"{r['authority']:.2f}" + (f" / {r['violations']} viol." if r["violations"] else ""))
+                cells_txt.append(f"[red]{txt}[/]" if fail else txt)
+            table.add_row(f"{hs:g}", f"{tp:g}", f"{h}°", *cells_txt)
+    console.print(table)
+    console.print(f"goal: hook_z >= 0 %, max swing <= off's, 0 limit violations in every cell; "
+                  f"{bad} of {len(results)} cells miss it (red)")
+
+
 def real_time_factor(robot, seconds: float, seed: int) -> float:
     motion = VesselMotion(wave_components(SeaState(2.5, 9.0), seed)) if robot.mount is not None else None
     plant = MujocoPlant(robot, vessel=motion)
@@ -39,6 +84,23 @@ def real_time_factor(robot, seconds: float, seed: int) -> float:
     return seconds / (time.perf_counter() - start)
 
 
+def more_seeds(console: Console, robot, seeds: list[int], duration: float) -> None:
+    more = Table(title=f"knuckle, more seeds ({duration:g} s per run): efficiency tip_z / hook_z (saturation), "
+                       "compensation tip+winch; off: std of hook_z")
+    for col in ("Hs [m]", "Tp [s]", *(f"seed {k}" for k in seeds)):
+        more.add_column(col, justify="right")
+    for hs, tp in SEAS:
+        cells = []
+        for k in seeds:
+            summary = sea_report(robot, SeaState(hs, tp), duration=duration, seed=k, modes=("off", "tip+winch"))
+            off, on = summary["runs"]
+            e = on["efficiency"]
+            cells.append(f"{100 * e['tip_z']:.1f} / {100 * e['hook_z']:.1f} % ({100 * on['saturation']:.1f} %); "
+                         f"off {off['std']['hook_z']:.2f} m")
+        more.add_row(f"{hs:g}", f"{tp:g}", *cells)
+    console.print(more)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=120.0, help="simulated seconds per compensation run")
@@ -46,8 +108,18 @@ def main() -> None:
     ap.add_argument("--more-seeds", default="201,202,203,204,205",
                     help="comma-separated seeds for part 3 (empty: skip); not the tune set 0-19")
     ap.add_argument("--rtf-seconds", type=float, default=20.0, help="simulated seconds for the real-time factor")
+    ap.add_argument("--headings", default="0,30,60,90,120,150,180", help="part 4's wave headings [deg] (empty: skip)")
+    ap.add_argument("--heading-seeds", default="101,202,303", help="part 4's report seeds (not the tune set 0-19)")
+    ap.add_argument("--heading-duration", type=float, default=120.0, help="simulated seconds per part 4 run")
+    ap.add_argument("--jobs", type=int, default=2, help="processes for part 4")
+    ap.add_argument("--only-headings", action="store_true", help="run part 4 only")
     args = ap.parse_args()
     console = Console(width=150)
+    headings = [int(x) for x in args.headings.split(",") if x.strip()]
+    if args.only_headings:
+        heading_table(console, headings, [int(x) for x in args.heading_seeds.split(",")], args.heading_duration,
+                      args.jobs)
+        return
 
     rtf = Table(title=f"MuJoCo plant, timestep {DEFAULT_TIMESTEP * 1000:g} ms (shared CPU: indicative)")
     for col in ("robot", "base", "real-time factor", "goal"):
@@ -81,22 +153,11 @@ def main() -> None:
     console.print("goal: hook_z >= 95 % at Hs 2.5 m, Tp 9 s; tip horizontal as far as the joint speeds allow")
 
     seeds = [int(x) for x in args.more_seeds.split(",") if x.strip()]
-    if not seeds:
-        return
-    more = Table(title=f"knuckle, more seeds ({args.duration:g} s per run): efficiency tip_z / hook_z (saturation), "
-                       "compensation tip+winch; off: std of hook_z")
-    for col in ("Hs [m]", "Tp [s]", *(f"seed {k}" for k in seeds)):
-        more.add_column(col, justify="right")
-    for hs, tp in SEAS:
-        cells = []
-        for k in seeds:
-            summary = sea_report(robot, SeaState(hs, tp), duration=args.duration, seed=k, modes=("off", "tip+winch"))
-            off, on = summary["runs"]
-            e = on["efficiency"]
-            cells.append(f"{100 * e['tip_z']:.1f} / {100 * e['hook_z']:.1f} % ({100 * on['saturation']:.1f} %); "
-                         f"off {off['std']['hook_z']:.2f} m")
-        more.add_row(f"{hs:g}", f"{tp:g}", *cells)
-    console.print(more)
+    if seeds:
+        more_seeds(console, robot, seeds, args.duration)
+    if headings:
+        heading_table(console, headings, [int(x) for x in args.heading_seeds.split(",")], args.heading_duration,
+                      args.jobs)
 
 
 if __name__ == "__main__":

@@ -366,7 +366,13 @@ async def live_session(
                 else:
                     source = device_cm.for_robot(welcome["robot"])
                 out.print(f"input: {source.description}, {why}. Ctrl-C stops.", highlight=False)
-                summary["inputs"] = await client.run(source, rate=rate, duration=duration)
+                # the input runs while the view (the plant) does: a view that fails (a diverging plant) stops it
+                driving = asyncio.create_task(client.run(source, rate=rate, duration=duration))
+                await asyncio.wait({driving, view_task}, return_when=asyncio.FIRST_COMPLETED)
+                if view_task.done() and not view_task.cancelled() and view_task.exception() is not None:
+                    driving.cancel()
+                    raise view_task.exception()
+                summary["inputs"] = await driving
                 for err in client.errors:
                     err_console.print(
                         f"[red]server error[/]: {err.get('field') or ''} {err.get('message')}", highlight=False

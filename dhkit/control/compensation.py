@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dhkit.control.authority import Authority
 from dhkit.errors import InvalidParameterError
 from dhkit.model.dh import pose as placement
 
@@ -39,6 +40,15 @@ ACCEL_SHARE = 0.9  # commands use at most this share of a joint's acceleration l
 #                    margin to stay on them (see tests/test_sim_plant.py: at the full limit it falls behind)
 CATCH_UP = 0.5  # share of that acceleration a joint plans to spend closing a position error, the rest is left
 #                 for following the target's own acceleration (braking curve v = sqrt(2 CATCH_UP a |e|))
+
+
+_EPS = 1e-3  # [s] the derivative of an exact pose prediction, so a difference is exact enough
+
+
+def _split(v: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(horizontal, vertical)`` parts of a robot-frame vector, ``up`` the earth vertical (unit, robot frame)."""
+    vertical = float(v @ up) * up
+    return v - vertical, vertical
 
 
 class LimitShaper:
@@ -82,8 +92,8 @@ class LimitShaper:
         vlim = self.vmax if vmax is None else np.minimum(self.vmax, np.abs(vmax))
         feed = np.clip((wanted - previous) / dt, -vlim, vlim)  # the wanted position's own velocity
         e = previous - q_now  # the error now (the wanted position for now, less where the joints are)
-        with np.errstate(invalid="ignore"):
-            braking = np.sqrt(2.0 * self.catch_up * self.amax * np.abs(e))
+        with np.errstate(invalid="ignore"):  # no acceleration limit: no braking bound (inf * 0 is not one)
+            braking = np.where(np.isfinite(self.amax), np.sqrt(2.0 * self.catch_up * self.amax * np.abs(e)), np.inf)
         correction = np.sign(e) * np.minimum(np.abs(e) / dt, braking)
         self._wanted = wanted
         deadbeat = (wanted - q_now) / dt
@@ -154,6 +164,10 @@ class Compensator:
         sub = robot.end_effector
         self.winch_shaper = None if sub is None else LimitShaper(
             sub.lower[:1], sub.upper[:1], sub.velocity_limit[:1], sub.acceleration_limit[:1])
+        # how much of the motion to take out, per axis, so that the joints can follow (dhkit.control.authority)
+        self.authority = Authority(self.arm_shaper.vmax, self.arm_shaper.amax, None if sub is None else (
+            float(self.winch_shaper.vmax[0]), float(self.winch_shaper.amax[0])), weights=robot.upper - robot.lower,
+            priority="horizontal" if mode == "tip+winch" and sub is not None else "vertical")
         self.reset()
 
     def reset(self) -> None:
@@ -167,6 +181,7 @@ class Compensator:
         self.stale_ticks = 0
         self._limited = False  # a shaper's bound changed this tick's command
         self.arm_shaper.reset()
+        self.authority.reset()
         if self.winch_shaper is not None:
             self.winch_shaper.reset()
 
@@ -215,7 +230,18 @@ class Compensator:
         base = self._base_in_earth(now, lead)
         world = self.mount @ np.append(x_earth, 1.0)
         self._goal = world[:3]
-        return np.linalg.solve(base, world)[:3]
+        full = np.linalg.solve(base, world)[:3]  # the point held earth-fixed: full compensation
+        ahead = np.linalg.solve(self._base_in_earth(now, lead + _EPS), world)[:3]
+        x_op = np.asarray(x_earth, dtype=float)  # the point held on the vessel: no compensation
+        up = base[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # the earth vertical in the robot frame
+        delta, rate = _split(full - x_op, up), _split((ahead - full) / _EPS, up)
+        k_h, k_v = self.authority.arm(self._jacobian(), delta, rate, now)
+        return x_op + k_h * delta[0] + k_v * delta[1]
+
+    def _jacobian(self) -> np.ndarray:
+        """The arm's position Jacobian ``(3, n)`` at the last command (home before the first)."""
+        q = self.arm_shaper.q if self.arm_shaper.q is not None else self.robot.home
+        return self.robot.position_jacobian_batch(np.asarray(q, float)[None])[1][0]
 
     def _frozen_target(self, x_earth: np.ndarray) -> np.ndarray:
         # stale or waiting: the last known pose, held still (never extrapolated), or the calm sea
@@ -230,10 +256,16 @@ class Compensator:
         if not self.active(now):
             self._goal = None
             return np.asarray(xdot_earth, dtype=float)
-        eps = 1e-3  # [s] the derivative of an exact pose prediction, so a difference is exact enough
+        eps = _EPS
         b0, b1 = self._base_in_earth(now, lead), self._base_in_earth(now, lead + eps)
         world = b0 @ np.append(x_base, 1.0)
         feed = (np.linalg.solve(b1, world)[:3] - x_base) / eps
+        # with the authority's gains (vertical, horizontal) so that the joints can follow
+        up = b0[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        parts = _split(feed, up)
+        zero = (np.zeros(3), np.zeros(3))
+        k_h, k_v = self.authority.arm(self._jacobian(), zero, parts, now)
+        feed = k_h * parts[0] + k_v * parts[1]
         turn = b0[:3, :3].T @ self.mount[:3, :3]  # earth command axes -> robot axes
         if self._goal is None:
             self._goal = world[:3]
@@ -249,7 +281,8 @@ class Compensator:
             return float(rope_operator)
         tip = np.append(self.robot.fk_batch(np.asarray(q_arm, float)[None])[0], 1.0)
         at_sea = (self._base_in_earth(now, lead) @ tip)[2]
-        return float(rope_operator) + float(at_sea - self._goal[2])
+        offset = float(at_sea - self._goal[2])
+        return float(rope_operator) + self.authority.winch(offset, now) * offset
 
     # ---- shaping: what is commanded is what the joints can do ---------------------------------------
     def shape_arm(self, arm: dict, q_last, theta_a, mode: str, dt: float, *, fresh: bool = True) -> dict:

@@ -229,10 +229,10 @@ class Robot(Chain):
             chains = (self,) if self.end_effector is None else (self, self.end_effector)
             self.default_accelerations = sum((c._default_accelerations(DEFAULT_ACCELERATION_RAMP) for c in chains), ())
             if self.default_accelerations:
+                ramp = f"{DEFAULT_ACCELERATION_RAMP:g} s"
                 warnings.warn(f"{self.path or self.name}: no acceleration limit on "
-                              f"{', '.join(self.default_accelerations)}: at sea they ramp to full speed in "
-                              f"{DEFAULT_ACCELERATION_RAMP:g} s (acceleration = velocity / {DEFAULT_ACCELERATION_RAMP:g} s; "
-                              "docs/robot-format.md)", DHKitWarning, stacklevel=2)
+                              f"{', '.join(self.default_accelerations)}: at sea they ramp to full speed in {ramp} "
+                              f"(acceleration = velocity / {ramp}; docs/robot-format.md)", DHKitWarning, stacklevel=2)
         self.angle_scale = 1.0 if spec.angle_unit == "rad" else np.pi / 180.0
         self.length_scale = 1.0 if spec.length_unit == "m" else 1e-3
 

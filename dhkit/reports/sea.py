@@ -50,6 +50,7 @@ class SeaRun:
     saturation: float
     limit_violations: int
     stale_ticks: int
+    authority_min: float = 1.0  # the lowest compensation authority (dhkit.control.authority) of the run
 
 
 def _violations(robot, cmd, previous=None, tol: float = 1e-9) -> int:
@@ -71,17 +72,18 @@ def _violations(robot, cmd, previous=None, tol: float = 1e-9) -> int:
 
 def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed: int, dt: float = DEFAULT_DT,
                rao: RAOTable | None = None, motion=None, solver: str = "dls", rope: float | None = None,
-               mru_dropout: tuple[float, float] | None = None, mode: str = "position") -> SeaRun:
+               mru_dropout: tuple[float, float] | None = None, mode: str = "position",
+               settle: float = SETTLE) -> SeaRun:
     """One run of the loop without sockets. ``motion`` overrides the sea (e.g. a replayed MRU log);
     ``mru_dropout`` ``(start, end)`` [s] silences the MRU (the stale test); ``mode`` the controller's
     (``position``: the stick holds the tip at ``x_w``; ``velocity``: a released stick, so only the
-    compensation's feed-forward moves the arm)."""
+    compensation's feed-forward moves the arm); ``settle`` [s] left out of the record at the start."""
     if compensation not in MODES:
         raise InvalidParameterError(f"compensation '{compensation}' is not one of {', '.join(MODES)}")
     if robot.mount is None:
         raise InvalidParameterError(f"robot '{robot.name}' has no <mount>: it stands on fixed ground, not at sea")
-    if not (math.isfinite(duration) and duration > SETTLE):
-        raise InvalidParameterError(f"duration must be more than the {SETTLE:g} s settling time, got {duration}")
+    if not (math.isfinite(duration) and duration > settle >= 0):
+        raise InvalidParameterError(f"duration must be more than the {settle:g} s settling time, got {duration}")
     motion = motion if motion is not None else VesselMotion(wave_components(sea, seed), rao)
     ctrl = Controller(robot, solver, mode=mode)
     x_w = ctrl.mapping.x_w
@@ -124,11 +126,12 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
         rows["swing"].append(st.swing_angle if st.swing_angle is not None else 0.0)
         rows["use"].append(np.abs(qdot) / limits)
         rows["theta"].append(st.theta)
-    keep = np.asarray(rows["t"]) >= SETTLE
+    keep = np.asarray(rows["t"]) >= settle
     arr = {k: np.asarray(v)[keep] for k, v in rows.items()}
     return SeaRun(compensation=compensation, t=arr["t"], tip=arr["tip"], hook=arr["hook"], pose=arr["pose"],
                   rope=arr["rope"], swing=arr["swing"], speed_use=arr["use"], theta=arr["theta"],
-                  saturation=comp.saturation, limit_violations=violations, stale_ticks=comp.stale_ticks)
+                  saturation=comp.saturation, limit_violations=violations, stale_ticks=comp.stale_ticks,
+                  authority_min=comp.authority.lowest if comp.enabled else 1.0)
 
 
 def efficiency(run: SeaRun, off: SeaRun) -> dict[str, float]:
@@ -157,6 +160,7 @@ def sea_report(robot, sea: SeaState, *, duration: float = 300.0, seed: int = 1, 
             "saturation": r.saturation,  # speed or acceleration limit reached
             "limit_violations": r.limit_violations,
             "stale_ticks": r.stale_ticks,
+            "authority_min": r.authority_min,  # 1: full compensation throughout; less: it backed off (graceful)
             "std": {"tip_x": float(r.tip[:, 0].std()), "tip_y": float(r.tip[:, 1].std()),
                     "tip_z": float(r.tip[:, 2].std()), "hook_z": float(r.hook[:, 2].std())},
             "speed_use_max": float(r.speed_use.max()) if r.speed_use.size else 0.0,

@@ -1,0 +1,153 @@
+"""Compensation authority: how much of the vessel's motion the arm and the winch take out, per axis.
+
+Full compensation asks the joints for whatever the sea asks of them. When that is more than their speed
+or acceleration limits allow, commanding it anyway saturates the shaper: the joints fall behind the
+wave, the tip moves out of phase with it (further than with no compensation at all) and swings the
+hook. So compensation is scaled instead: the tip's target is ``x_op + k_h d_h + k_v d_v``, where
+``x_op`` is the operator's point held on the vessel (what "off" commands), ``d_v`` the earth-vertical
+part of the displacement that would hold it earth-fixed and ``d_h`` the horizontal rest, and the
+winch pays out ``k_w`` of the hook's remaining height error. With gains ``0 <= k <= 1`` that the
+joints can follow, the earth-frame motion left is ``(1 - k)`` times the uncompensated one: never more.
+
+The gains come from a feasibility check over the wave band. Each tick the joint speeds that full
+compensation of each part would need (``J^+ d_dot``, at the last command) and their rates of change
+(accelerations) are divided by the joints' limits; a peak-hold envelope (instant attack, decay time
+``RELEASE``, a few wave periods) keeps the largest share seen, so a gain is set for the waves of the
+last half minute, not the current sample. Vertical comes first: ``k_v`` is the largest gain whose
+envelope stays within ``SHARE`` of every joint's speed and acceleration limit; ``k_h`` gets what is
+left of each joint. The winch's gain is found the same way from the rope's own speed and
+acceleration. A gain falls as fast as the envelope says, but its own change (``k_dot d``) is kept within
+``RATE_SHARE`` of the joints' (and the winch's) speeds, and it recovers slowly (``RECOVER`` per second).
+Nothing integrates: the reference is the operator's point plus a share of an exact displacement, so it
+never winds up or drifts from the operator's target, whatever the shaper had to cut.
+
+Constants chosen on seeds 0-19 of the benchmark's sea states (benchmarks/sea.py), not on its report seeds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SHARE = 0.6  # the envelope of the compensation's demand stays within this share of each speed/acceleration limit
+RELEASE = 30.0  # [s] decay time of the demand's peak-hold envelope (several wave periods)
+RECOVER = 0.05  # [1/s] the fastest a gain rises again (0 to 1 in 20 s)
+RATE_SHARE = 0.1  # a gain's own change moves the joints by at most this share of their speed limits
+SMOOTHING = 0.2  # [s] low-pass of the rope rate estimate (the wave band is below 0.5 Hz)
+DAMPING = 1e-3  # [m] the pseudo-inverse's damping (near singular postures: no huge joint speeds)
+
+
+def _pinv(jac: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Damped least-squares inverse ``(n, 3)`` of a position Jacobian ``(3, n)`` with joint ``weights`` ``(n,)``
+    (the joints' ranges, as the dls solver scales its columns: a redundant arm moves as the IK moves it)."""
+    jw = jac * weights
+    return weights[:, None] * (jw.T @ np.linalg.inv(jw @ jw.T + DAMPING**2 * np.eye(jac.shape[0])))
+
+
+class _Envelope:
+    """Peak-hold of demand shares ``(k,)``: instant attack, exponential decay with time constant ``RELEASE``."""
+
+    def __init__(self, size: int):
+        self.peak = np.zeros(size)
+
+    def update(self, share: np.ndarray, elapsed: float) -> np.ndarray:
+        self.peak = np.maximum(np.abs(share), self.peak * math.exp(-elapsed / RELEASE))
+        return self.peak
+
+
+class Authority:
+    """The gains ``k_h``, ``k_v`` (arm) and ``k_w`` (winch) in [0, 1]; see the module's docstring.
+
+    ``vmax``/``amax`` ``(n,)``: the arm's speed and acceleration limits as the shaper uses them; ``winch``
+    ``(vmax, amax)`` of the rope, or None; ``weights`` ``(n,)`` the joints' ranges. ``inf`` limits never bind."""
+
+    def __init__(self, vmax, amax, winch: tuple[float, float] | None = None, weights=None,
+                 priority: str = "vertical"):
+        self.priority = priority
+        self.vmax, self.amax = np.asarray(vmax, float), np.asarray(amax, float)
+        w = np.ones_like(self.vmax) if weights is None else np.asarray(weights, float)
+        self.weights = np.where(np.isfinite(w) & (w > 0), w, 1.0)
+        self.winch_limits = None if winch is None else (float(winch[0]), float(winch[1]))
+        self.reset()
+
+    def reset(self) -> None:
+        n = self.vmax.size
+        self.k_h = self.k_v = self.k_w = 1.0
+        self._env = {key: _Envelope(n) for key in ("vel_v", "acc_v", "vel_h", "acc_h")}
+        self._winch_env = _Envelope(2)
+        self._arm_last: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, qdot_v, qdot_h)
+        self._winch_last: tuple[float, float, float | None] | None = None  # (t, offset, rate)
+        self.lowest = 1.0  # the lowest gain since the reset (reports)
+
+    # ---- the arm ----------------------------------------------------------------------------------
+    def arm(self, jac: np.ndarray, delta: tuple[np.ndarray, np.ndarray], rate: tuple[np.ndarray, np.ndarray],
+            now: float) -> tuple[float, float]:
+        """``(k_h, k_v)`` for this tick. ``jac`` ``(3, n)`` at the last command; ``delta``/``rate`` the
+        (horizontal, vertical) displacement [m] of full compensation and its velocity [m/s], robot frame."""
+        inv = _pinv(np.asarray(jac, float), self.weights)
+        qdot_h, qdot_v = inv @ rate[0], inv @ rate[1]
+        last, self._arm_last = self._arm_last, (float(now), qdot_v, qdot_h)
+        if last is None or now <= last[0]:
+            return self.k_h, self.k_v
+        elapsed = float(now) - last[0]
+        env = self._env
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vel_v = env["vel_v"].update(qdot_v / self.vmax, elapsed)
+            acc_v = env["acc_v"].update((qdot_v - last[1]) / elapsed / self.amax, elapsed)
+            vel_h = env["vel_h"].update(qdot_h / self.vmax, elapsed)
+            acc_h = env["acc_h"].update((qdot_h - last[2]) / elapsed / self.amax, elapsed)
+        first, second = ((vel_v, acc_v), (vel_h, acc_h)) if self.priority == "vertical" else ((vel_h, acc_h),
+                                                                                                (vel_v, acc_v))
+        goal_1 = _gain(SHARE, np.maximum(*first))
+        room_v, room_a = SHARE - goal_1 * first[0], SHARE - goal_1 * first[1]
+        goal_2 = min(_gain(room_v, second[0]), _gain(room_a, second[1]))
+        goal_v, goal_h = (goal_1, goal_2) if self.priority == "vertical" else (goal_2, goal_1)
+        # a gain's own change moves the joints by k_dot * (J^+ d): keep that within RATE_SHARE of their speeds
+        with np.errstate(divide="ignore", invalid="ignore"):
+            move_h = float(np.max(np.abs(inv @ delta[0]) / self.vmax, initial=0.0))
+            move_v = float(np.max(np.abs(inv @ delta[1]) / self.vmax, initial=0.0))
+        if self.winch_limits is not None:  # the winch takes up what the arm's vertical gives up: slowly enough
+            move_v = max(move_v, float(np.linalg.norm(delta[1])) / self.winch_limits[0])
+        self.k_h = _approach(self.k_h, goal_h, elapsed, move_h)
+        self.k_v = _approach(self.k_v, goal_v, elapsed, move_v)
+        self.lowest = min(self.lowest, self.k_h, self.k_v)
+        return self.k_h, self.k_v
+
+    # ---- the winch --------------------------------------------------------------------------------
+    def winch(self, offset: float, now: float) -> float:
+        """``k_w`` for this tick: ``offset`` [m] is the rope that full heave compensation would add."""
+        if self.winch_limits is None:
+            return 1.0
+        last = self._winch_last
+        if last is None or now <= last[0]:
+            self._winch_last = (float(now), float(offset), None if last is None else last[2])
+            return self.k_w
+        elapsed = float(now) - last[0]
+        # the rope's rate, low-passed above the wave band (the offset carries the arm's measured tracking error)
+        raw = (float(offset) - last[1]) / elapsed
+        smooth = 1.0 - math.exp(-elapsed / SMOOTHING)
+        rate = raw if last[2] is None else last[2] + smooth * (raw - last[2])
+        self._winch_last = (float(now), float(offset), rate)
+        vmax, amax = self.winch_limits
+        share = np.array([rate / vmax, 0.0 if last[2] is None else (rate - last[2]) / elapsed / amax])
+        peak = self._winch_env.update(np.nan_to_num(share), elapsed)
+        goal = _gain(SHARE, np.array([peak.max()]))
+        self.k_w = _approach(self.k_w, goal, elapsed, abs(offset) / vmax)
+        self.lowest = min(self.lowest, self.k_w)
+        return self.k_w
+
+
+def _gain(room, demand: np.ndarray) -> float:
+    """The largest ``k`` in [0, 1] with ``k * demand <= room`` for every joint (``room`` scalar or per joint)."""
+    room = np.maximum(np.broadcast_to(np.asarray(room, float), demand.shape), 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(demand > 1e-12, room / demand, 1.0)
+    return float(np.clip(np.nanmin(k, initial=1.0), 0.0, 1.0))
+
+
+def _approach(k: float, goal: float, elapsed: float, move: float) -> float:
+    """``k`` towards ``goal``: down at most ``RATE_SHARE / move`` per second, up at most ``RECOVER`` too."""
+    fastest = RATE_SHARE / move if move > 1e-12 else math.inf
+    step = fastest * elapsed if goal < k else min(fastest, RECOVER) * elapsed
+    return float(np.clip(goal, k - step, k + step))

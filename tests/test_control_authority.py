@@ -1,0 +1,96 @@
+"""Compensation authority (dhkit.control.authority): backs off per axis when the joints cannot follow,
+vertical or horizontal first, slowly back up; the compensated target stays between held and earth-fixed."""
+
+import math
+
+import numpy as np
+import pytest
+
+from dhkit.control.authority import RATE_SHARE, RECOVER, SHARE, Authority
+from dhkit.control.compensation import Compensator
+from dhkit.model.robot import load_robot
+from dhkit.sea.vessel import VesselState
+
+DT = 0.05
+
+
+def drive(auth: Authority, amp_h: float, amp_v: float, seconds: float, period: float = 9.0, t0: float = 0.0):
+    """A 2-joint arm whose joint 0 moves the tip horizontally, joint 1 vertically (1 m per rad); the vessel
+    asks for displacements ``amp * sin(w t)``. Returns the gains over time."""
+    jac = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+    w = 2 * math.pi / period
+    out = []
+    for i in range(int(seconds / DT)):
+        t = t0 + i * DT
+        d = (np.array([amp_h, 0, 0]) * math.sin(w * t), np.array([0, 0, amp_v]) * math.sin(w * t))
+        r = (np.array([amp_h, 0, 0]) * w * math.cos(w * t), np.array([0, 0, amp_v]) * w * math.cos(w * t))
+        out.append(auth.arm(jac, d, r, t))
+    return np.array(out)
+
+
+def test_feasible_motion_is_compensated_in_full():
+    auth = Authority([1.0, 1.0], [1.0, 1.0])
+    gains = drive(auth, 0.2, 0.2, 40.0)  # 0.14 rad/s, 0.1 rad/s^2: well within the limits
+    assert np.all(gains == 1.0)
+
+
+@pytest.mark.parametrize("priority", ["vertical", "horizontal"])
+def test_too_much_motion_backs_off_the_second_axis_first_and_stays_within_the_share(priority):
+    # 1.5 m at 9 s: 1.05 rad/s and 0.73 rad/s^2 on joints with 0.5 rad/s, 1 rad/s^2
+    auth = Authority([0.5, 0.5], [1.0, 1.0], priority=priority)
+    gains = drive(auth, 1.5, 1.5, 40.0)
+    k_h, k_v = gains[-1]
+    w = 2 * math.pi / 9.0
+    demand = 1.5 * w / 0.5  # speed share of full compensation
+    first, second = (k_v, k_h) if priority == "vertical" else (k_h, k_v)
+    assert SHARE / demand * 0.95 <= first  # as much as the joints can give...
+    assert first * demand <= SHARE * 1.1  # ...and no more (the envelope decays 10 % between two peaks)
+    assert second == pytest.approx(first)  # here each joint serves one axis: each gets its own joint's share
+    # backing off is gradual: a change of gain moves the joints by at most RATE_SHARE of their speed
+    move = 1.5 * np.abs(np.sin(w * DT * np.arange(1, len(gains)))) / 0.5
+    assert np.all(np.abs(np.diff(gains, axis=0)).max(axis=1) * move <= RATE_SHARE * DT * 1.01)
+
+
+def test_a_shared_joint_serves_the_priority_axis_first():
+    jac = np.array([[1.0], [0.0], [1.0]])  # one joint moves the tip horizontally and vertically
+    auth = Authority([0.5], [10.0], priority="vertical")
+    w = 2 * math.pi / 9.0
+    for i in range(1200):
+        t = i * DT
+        d = (np.array([0.8, 0, 0]) * math.sin(w * t), np.array([0, 0, 0.8]) * math.sin(w * t))
+        r = (np.array([0.8, 0, 0]) * w * math.cos(w * t), np.array([0, 0, 0.8]) * w * math.cos(w * t))
+        k_h, k_v = auth.arm(jac, d, r, t)
+    assert k_v == 1.0 and k_h < 0.2  # the pseudo-inverse splits the joint's motion; vertical keeps it
+
+
+def test_gains_recover_slowly_once_the_sea_calms():
+    auth = Authority([0.5, 0.5], [1.0, 1.0])
+    low = drive(auth, 3.0, 3.0, 30.0)[-1]
+    calm = drive(auth, 0.01, 0.01, 10.0, t0=30.0)
+    rise = calm[-1] - low
+    assert np.all(rise <= RECOVER * 10.0 + 1e-6)  # never faster than RECOVER per second
+
+
+def test_winch_gain_backs_off_beyond_its_limits():
+    auth = Authority([1.0], [1.0], winch=(1.0, 1.0))
+    w = 2 * math.pi / 9.0
+    for i in range(800):
+        k = auth.winch(3.0 * math.sin(w * i * DT), i * DT)  # 2.1 m/s: twice the winch's speed
+    assert 0.2 < k < SHARE / (3.0 * w) * 1.1
+
+
+def test_compensated_target_lies_between_held_and_earth_fixed():
+    crane = load_robot("knuckle")
+    comp = Compensator(crane, "tip+winch")
+    x = np.array([20.0, 5.0, 15.0])
+    comp.authority.k_h, comp.authority.k_v = 0.5, 1.0
+    comp.authority._arm_last = (10.0, np.zeros(4), np.zeros(4))  # gains held: no update this tick
+    comp.update(VesselState(0.0, np.array([0, 0, 1.0, math.radians(3), 0, 0]), np.zeros(6)), 10.0)
+    held = x
+    target = comp.target(x, 10.0, 0.0)
+    comp.authority.k_h = comp.authority.k_v = 1.0
+    full = comp.target(x, 10.0, 0.0)
+    # k_v = 1: the vertical part is full; k_h = 0.5: half of the horizontal part
+    up = np.array([0, math.sin(math.radians(3)), math.cos(math.radians(3))])  # earth z in the rolled frame
+    d = full - held
+    assert np.allclose(target - held, 0.5 * (d - (d @ up) * up) + (d @ up) * up, atol=1e-9)
