@@ -13,10 +13,12 @@ The gains come from a feasibility check over the wave band. Each tick the joint 
 compensation of each part would need (``J^+ d_dot``, at the last command) and their rates of change
 (accelerations) are divided by the joints' limits; a peak-hold envelope (instant attack, decay time
 ``RELEASE``, a few wave periods) keeps the largest share seen, so a gain is set for the waves of the
-last half minute, not the current sample. Vertical comes first: ``k_v`` is the largest gain whose
-envelope stays within ``SHARE`` of every joint's speed and acceleration limit; ``k_h`` gets what is
-left of each joint. The winch's gain is found the same way from the rope's own speed and
-acceleration. A gain falls as fast as the envelope says, but its own change (``k_dot d``) is kept within
+last half minute, not the current sample. One axis comes first (``priority``): its gain is the
+largest whose envelope stays within ``SHARE`` of every joint's speed and acceleration limit, the other
+gets what is left of each joint. Vertical first for ``tip`` compensation; with ``tip+winch`` the winch
+serves the heave, so the arm serves horizontal first (the tip's horizontal motion is what swings the
+hook) and the winch takes up the height the arm gives up. The winch's gain is found the same way from
+the rope's own speed and acceleration. A gain falls as fast as the envelope says, but its own change (``k_dot d``) is kept within
 ``RATE_SHARE`` of the joints' (and the winch's) speeds, and it recovers slowly (``RECOVER`` per second).
 Nothing integrates: the reference is the operator's point plus a share of an exact displacement, so it
 never winds up or drifts from the operator's target, whatever the shaper had to cut.
