@@ -61,6 +61,7 @@ class SeaRun:
     estimate_error: np.ndarray | None = None  # (T, 6) the compensator's vessel pose less the true one
     mru_error: np.ndarray | None = None  # (T, 6) the MRU's latest sample (at the centre of motion) less the truth
     bound_hook_z: float | None = None  # [m] the hook residual the MRU's in-band error alone forces (std)
+    authority_min: float = 1.0  # the lowest compensation authority (dhkit.control.authority) of the run
 
 
 def _violations(robot, cmd, previous=None, tol: float = 1e-9) -> int:
@@ -107,29 +108,32 @@ def axes_of(robot) -> tuple[str, ...]:
     return AXES if robot.end_effector is not None else AXES[:3]
 
 
-def check_duration(duration: float) -> None:
-    """Refuse a run length outside (``SETTLE``, ``MAX_DURATION``] [s]: the error says the bounds."""
-    if not (math.isfinite(duration) and SETTLE < duration <= MAX_DURATION):
-        raise InvalidParameterError(f"duration must be more than the {SETTLE:g} s settling time and at most "
+def check_duration(duration: float, settle: float = SETTLE) -> None:
+    """Refuse a run length outside (``settle``, ``MAX_DURATION``] [s], or a ``settle`` below 0: the error says
+    the bounds."""
+    if not (math.isfinite(settle) and settle >= 0):
+        raise InvalidParameterError(f"settle must be a finite value >= 0 s, got {settle:g}")
+    if not (math.isfinite(duration) and settle < duration <= MAX_DURATION):
+        raise InvalidParameterError(f"duration must be more than the {settle:g} s settling time and at most "
                                     f"{MAX_DURATION:g} s per run, got {duration:g}")
 
 
 def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed: int, dt: float = DEFAULT_DT,
                rao: RAOTable | None = None, motion=None, solver: str = "dls", rope: float | None = None,
                mru_dropout: tuple[float, float] | None = None, mode: str = "position", mru=None,
-               estimator="wave", progress: Callable[[float], None] | None = None) -> SeaRun:
+               estimator="wave", progress: Callable[[float], None] | None = None, settle: float = SETTLE) -> SeaRun:
     """One run of the loop without sockets. ``motion`` overrides the sea (e.g. a replayed MRU log);
     ``mru_dropout`` ``(start, end)`` [s] silences the MRU (the stale test); ``mode`` the controller's
     (``position``: the stick holds the tip at ``x_w``; ``velocity``: a released stick, so only the
     compensation's feed-forward moves the arm); ``mru`` the sensor model the plant reports through (an
     :class:`~dhkit.sea.mru.MRUSpec`; None: the exact pose each tick); ``estimator`` the compensator's
     (``"wave"``, or None for the latest pose as received); ``progress(t)`` after each tick, ``t`` [s]
-    simulated."""
+    simulated; ``settle`` [s] left out of the record at the start."""
     if compensation not in MODES:
         raise InvalidParameterError(f"compensation '{compensation}' is not one of {', '.join(MODES)}")
     if robot.mount is None:
         raise InvalidParameterError(f"robot '{robot.name}' has no <mount>: it stands on fixed ground, not at sea")
-    check_duration(duration)
+    check_duration(duration, settle)
     motion = motion if motion is not None else VesselMotion(wave_components(sea, seed), rao)
     ctrl = Controller(robot, solver, mode=mode)
     sub = robot.end_effector
@@ -175,7 +179,7 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
         rows["theta"].append(st.theta)
         if progress is not None:
             progress(st.t)
-    keep = np.asarray(rows["t"]) >= SETTLE
+    keep = np.asarray(rows["t"]) >= settle
     bound = None
     if mru is not None and comp.mode == "tip+winch":
         bound = in_band_bound(robot, mru, np.asarray(rows["t"]) - dt, np.asarray(rows["truth"]),
@@ -184,7 +188,8 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
     return SeaRun(compensation=compensation, t=arr["t"], tip=arr["tip"], hook=arr["hook"], pose=arr["pose"],
                   rope=arr["rope"], swing=arr["swing"], speed_use=arr["use"], theta=arr["theta"],
                   saturation=comp.saturation, limit_violations=violations, stale_ticks=comp.stale_ticks,
-                  estimate_error=_wrap_angles(arr["est"]), mru_error=_wrap_angles(arr["raw"]), bound_hook_z=bound)
+                  estimate_error=_wrap_angles(arr["est"]), mru_error=_wrap_angles(arr["raw"]), bound_hook_z=bound,
+                  authority_min=comp.authority.lowest if comp.enabled else 1.0)
 
 
 def _wrap_angles(err: np.ndarray) -> np.ndarray:
@@ -276,6 +281,7 @@ def summarize(robot, sea: SeaState, runs: dict[str, SeaRun], *, seed: int, durat
             "saturation": r.saturation,  # speed or acceleration limit reached
             "limit_violations": r.limit_violations,
             "stale_ticks": r.stale_ticks,
+            "authority_min": r.authority_min,  # 1: full compensation throughout; less: it backed off (graceful)
             "std": {a: std[a] for a in axes},
             "speed_use_max": float(r.speed_use.max()) if r.speed_use.size else 0.0,
             "speed_use_mean": float(r.speed_use.mean()) if r.speed_use.size else 0.0,
