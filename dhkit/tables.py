@@ -141,18 +141,21 @@ def read_numeric_csv(
 
 TARGET_COLUMNS = ("x", "y", "z")  # [m]
 POSE_COLUMNS = (*TARGET_COLUMNS, "roll", "pitch", "yaw")  # [m], then roll-pitch-yaw [rad]
+QUATERNION_COLUMNS = (*TARGET_COLUMNS, "qx", "qy", "qz", "qw")  # [m], then a quaternion, scalar last
 
 
 def read_targets(path: str | Path, *, pose: bool = True) -> NumericTable:
-    """An IK target list: the header ``x,y,z`` [m] or, with ``pose``, ``x,y,z,roll,pitch,yaw`` [m, rad].
+    """An IK target list: the header ``x,y,z`` [m] or, with ``pose``, ``x,y,z,roll,pitch,yaw`` [m, rad]
+    or ``x,y,z,qx,qy,qz,qw`` [m, a quaternion with the scalar last; normalised by the solver].
 
-    The columns of the returned table are :data:`TARGET_COLUMNS` or :data:`POSE_COLUMNS`, in that order;
-    ``table.data[:, :3]`` are the positions. The one reader of target files (``dhkit ik --targets``, studies).
+    The columns of the returned table are :data:`TARGET_COLUMNS`, :data:`POSE_COLUMNS` or
+    :data:`QUATERNION_COLUMNS`, in that order; ``table.data[:, :3]`` are the positions. The one reader
+    of target files (``dhkit ik --targets``, studies).
     """
-    allowed = POSE_COLUMNS if pose else TARGET_COLUMNS
-    valid = ("the header is x,y,z (metres) or x,y,z,roll,pitch,yaw (metres, radians)" if pose
-             else "the header is x,y,z (metres)")
+    allowed = (*POSE_COLUMNS, *QUATERNION_COLUMNS[3:]) if pose else TARGET_COLUMNS
+    valid = ("the header is x,y,z (metres), x,y,z,roll,pitch,yaw (metres, radians) or x,y,z,qx,qy,qz,qw "
+             "(metres, a quaternion)" if pose else "the header is x,y,z (metres)")
     table = read_numeric_csv(path, what="targets file", valid_columns=valid, is_valid_column=lambda n: n in allowed)
-    if table.columns not in ((TARGET_COLUMNS, POSE_COLUMNS) if pose else (TARGET_COLUMNS,)):
+    if table.columns not in ((TARGET_COLUMNS, POSE_COLUMNS, QUATERNION_COLUMNS) if pose else (TARGET_COLUMNS,)):
         raise TableFileError(f"{path}:{table.header_line}: {valid}, in that order; got '{','.join(table.columns)}'")
     return table

@@ -133,8 +133,8 @@ def test_a_study_reads_a_targets_file_as_dhkit_ik_does(tmp_path: Path):
     (tmp_path / "pts.csv").write_bytes("\ufeff# two targets\nX,Y,Z\n0.2,0.0,0.3\n0.1,0.1,0.3\n".encode())
     (tmp_path / "s.toml").write_text('robots = ["youbot"]\n[targets]\ncsv = "pts.csv"\n[[solvers]]\nname = "dls"\n')
     (cell,) = load_study(tmp_path / "s.toml").cells()
-    points, rpy = ik_reader(tmp_path / "pts.csv")
-    assert rpy is None and np.array_equal(cell.points, points)
+    points, rpy, quaternions = ik_reader(tmp_path / "pts.csv")
+    assert rpy is None and quaternions is None and np.array_equal(cell.points, points)
     (tmp_path / "pts.csv").write_text("x,y,z,roll,pitch,yaw\n0.2,0,0.3,0,0,0\n", encoding="utf-8")
     with pytest.raises(StudyError, match=r"pts.csv:1: unknown column 'roll'; the header is x,y,z \(metres\)"):
         load_study(tmp_path / "s.toml")

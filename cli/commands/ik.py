@@ -34,17 +34,22 @@ EXIT_MISSED = 3  # ik: the answer is further than the tolerance from the best ac
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON (SI units: m, rad, s); keys in docs/cli-json.md.")]
 
 
-def read_targets_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
-    """Targets ``(N, 3)`` [m] and orientations ``(N, 3)`` [rad] (or ``None``) from a CSV whose header is
-    ``x,y,z`` or ``x,y,z,roll,pitch,yaw``; read by :mod:`dhkit.tables`, errors name ``file:line``."""
-    from dhkit.tables import read_targets
+def read_targets_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Targets ``(N, 3)`` [m], roll-pitch-yaw ``(N, 3)`` [rad] or None, quaternions ``(N, 4)`` ``(x, y, z, w)``
+    or None, from a CSV whose header is ``x,y,z``, ``x,y,z,roll,pitch,yaw`` or ``x,y,z,qx,qy,qz,qw``;
+    read by :mod:`dhkit.tables`, errors name ``file:line``."""
+    from dhkit.tables import QUATERNION_COLUMNS, TableFileError, read_targets
 
     table = read_targets(path)
     for row in range(len(table)):
         for j, name in enumerate(TARGET_COLUMNS):
             check_target_value(table.data[row, j], where=table.where(row, name))
     rpy = table.data[:, 3:6] if table.columns == POSE_COLUMNS else None
-    return table.data[:, :3], rpy
+    quaternions = table.data[:, 3:7] if table.columns == QUATERNION_COLUMNS else None
+    if quaternions is not None:
+        for row in np.flatnonzero(np.linalg.norm(quaternions, axis=1) < 1e-9):
+            raise TableFileError(f"{table.where(row, 'qx')}: the quaternion qx,qy,qz,qw is zero; it needs a non-zero norm")
+    return table.data[:, :3], rpy, quaternions
 
 
 def check_target_value(value: float, *, where: str) -> None:
@@ -279,18 +284,19 @@ def register(app: typer.Typer) -> None:
         if time_limit is not None:
             params["time_limit"] = time_limit
         if targets is not None:
-            points, rows_rpy = read_targets_csv(targets)
-            if rows_rpy is not None and rpy is not None:
-                fail(f"{targets} has roll,pitch,yaw columns: leave out --rpy (or the columns)")
+            points, rows_rpy, rows_quat = read_targets_csv(targets)
+            if (rows_rpy is not None or rows_quat is not None) and rpy is not None:
+                fail(f"{targets} has orientation columns: leave out --rpy (or the columns)")
         else:
-            points, rows_rpy = np.array([xyz], dtype=float), None
+            points, rows_rpy, rows_quat = np.array([xyz], dtype=float), None, None
         rpy_rad = rows_rpy
         if rpy_rad is None and rpy is not None:  # --rpy [deg] asks every target for the same orientation
             rpy_rad = np.tile(np.radians(rpy), (len(points), 1))
         _ = r.workspace  # computed (and cached) here, not inside the first timed solve
         s = make_solver(name, r, **params)
         # each warm-starts from the previous
-        results = [s.position(p, rpy=None if rpy_rad is None else rpy_rad[i]) for i, p in enumerate(points)]
+        results = [s.position(p, rpy=None if rpy_rad is None else rpy_rad[i],
+                              rotation=None if rows_quat is None else rows_quat[i]) for i, p in enumerate(points)]
         ref = None
         if reference:
             try:
@@ -303,6 +309,9 @@ def register(app: typer.Typer) -> None:
         if rpy_rad is not None:  # the asked orientation beside its orientation_error [rad]
             for rec, angles in zip(records, rpy_rad):
                 rec["target_rpy"] = [float(a) for a in angles]
+        if rows_quat is not None:  # the asked orientation (normalised) beside its orientation_error [rad]
+            for rec, quat in zip(records, rows_quat):
+                rec["target_quaternion"] = [float(v) for v in quat / np.linalg.norm(quat)]
         if json_out:
             print_json(records if targets is not None else records[0])
         else:

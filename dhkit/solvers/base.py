@@ -145,17 +145,20 @@ class Solver(ABC):
 
     # ---- eq. (3): theta_d = f_p^-1(x_ds) ------------------------------------------------------------
     def position(self, x_target, *, q_seed=None, rpy=None, orientation_weight: float | None = None,
-                 time_limit: float | None = None) -> IKResult:
-        """Joint positions for tool position ``x_target`` ``(3,)`` [m] (optionally roll-pitch-yaw [rad]).
+                 time_limit: float | None = None, rotation=None) -> IKResult:
+        """Joint positions for tool position ``x_target`` ``(3,)`` [m], optionally with an orientation.
 
+        The orientation is ``rpy`` (roll-pitch-yaw [rad]) or ``rotation``: a 3x3 rotation matrix, a 4x4
+        transform (its rotation part), a quaternion ``(x, y, z, w)`` or a Pinocchio ``SE3``
+        (:func:`dhkit.model.rotation.as_rotation`; used as given, no Euler angles in between).
+        ``x_target`` may itself be a full pose, a 4x4 transform or an ``SE3``: then it gives both.
         ``q_seed`` defaults to the previous solution (warm start), then to the robot's home.
         """
         start = self.clock()
-        target = _vector(x_target, 3, "x_target")
+        target, rotation = _pose_target(x_target, rpy, rotation)
         if q_seed is None:
             q_seed = self._last_q if self._last_q is not None else self.robot.home
         q_seed = self.robot.clamp(self.robot.check_q(q_seed))
-        rotation = rpy_matrix(*_vector(rpy, 3, "rpy")) if rpy is not None else None
         weight = self.orientation_weight if orientation_weight is None else float(orientation_weight)
         if rotation is not None and weight == 0.0:
             weight = 0.1 * self.robot.workspace.reach  # 1 rad counts like 10 % of the reach
@@ -166,7 +169,7 @@ class Solver(ABC):
 
     # ---- eq. (4): thetadot_d = f_v^-1(theta_a, xdot_ds) ---------------------------------------------
     def velocity(self, q_actual, xdot_target, dt: float, *, rpy=None, orientation_weight=None,
-                 time_limit: float | None = None) -> IKResult:
+                 time_limit: float | None = None, rotation=None) -> IKResult:
         """Joint velocities moving the tool at ``xdot_target`` ``(3,)`` [m/s] for ``dt`` [s].
 
         The paper's eq. (7) target ``x_t = x_a + xdot dt`` solved from ``q_actual``, then eq. (9)
@@ -178,7 +181,7 @@ class Solver(ABC):
             raise InvalidParameterError(f"dt must be > 0 s, got {dt}")
         x_actual = self.robot.position(q_actual)
         result = self.position(x_actual + xdot * dt, q_seed=self.robot.clamp(q_actual), rpy=rpy,
-                               orientation_weight=orientation_weight, time_limit=time_limit)
+                               orientation_weight=orientation_weight, time_limit=time_limit, rotation=rotation)
         qdot = (result.q - q_actual) / dt
         return _replace(result, qdot=qdot)
 
@@ -271,6 +274,24 @@ def parse_weights(value, what: str = "weights") -> np.ndarray:
 def weigh(request: SolveRequest, error: np.ndarray) -> np.ndarray:
     """Position errors ``(..., 3)`` times the request's normalised weights (unchanged when unweighted)."""
     return error if request.weights is None else error * request.weights
+
+
+def _pose_target(x_target, rpy, rotation) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(target (3,), rotation (3, 3) or None)`` of :meth:`Solver.position`'s arguments."""
+    from dhkit.model.rotation import as_pose, as_rotation
+
+    full = as_pose(x_target, "x_target")
+    given = [name for name, v in (("rpy", rpy), ("rotation", rotation)) if v is not None]
+    if full is not None:
+        given = ["a pose as x_target", *given]
+    if len(given) > 1:
+        raise InvalidParameterError(f"give one orientation, not {' and '.join(given)}")
+    if full is not None:
+        return _vector(full[0], 3, "x_target"), full[1]
+    target = _vector(x_target, 3, "x_target")
+    if rpy is not None:
+        return target, rpy_matrix(*_vector(rpy, 3, "rpy"))
+    return target, None if rotation is None else as_rotation(rotation, "rotation")
 
 
 def _vector(value, n: int, what: str) -> np.ndarray:
