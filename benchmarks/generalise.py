@@ -129,24 +129,41 @@ def run_one(robot, name: str, targets, order: str, seed: int):
             errors[k] = float(np.linalg.norm(robot.position(q) - targets[i]))
             claimed[k] = errors[k] <= tolerance
         return errors, (times, cpu), inside, claimed, tolerance, idx
+    return run_orders(robot, name, targets, [order], seed)[order]
+
+
+def run_orders(robot, name: str, targets, orders, seed: int) -> dict:
+    """:func:`run_one`'s tuple per order for dhkit solver spec ``name``, the orders interleaved: one
+    solver per order, and each target (they share the seeded visiting order unless ``path``) goes to
+    every order's solver in turn before the next, so that the machine's load hits every order alike."""
     from dhkit.reports.bench import solver_spec
 
     solver_name, params = solver_spec(name)  # "memetic:evidence_steps=6" works too
-    solver = make_solver(solver_name, robot, **{"seed": seed, **params})
-    if hasattr(solver, "prepare"):
-        solver.prepare()  # the memetic archive: once per instance, as a controller does at start
-    solver.position(targets[idx[0]])  # warms caches outside the timing
-    solver.reset()
-    for k, i in enumerate(idx):
-        if order == "cold":
-            solver.reset()
-        start_cpu = time.thread_time()
-        res = solver.position(targets[i])
-        times[k], cpu[k] = res.time_s, time.thread_time() - start_cpu
-        errors[k] = float(np.linalg.norm(robot.position(res.q) - targets[i]))  # re-checked by FK
-        inside[k] = robot.within_limits(res.q, tol=0.0)
-        claimed[k] = res.success
-    return errors, (times, cpu), inside, claimed, solver.tolerance, idx
+    runs = {}
+    for order in orders:
+        idx = visiting_order(targets, order, seed)
+        solver = make_solver(solver_name, robot, **{"seed": seed, **params})
+        if hasattr(solver, "prepare"):
+            solver.prepare()  # the memetic archive: once per instance, as a controller does at start
+        solver.position(targets[idx[0]])  # warms caches outside the timing
+        solver.reset()
+        runs[order] = (solver, idx, np.empty(len(idx)), np.empty(len(idx)), np.empty(len(idx)),
+                       np.ones(len(idx), bool), np.zeros(len(idx), bool))
+    for k in range(len(targets)):
+        for j in range(len(orders)):
+            order = orders[(k + j) % len(orders)]
+            solver, idx, errors, times, cpu, inside, claimed = runs[order]
+            i = idx[k]
+            if order == "cold":
+                solver.reset()
+            start_cpu = time.thread_time()
+            res = solver.position(targets[i])
+            times[k], cpu[k] = res.time_s, time.thread_time() - start_cpu
+            errors[k] = float(np.linalg.norm(robot.position(res.q) - targets[i]))  # re-checked by FK
+            inside[k] = robot.within_limits(res.q, tol=0.0)
+            claimed[k] = res.success
+    return {order: (errors, (times, cpu), inside, claimed, solver.tolerance, idx)
+            for order, (solver, idx, errors, times, cpu, inside, claimed) in runs.items()}
 
 
 def check_reference(robot, targets, best, sample: int, seed: int) -> float:
@@ -166,7 +183,6 @@ def pose_suite(first: int, arms: int, count: int, names, console) -> None:
                         f"{', '.join(map(str, seeds))}), {count} poses each")
     for col in ("solver", "arm", "n", "solved", "rate", "avg ms", "med ms", "p95 ms", "cpu avg", "viol", "wrong"):
         table.add_column(col, justify="left" if col in ("solver", "arm") else "right")
-    from dhkit.model.dh import matrix_rpy
 
     for name in names:
         for seed in seeds:
@@ -181,7 +197,7 @@ def pose_suite(first: int, arms: int, count: int, names, console) -> None:
             for q in rng.uniform(robot.lower, robot.upper, size=(count, robot.n)):
                 goal = robot.fk(q)
                 start_cpu = time.thread_time()
-                res = solver.position(goal[:3, 3], rpy=matrix_rpy(goal[:3, :3]), q_seed=mid)
+                res = solver.position(goal[:3, 3], rotation=goal[:3, :3], q_seed=mid)
                 cpu.append(time.thread_time() - start_cpu)
                 times.append(res.time_s)
                 got = robot.fk(res.q)
@@ -234,8 +250,12 @@ def main(argv=None) -> int:
                 : args.peer_targets - args.peer_targets // 2].tolist() if name == "ikpy" else None
             t_run = np.array(use) if use is not None else targets
             b_run = best_achievable(robot, t_run) if use is not None else best
+            if name == "ikpy":
+                done = {order: run_one(robot, name, t_run, order, seed=first + r_index) for order in orders}
+            else:
+                done = run_orders(robot, name, t_run, orders, seed=first + r_index)
             for order in orders:
-                err, times, inside, claimed, tol, idx = run_one(robot, name, t_run, order, seed=first + r_index)
+                err, times, inside, claimed, tol, idx = done[order]
                 s = stats[(name, order)]
                 s["err"].append(err)
                 s["best"].append(b_run[idx])

@@ -58,8 +58,8 @@ def test_the_same_pose_in_each_form_gives_the_same_answer(ur5e):
     q_true = ur5e.lower + np.array([0.3, 0.6, 0.45, 0.7, 0.2, 0.55]) * (ur5e.upper - ur5e.lower)
     t = ur5e.fk(q_true)
     p, r = t[:3, 3], t[:3, :3]
-    forms = {"matrix": dict(rotation=r), "transform": dict(rotation=t), "quaternion": dict(rotation=matrix_quaternion(r)),
-             "se3": dict(rotation=pin.SE3(r, p)), "rpy": dict(rpy=matrix_rpy(r))}
+    forms = {"matrix": dict(rotation=r), "transform": dict(rotation=t),
+             "quaternion": dict(rotation=matrix_quaternion(r)), "se3": dict(rotation=pin.SE3(r, p)), "rpy": dict(rpy=matrix_rpy(r))}
     s = _solver(ur5e)
     answers = {}
     for name, kw in forms.items():
@@ -105,7 +105,8 @@ def test_ik_targets_reads_quaternion_columns(ur5e, tmp_path):
     x, y, z, w = map(float, matrix_quaternion(t[:3, :3]))
     csv = tmp_path / "poses.csv"
     # the scalar last; a non-unit quaternion is normalised
-    csv.write_text(f"x,y,z,qx,qy,qz,qw\n{float(t[0, 3])!r},{float(t[1, 3])!r},{float(t[2, 3])!r},{2 * x!r},{2 * y!r},{2 * z!r},{2 * w!r}\n")
+    row = ",".join(repr(float(v)) for v in (*t[:3, 3], 2 * x, 2 * y, 2 * z, 2 * w))
+    csv.write_text(f"x,y,z,qx,qy,qz,qw\n{row}\n")
     out = CliRunner().invoke(app, ["ik", "ur5e", "--targets", str(csv), "--solver", "memetic", "--tolerance",
                                    "1e-5", "--json", "--no-reference"])
     assert out.exit_code == 0, out.output

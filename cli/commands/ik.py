@@ -48,7 +48,8 @@ def read_targets_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None, np.ndar
     quaternions = table.data[:, 3:7] if table.columns == QUATERNION_COLUMNS else None
     if quaternions is not None:
         for row in np.flatnonzero(np.linalg.norm(quaternions, axis=1) < 1e-9):
-            raise TableFileError(f"{table.where(row, 'qx')}: the quaternion qx,qy,qz,qw is zero; it needs a non-zero norm")
+            raise TableFileError(f"{table.where(row, 'qx')}: the quaternion qx,qy,qz,qw is zero; "
+                                 "it needs a non-zero norm")
     return table.data[:, :3], rpy, quaternions
 
 

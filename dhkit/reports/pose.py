@@ -24,14 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
-from dhkit.model.dh import matrix_rpy
-
 POSITION_TOL = 1e-5  # [m]
 ORIENTATION_TOL = 1e-5  # [rad]
 TIME_LIMIT = 5e-3  # [s] per solve
 SAMPLES = 10_000
 ARMS = ("ur5e", "panda", "iiwa14", "irb120", "puma560", "gen3")
-PEERS = ("placo", "ikpy", "rtb", "pink", "mink")
+PEERS = ("placo", "ikpy", "rtb", "tracik", "pink", "mink")
 # TRAC-IK's published figures with this protocol (C++; as quoted in issue 10): solve rate [%] and
 # average time [ms]. Their UR5 is the closest to our ur5e (the same layout, other lengths).
 TRAC_IK = {"ur5e": ("UR5", 99.17, 0.37), "panda": ("Panda", 99.88, 0.37), "iiwa14": ("iiwa 14", 99.92, 0.28),
@@ -55,6 +53,7 @@ class PoseRow:
     wrong_claims: int | None = None  # success claimed but the FK re-check fails (None: no claim given)
     over_time: int | None = None  # answers that took longer than the budget
     note: str | None = None
+    mean_cpu_s: float | None = None  # the process's CPU time per solve, all threads (TRAC-IK runs two)
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -96,7 +95,7 @@ class _DhkitSolver:
             prepare()  # outside the timed solves, as a controller does at start
 
     def solve(self, target, q_seed):
-        res = self.solver.position(target[:3, 3], q_seed=q_seed, rpy=matrix_rpy(target[:3, :3]))
+        res = self.solver.position(target[:3, 3], q_seed=q_seed, rotation=target[:3, :3])  # no Euler angles
         # the solver's own claim: its success flag (1e-5 m and 1e-5 rad); the FK re-check checks both again
         return res.q, bool(res.success), bool(res.success)
 
@@ -279,7 +278,67 @@ class MinkPeer:
         return np.array(self.config.q), converged, converged
 
 
-PEER_CLASSES = {"placo": PlacoPeer, "ikpy": IkpyPeer, "rtb": RTBPeer, "pink": PinkPeer, "mink": MinkPeer}
+class _QuietStdout:
+    """Silences the C++ side's writes to file descriptor 1 (TRAC-IK prints on a failed solve)."""
+
+    def __enter__(self):
+        import os
+        import sys
+
+        sys.stdout.flush()
+        self.saved = os.dup(1)
+        self.null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(self.null, 1)
+        return self
+
+    def __exit__(self, *exc):
+        import os
+
+        os.dup2(self.saved, 1)
+        os.close(self.saved)
+        os.close(self.null)
+
+
+class TracIKPeer:
+    """TRAC-IK (C++: KDL's Newton with random restarts and an SQP, run in two threads, first answer
+    wins), the PyPI binding ``pytracik`` on the robot's URDF (``Robot.to_urdf()``, the same FK), solve
+    type Speed, its own 5 ms timeout. Its epsilon bounds each of the six twist components, so it gets
+    ``1e-5 / sqrt(3)``: then its success means ``|dp| <= 1e-5`` m and ``|dw| <= 1e-5`` rad, the norm
+    test used here. The binding's quirks, handled: joint limits read from the URDF as C++ float (set
+    again in double), a failed solve returns garbage (the seed is the answer then), and the C++ side
+    writes to stdout (silenced at the file-descriptor level while solving)."""
+
+    label = "TRAC-IK (C++, Speed, eps 1e-5/sqrt 3)"
+
+    def __init__(self, robot):
+        import pytracik
+
+        from dhkit.model.rotation import matrix_quaternion
+
+        self.pytracik, self.quaternion = pytracik, matrix_quaternion
+        with tempfile.TemporaryDirectory() as folder, _QuietStdout():
+            path = Path(folder) / "robot.urdf"
+            path.write_text(robot.to_urdf())
+            self.solver = pytracik.TRAC_IK("base_link", "tool", path.read_text(), TIME_LIMIT,
+                                           POSITION_TOL / math.sqrt(3.0), pytracik.SolveType.Speed)
+        if pytracik.get_num_joints(self.solver) != robot.n:
+            raise RuntimeError(f"TRAC-IK sees {pytracik.get_num_joints(self.solver)} joints, the robot has {robot.n}")
+        pytracik.set_joint_limits(self.solver, [float(v) for v in robot.lower], [float(v) for v in robot.upper])
+        q = robot.lower + 0.37 * (robot.upper - robot.lower)
+        if not np.allclose(np.asarray(pytracik.fk(self.solver, q)), robot.fk(q), atol=1e-9):
+            raise RuntimeError("TRAC-IK's FK (KDL on the URDF) differs from dhkit's")
+
+    def solve(self, target, q_seed):
+        x, y, z, w = self.quaternion(target[:3, :3])
+        p = target[:3, 3]
+        with _QuietStdout():
+            r = self.pytracik.ik(self.solver, q_seed, float(p[0]), float(p[1]), float(p[2]), x, y, z, w)
+        ok = bool(r[0] >= 0)
+        return (np.asarray(r[1:], dtype=float) if ok else q_seed), ok, ok
+
+
+PEER_CLASSES = {"placo": PlacoPeer, "ikpy": IkpyPeer, "rtb": RTBPeer, "tracik": TracIKPeer, "pink": PinkPeer,
+                "mink": MinkPeer}
 
 
 def make_peer(name: str, robot):
@@ -287,17 +346,19 @@ def make_peer(name: str, robot):
 
 
 # ---- the run --------------------------------------------------------------------------------------
-def run_one(robot, entry, label: str, qs_targets) -> PoseRow:
-    """Every target through ``entry.solve`` from the mid-limit pose, re-checked by FK."""
-    _qs, targets = qs_targets
-    seed = mid_pose(robot)
-    times, solved, accurate, violations, wrong, over = [], 0, 0, 0, 0, 0
-    any_claim = False
-    for target in targets:
-        start = time.perf_counter()
-        q, _success, claimed = entry.solve(target, seed.copy())
-        elapsed = time.perf_counter() - start
-        times.append(elapsed)
+class _Tally:
+    """One entry's counts over the targets, as :func:`run_one` and the interleaved run keep them."""
+
+    def __init__(self, robot):
+        self.robot = robot
+        self.times, self.cpu = [], []
+        self.solved = self.accurate = self.violations = self.wrong = self.over = 0
+        self.any_claim = False
+
+    def add(self, target, q, claimed, elapsed: float, cpu: float) -> None:
+        robot = self.robot
+        self.times.append(elapsed)
+        self.cpu.append(cpu)
         q = np.asarray(q, dtype=float)
         inside = bool(np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9))
         ok = False
@@ -305,43 +366,73 @@ def run_one(robot, entry, label: str, qs_targets) -> PoseRow:
             pos, rot = pose_error(robot, q, target)
             ok = pos <= POSITION_TOL and rot <= ORIENTATION_TOL and inside
         in_time = elapsed <= TIME_LIMIT * 1.02  # the last iteration may run a little over the budget
-        violations += not inside
-        over += not in_time
+        self.violations += not inside
+        self.over += not in_time
         if claimed is not None:
-            any_claim = True
-            wrong += bool(claimed) and not ok
-        solved += ok and in_time
-        accurate += ok
-    t = np.array(times)
-    n = len(targets)
-    return PoseRow(robot=robot.name, solver=label, samples=n, solved=solved, rate=solved / n, accurate=accurate,
-                   mean_time_s=float(t.mean()), median_time_s=float(np.median(t)),
-                   p95_time_s=float(np.percentile(t, 95)), violations=violations,
-                   wrong_claims=wrong if any_claim else None, over_time=over)
+            self.any_claim = True
+            self.wrong += bool(claimed) and not ok
+        self.solved += ok and in_time
+        self.accurate += ok
+
+    def row(self, label: str) -> PoseRow:
+        t, n = np.array(self.times), len(self.times)
+        return PoseRow(robot=self.robot.name, solver=label, samples=n, solved=self.solved, rate=self.solved / n,
+                       accurate=self.accurate, mean_time_s=float(t.mean()), median_time_s=float(np.median(t)),
+                       p95_time_s=float(np.percentile(t, 95)), violations=self.violations,
+                       wrong_claims=self.wrong if self.any_claim else None, over_time=self.over,
+                       mean_cpu_s=float(np.mean(self.cpu)))
+
+
+def _timed(entry, target, seed):
+    """``(q, claimed, wall [s], CPU [s])`` of one solve; CPU is the process's, all threads together."""
+    cpu0, start = time.process_time(), time.perf_counter()
+    q, _success, claimed = entry.solve(target, seed.copy())
+    elapsed = time.perf_counter() - start
+    return q, claimed, elapsed, time.process_time() - cpu0
+
+
+def run_one(robot, entry, label: str, qs_targets) -> PoseRow:
+    """Every target through ``entry.solve`` from the mid-limit pose, re-checked by FK."""
+    _qs, targets = qs_targets
+    seed, tally = mid_pose(robot), _Tally(robot)
+    for target in targets:
+        q, claimed, elapsed, cpu = _timed(entry, target, seed)
+        tally.add(target, q, claimed, elapsed, cpu)
+    return tally.row(label)
 
 
 def run_pose_benchmark(robots, solvers, *, peers=PEERS, samples: int = SAMPLES, seed: int = 0,
                        progress: Callable[[PoseRow], None] | None = None) -> list[PoseRow]:
-    """Rows for every robot x (dhkit solver, then peer). ``solvers`` are ``(name, params)`` pairs."""
+    """Rows for every robot x (dhkit solver, then peer). ``solvers`` are ``(name, params)`` pairs.
+
+    Interleaved: each target goes to every solver in turn (the first one rotating from target to
+    target) before the next target, so that a change of the machine's load hits every row alike."""
     rows = []
     for robot in robots:
-        targets = pose_targets(robot, samples, seed)
-        entries = []
-        for name, params in solvers:
-            entries.append((name, lambda robot=robot, name=name, params=params: _DhkitSolver(robot, name, params)))
-        for name in peers:
-            entries.append((name, lambda robot=robot, name=name: make_peer(name, robot)))
-        for name, factory in entries:
+        targets = pose_targets(robot, samples, seed)[1]
+        factories = [(name, lambda robot=robot, name=name, params=params: _DhkitSolver(robot, name, params))
+                     for name, params in solvers]
+        factories += [(name, lambda robot=robot, name=name: make_peer(name, robot)) for name in peers]
+        slots = []  # (row, None) for a skipped entry, (entry, tally) for a live one, in the given order
+        for name, factory in factories:
             try:
-                entry = factory()
+                slots.append((factory(), _Tally(robot)))
             except ImportError as exc:
-                row = PoseRow(robot=robot.name, solver=name, samples=samples,
-                              note=f"skipped: not installed ({exc.name or exc}); pip install -e '.[peers]'")
+                slots.append((PoseRow(robot=robot.name, solver=name, samples=samples,
+                                      note=f"skipped: not installed ({exc.name or exc}); pip install -e '.[peers]'"),
+                              None))
             except Exception as exc:  # a peer that cannot model this robot: say so, keep going
-                row = PoseRow(robot=robot.name, solver=name, samples=samples,
-                              note=f"skipped: {type(exc).__name__}: {exc}")
-            else:
-                row = run_one(robot, entry, getattr(entry, "label", name), targets)
+                slots.append((PoseRow(robot=robot.name, solver=name, samples=samples,
+                                      note=f"skipped: {type(exc).__name__}: {exc}"), None))
+        live = [(entry, tally) for entry, tally in slots if tally is not None]
+        start_q = mid_pose(robot)
+        for k, target in enumerate(targets):
+            for j in range(len(live)):
+                entry, tally = live[(k + j) % len(live)]
+                q, claimed, elapsed, cpu = _timed(entry, target, start_q)
+                tally.add(target, q, claimed, elapsed, cpu)
+        for (entry, tally), (name, _) in zip(slots, factories):
+            row = entry if tally is None else tally.row(getattr(entry, "label", name))
             rows.append(row)
             if progress is not None:
                 progress(row)
