@@ -3,11 +3,10 @@
 The BioIK idea (evolution for the global search, a gradient step for the local one), shaped for a
 100-500 Hz loop. Each solve reads top-down in :meth:`MemeticSolver._solve`, one module per stage:
 
-1. :mod:`~dhkit.solvers.memetic.fast_path`: bounded damped Gauss-Newton/Newton from the start, which
-   is the seed when warm (the previous solution, or the given ``q_seed``) unless that seed is *far*:
-   its tool point is more than twice as far from the target as the archive's nearest optimum (plus
-   2 % of the workspace diagonal), when the cold start is used at once. A cold start (no previous
-   solution, no ``q_seed``) begins at the archive's optimum nearest to the target. A pose target
+1. :mod:`~dhkit.solvers.memetic.fast_path`: bounded damped Gauss-Newton/Newton from the start. A cold
+   start (no previous solution, no ``q_seed``) begins at the archive's optimum nearest to the target;
+   a warm seed (the previous solution, or the given ``q_seed``) is one more candidate: whichever of the
+   seed and that optimum has its tool point nearer the target goes first, the other if it stalls. A pose target
    (orientation given) that does not converge gets up to ``pose_restarts`` fresh uniform starts within
    the time limit (TRAC-IK's recipe). Most targets end here: ``converged``.
 2. :mod:`~dhkit.solvers.memetic.archive` and :mod:`~dhkit.solvers.memetic.evidence`: if it stalls
@@ -48,7 +47,6 @@ BOUNDS = {
 }
 ARCHIVE_MEMORY = 1 << 30  # [bytes] the archive's arrays may not need more
 RESTART_BATCH = 8  # pose restarts per compiled call: the deadline is checked between batches
-FAR_RATIO, FAR_SLACK = 2.0, 0.02  # a warm seed is far when |p(seed) - t| > 2 |p(archive) - t| + 2 % of the diagonal
 
 __all__ = ["BOUNDS", "MemeticSolver"]
 
@@ -194,18 +192,22 @@ class MemeticSolver(Solver):
         finally:
             self._cold = False
 
-    def _start(self, request: SolveRequest) -> np.ndarray:
-        """The fast path's start: the seed, unless the solve is cold or the seed is far (then the
-        archive's optimum nearest to the target)."""
+    def _starts(self, request: SolveRequest) -> tuple[np.ndarray, np.ndarray | None]:
+        """The fast path's first start and its alternative (None: there is none).
+
+        Cold: the archive's optimum nearest to the target, alone. Warm: the seed is one candidate beside
+        the cold start, not a replacement: whichever of the two has its tool point nearer the target goes
+        first, the other is tried if that one does not reach the goal. So a seed that is no better than
+        the cold start costs nothing, and a near one (a path, a control loop) is used at once."""
         if not self._uses_archive:
-            return request.q_seed
+            return request.q_seed, None
         q_archive, d_archive = self._archive.nearest(self.robot.workspace, request.target)
         if self._cold:
-            return q_archive
+            return q_archive, None
         d_seed = float(np.linalg.norm(self.robot.position(request.q_seed) - request.target))
-        if d_seed > FAR_RATIO * d_archive + FAR_SLACK * self.robot.workspace.scale:
-            return q_archive
-        return request.q_seed
+        if d_seed <= d_archive:
+            return request.q_seed, q_archive
+        return q_archive, request.q_seed
 
     @cached_property
     def _compiled(self):
@@ -273,11 +275,11 @@ class MemeticSolver(Solver):
 
     def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
         kin, deadline = self.kin, request.deadline
-        # 1. fast path (from the seed, or the archive when cold or far; a far seed gets its turn if that stalls)
-        start = self._start(request)
+        # 1. fast path: the nearer (to the target) of the seed and the archive optimum first, the other if that stalls
+        start, other = self._starts(request)
         q, err, stat, iterations, hit = self._refine(start, request)
-        if not hit and not self._cold and start is not request.q_seed:
-            q_s, err_s, stat_s, it_s, hit = self._refine(request.q_seed, request)
+        if not hit and other is not None:
+            q_s, err_s, stat_s, it_s, hit = self._refine(other, request)
             iterations += it_s
             if hit or err_s < err:
                 q, err, stat = q_s, err_s, stat_s
