@@ -3,8 +3,8 @@
 Per arm: ``samples`` (10 000 in the protocol) joint vectors drawn uniformly inside the limits (seeded),
 their FK as the targets (so every target is reachable), the full pose requested at 1e-5 (position in
 m, orientation in rad), every solve seeded from the nominal pose midway between the joint limits and
-cut at 5 ms. Every answer is re-checked by FK here: a solve counts when its position error is within
-1e-5 m, its orientation error within 1e-5 rad, its joints inside the limits and its time within the
+cut at 5 ms, keep-out zones off (the peers know none). Every answer is re-checked by FK here: a
+solve counts when its position error is within 1e-5 m, its orientation error within 1e-5 rad, its joints inside the limits and its time within the
 budget. Per solver: solve rate, average, median and p95 time, joint-limit violations, and wrong success
 claims (the solver said success, the FK re-check says no).
 
@@ -88,8 +88,9 @@ class _DhkitSolver:
 
         self.label = getattr(name, "name", name)
         _ = robot.workspace  # cached: computed here, not inside the first timed solve
+        # zones off, as in the protocol: the peers know no keep-out zones, and a target inside one is no miss
         self.solver = make_solver(name, robot, tolerance=POSITION_TOL, orientation_tolerance=ORIENTATION_TOL,
-                                  time_limit=TIME_LIMIT, **params)
+                                  time_limit=TIME_LIMIT, **{"zones": False, **params})
         prepare = getattr(self.solver, "prepare", None)
         if callable(prepare):
             prepare()  # outside the timed solves, as a controller does at start

@@ -47,6 +47,7 @@ BOUNDS = {
 }
 ARCHIVE_MEMORY = 1 << 30  # [bytes] the archive's arrays may not need more
 RESTART_BATCH = 8  # pose restarts per compiled call: the deadline is checked between batches
+POSE_STARTS = 8  # a pose target's first starts: archive optima and the seed, nearest in full pose first
 
 __all__ = ["BOUNDS", "MemeticSolver"]
 
@@ -209,6 +210,25 @@ class MemeticSolver(Solver):
             return request.q_seed, q_archive
         return q_archive, request.q_seed
 
+    def _pose_starts(self, request: SolveRequest):
+        """A pose target's first starts, in one compiled call: the archive cell's optima and the seed
+        (when warm), nearest in full pose (position and orientation) first, up to ``POSE_STARTS`` of
+        them, until one reaches the goal: ``(q, error, stationary, iterations, reached)``."""
+        qs, scores = self._archive.pose_order(self.robot.workspace, request.target, request.rotation,
+                                              request.orientation_weight)
+        if not self._cold:
+            t = self.robot.fk(request.q_seed)
+            d = t[:3, 3] - request.target
+            w = request.orientation_weight
+            score = float(d @ d) + w * w * (3.0 - float(np.einsum("ij,ij->", t[:3, :3], request.rotation)))
+            at = int(np.searchsorted(scores, score))
+            qs = np.concatenate([qs[:at], request.q_seed[None], qs[at:]])
+        qs = qs[:POSE_STARTS]
+        out, errors, stats, its, hits, done = self._compiled.refine_many(qs, request, self.fast_iterations,
+                                                                         self.damping, True)
+        i = int(np.flatnonzero(hits[:done])[0]) if hits[:done].any() else int(np.argmin(errors[:done]))
+        return out[i], float(errors[i]), bool(stats[i]), its, bool(hits[i])
+
     @cached_property
     def _compiled(self):
         """The compiled fast path (:mod:`~dhkit.solvers.memetic.compiled`), or None with ``compiled=False``."""
@@ -275,9 +295,14 @@ class MemeticSolver(Solver):
 
     def _solve(self, request: SolveRequest) -> tuple[np.ndarray, int, str]:
         kin, deadline = self.kin, request.deadline
-        # 1. fast path: the nearer (to the target) of the seed and the archive optimum first, the other if that stalls
-        start, other = self._starts(request)
-        q, err, stat, iterations, hit = self._refine(start, request)
+        # 1. fast path: the nearer (to the target) of the seed and the archive optimum first, the other if that
+        # stalls; a pose target: the nearest few in full pose, in one compiled call
+        other = None
+        if request.rotation is not None and self._compiled is not None and self._uses_archive:
+            q, err, stat, iterations, hit = self._pose_starts(request)
+        else:
+            start, other = self._starts(request)
+            q, err, stat, iterations, hit = self._refine(start, request)
         if not hit and other is not None:
             q_s, err_s, stat_s, it_s, hit = self._refine(other, request)
             iterations += it_s

@@ -33,6 +33,7 @@ class Archive:
     jacobians: np.ndarray
     axes: np.ndarray
     grid: int
+    rotations: np.ndarray | None = None  # (cells, 8 K, 3, 3) tool orientations of the optima (float32)
 
     def cell(self, workspace, target: np.ndarray):
         """``(q (8 K, n), points (8 K, 3), J (8 K, 3, n), axes (8 K, n, 3))`` of the cell around ``target``."""
@@ -41,6 +42,20 @@ class Archive:
         i, j, k = (min(max(int(c), 0), g - 2) for c in cell)
         index = (i * (g - 1) + j) * (g - 1) + k
         return self.optima[index], self.points[index], self.jacobians[index], self.axes[index]
+
+    def pose_order(self, workspace, target: np.ndarray, rotation: np.ndarray, weight: float):
+        """The cell's distinct optima nearest to the full pose first: ``(q (m, n), scores (m,))``, the
+        score ``|p - t|^2 + weight^2 * 2 (1 - cos angle)`` [m^2] (the angle's square near 0)."""
+        q, points, _, _ = self.cell(workspace, target)
+        g = self.grid
+        cell = np.floor((target - workspace.lower) / np.maximum(workspace.extent, 1e-12) * (g - 1))
+        i, j, k = (min(max(int(c), 0), g - 2) for c in cell)
+        rots = self.rotations[(i * (g - 1) + j) * (g - 1) + k]
+        d = points - target
+        traces = np.einsum("bij,ij->b", rots, rotation)  # trace(R_t^T R) of each row
+        scores = np.einsum("bi,bi->b", d, d) + weight * weight * (3.0 - traces)
+        scores, first = np.unique(scores, return_index=True)  # sorted; a repeated row once
+        return q[first], scores
 
     def nearest(self, workspace, target: np.ndarray) -> tuple[np.ndarray, float]:
         """The optimum of the cell whose tool point is nearest to ``target``, and that distance [m]."""
@@ -93,7 +108,9 @@ def build(kin: Kinematics, size: int, seed: int, grid: int, neighbours: int, dam
     arrays = [np.ascontiguousarray(a[rows]) for a in (flat, -minus_points, jac, joint_axes)]
     for a in arrays:  # solves read views of these: never write through one
         a.setflags(write=False)
-    return Archive(*arrays, g)
+    rotations = np.ascontiguousarray(robot.fk_batch_transforms(flat)[:, :3, :3].astype(np.float32)[rows])
+    rotations.setflags(write=False)
+    return Archive(*arrays, g, rotations)
 
 
 def lm_many(kin: Kinematics, qs: np.ndarray, targets: np.ndarray, steps: int, damping: float) -> np.ndarray:
