@@ -59,7 +59,8 @@ def test_the_same_pose_in_each_form_gives_the_same_answer(ur5e):
     t = ur5e.fk(q_true)
     p, r = t[:3, 3], t[:3, :3]
     forms = {"matrix": dict(rotation=r), "transform": dict(rotation=t),
-             "quaternion": dict(rotation=matrix_quaternion(r)), "se3": dict(rotation=pin.SE3(r, p)), "rpy": dict(rpy=matrix_rpy(r))}
+             "quaternion": dict(rotation=matrix_quaternion(r)), "se3": dict(rotation=pin.SE3(r, p)),
+             "rpy": dict(rpy=matrix_rpy(r))}
     s = _solver(ur5e)
     answers = {}
     for name, kw in forms.items():

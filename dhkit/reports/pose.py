@@ -4,8 +4,8 @@ Per arm: ``samples`` (10 000 in the protocol) joint vectors drawn uniformly insi
 their FK as the targets (so every target is reachable), the full pose requested at 1e-5 (position in
 m, orientation in rad), every solve seeded from the nominal pose midway between the joint limits and
 cut at 5 ms, keep-out zones off (the peers know none). Every answer is re-checked by FK here: a
-solve counts when its position error is within 1e-5 m, its orientation error within 1e-5 rad, its joints inside the limits and its time within the
-budget. Per solver: solve rate, average, median and p95 time, joint-limit violations, and wrong success
+solve counts when its position error is within 1e-5 m, its orientation error within 1e-5 rad, its
+joints inside the limits and its time within the budget. Per solver: solve rate, average, median and p95 time, joint-limit violations, and wrong success
 claims (the solver said success, the FK re-check says no).
 
 Peers run on the same targets in the same process, each in its documented set-up (see each class);
