@@ -5,8 +5,9 @@ their FK as the targets (so every target is reachable), the full pose requested 
 m, orientation in rad), every solve seeded from the nominal pose midway between the joint limits and
 cut at 5 ms, keep-out zones off (the peers know none). Every answer is re-checked by FK here: a
 solve counts when its position error is within 1e-5 m, its orientation error within 1e-5 rad, its
-joints inside the limits and its time within the budget. Per solver: solve rate, average, median and p95 time, joint-limit violations, and wrong success
-claims (the solver said success, the FK re-check says no).
+joints inside the limits and its time within the budget. Per solver: solve rate, average, median
+and p95 time, CPU time, joint-limit violations, and wrong success claims (the solver said success,
+the FK re-check says no). The solvers are interleaved target by target.
 
 Peers run on the same targets in the same process, each in its documented set-up (see each class);
 a peer that is not installed gives a row with the reason instead of numbers. No printing here.
