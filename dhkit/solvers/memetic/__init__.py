@@ -166,6 +166,8 @@ class MemeticSolver(Solver):
             request = SolveRequest(self.robot.position(home), home, np.inf, np.eye(3), 1.0)
             self._compiled.refine(home, request, 1, self.damping)
             self._compiled.refine_many(home[None], request, 1, self.damping, True)
+            if self._uses_archive:  # and the pose start (the archive's cells, their tool rotations)
+                self._pose_starts(request)
             self._warmed = True
 
     @cached_property
@@ -214,20 +216,9 @@ class MemeticSolver(Solver):
         """A pose target's first starts, in one compiled call: the archive cell's optima and the seed
         (when warm), nearest in full pose (position and orientation) first, up to ``POSE_STARTS`` of
         them, until one reaches the goal: ``(q, error, stationary, iterations, reached)``."""
-        qs, scores = self._archive.pose_order(self.robot.workspace, request.target, request.rotation,
-                                              request.orientation_weight)
-        if not self._cold:
-            t = self.robot.fk(request.q_seed)
-            d = t[:3, 3] - request.target
-            w = request.orientation_weight
-            score = float(d @ d) + w * w * (3.0 - float(np.einsum("ij,ij->", t[:3, :3], request.rotation)))
-            at = int(np.searchsorted(scores, score))
-            qs = np.concatenate([qs[:at], request.q_seed[None], qs[at:]])
-        qs = qs[:POSE_STARTS]
-        out, errors, stats, its, hits, done = self._compiled.refine_many(qs, request, self.fast_iterations,
-                                                                         self.damping, True)
-        i = int(np.flatnonzero(hits[:done])[0]) if hits[:done].any() else int(np.argmin(errors[:done]))
-        return out[i], float(errors[i]), bool(stats[i]), its, bool(hits[i])
+        cand_q, cand_p, cand_r = self._archive.pose_cell(self.robot.workspace, request.target)
+        return self._compiled.pose_starts(cand_q, cand_p, cand_r, request.q_seed, not self._cold, request,
+                                          self.fast_iterations, self.damping, POSE_STARTS)
 
     @cached_property
     def _compiled(self):

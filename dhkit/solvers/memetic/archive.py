@@ -11,6 +11,7 @@ target; the evidence check refines those of the target's cell.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -43,19 +44,18 @@ class Archive:
         index = (i * (g - 1) + j) * (g - 1) + k
         return self.optima[index], self.points[index], self.jacobians[index], self.axes[index]
 
-    def pose_order(self, workspace, target: np.ndarray, rotation: np.ndarray, weight: float):
-        """The cell's distinct optima nearest to the full pose first: ``(q (m, n), scores (m,))``, the
-        score ``|p - t|^2 + weight^2 * 2 (1 - cos angle)`` [m^2] (the angle's square near 0)."""
-        q, points, _, _ = self.cell(workspace, target)
+    def pose_cell(self, workspace, target: np.ndarray):
+        """``(q (8 K, n), points (8 K, 3), rotations (8 K, 3, 3))`` of the cell around ``target``, as
+        writable C arrays of float64 (what the compiled pose start reads)."""
         g = self.grid
         cell = np.floor((target - workspace.lower) / np.maximum(workspace.extent, 1e-12) * (g - 1))
         i, j, k = (min(max(int(c), 0), g - 2) for c in cell)
-        rots = self.rotations[(i * (g - 1) + j) * (g - 1) + k]
-        d = points - target
-        traces = np.einsum("bij,ij->b", rots, rotation)  # trace(R_t^T R) of each row
-        scores = np.einsum("bi,bi->b", d, d) + weight * weight * (3.0 - traces)
-        scores, first = np.unique(scores, return_index=True)  # sorted; a repeated row once
-        return q[first], scores
+        index = (i * (g - 1) + j) * (g - 1) + k
+        return self._writable[0][index], self._writable[1][index], self._writable[2][index]
+
+    @cached_property
+    def _writable(self):
+        return (np.array(self.optima), np.array(self.points), np.array(self.rotations, dtype=np.float64))
 
     def nearest(self, workspace, target: np.ndarray) -> tuple[np.ndarray, float]:
         """The optimum of the cell whose tool point is nearest to ``target``, and that distance [m]."""

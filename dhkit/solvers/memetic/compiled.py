@@ -216,6 +216,57 @@ def refine_many(consts, revolute, lower, upper, span, starts, target, rot, weigh
     return qs, errors, stat, total, hit, done
 
 
+@njit(cache=True)
+def pose_starts(consts, revolute, lower, upper, span, cand_q, cand_p, cand_r, seed_q, use_seed, target, rot, weight,
+                wts, steps, damping, goal, orientation_goal, ftol, max_starts):
+    """A pose target's first starts: the candidates ``cand_q`` ``(B, n)`` (tool points ``cand_p``, tool
+    rotations ``cand_r`` ``(B, 3, 3)``) and, with ``use_seed``, ``seed_q``, ordered by the score
+    ``|p - t|^2 + weight^2 * 2 (1 - cos angle)``, a repeated score once, refined (:func:`refine`) in that
+    order, at most ``max_starts``, until one reaches the goal: ``(q, error, stationary, iterations,
+    reached)`` of the first that does, else of the lowest error."""
+    count, n = cand_q.shape
+    w2 = weight * weight
+    scores = np.empty(count + 1)
+    for b in range(count):
+        d0, d1, d2 = cand_p[b, 0] - target[0], cand_p[b, 1] - target[1], cand_p[b, 2] - target[2]
+        tr = 0.0
+        for i in range(3):
+            for j in range(3):
+                tr += cand_r[b, i, j] * rot[i, j]
+        scores[b] = d0 * d0 + d1 * d1 + d2 * d2 + w2 * (3.0 - tr)
+    total = count
+    if use_seed:
+        jac6 = np.empty((6, n))
+        t = _kinematics(consts, revolute, seed_q, jac6)
+        tr = 0.0
+        for i in range(3):
+            for j in range(3):
+                tr += t[i, j] * rot[i, j]
+        d0, d1, d2 = t[0, 3] - target[0], t[1, 3] - target[1], t[2, 3] - target[2]
+        scores[count] = d0 * d0 + d1 * d1 + d2 * d2 + w2 * (3.0 - tr)
+        total = count + 1
+    order = np.argsort(scores[:total])
+    best_q, best_err, best_stat, its = seed_q.copy(), np.inf, False, 0
+    tried, last = 0, np.nan
+    for k in range(total):
+        b = order[k]
+        if scores[b] == last:
+            continue  # the same optimum again (a cell repeats a row when it has fewer basins)
+        last = scores[b]
+        start = seed_q if b == count else cand_q[b]
+        q, e, st, it, ok = refine(consts, revolute, lower, upper, span, start, target, rot, weight, True, wts,
+                                  steps, damping, goal, orientation_goal, ftol)
+        its += it
+        if ok:
+            return q, e, st, its, True
+        if e < best_err:
+            best_q, best_err, best_stat = q, e, st
+        tried += 1
+        if tried >= max_starts:
+            break
+    return best_q, best_err, best_stat, its, False
+
+
 # numba compiles one version per array type, and a read-only array (the archive's rows, a previous
 # answer) is another type: every argument is made a writable C array, so one version serves all.
 _WRITABLE = ("C", "W")
@@ -248,6 +299,14 @@ class Compiled:
         return refine(self.consts, self.revolute, self.lower, self.upper, self.span,
                       np.require(q0, np.float64, _WRITABLE), target, rot, weight, pose, wts, int(steps),
                       float(damping), self.kin.goal, goal_r, self.kin.ftol)
+
+    def pose_starts(self, cand_q, cand_p, cand_r, seed_q, use_seed: bool, request, steps: int, damping: float,
+                    max_starts: int):
+        """:func:`pose_starts` for a pose ``request``: ``(q, error, stationary, iterations, reached)``."""
+        target, rot, weight, _pose, wts, goal_r = self._args(request)
+        return pose_starts(self.consts, self.revolute, self.lower, self.upper, self.span, cand_q, cand_p, cand_r,
+                           np.require(seed_q, np.float64, _WRITABLE), bool(use_seed), target, rot, weight, wts,
+                           int(steps), float(damping), self.kin.goal, goal_r, self.kin.ftol, int(max_starts))
 
     def refine_many(self, starts, request, steps: int, damping: float, stop_at_first: bool):
         """``(qs, errors, stationary, iterations, reached, rows done)`` from each row of ``starts``."""
