@@ -106,3 +106,33 @@ def test_cli_bench_pose_prints_the_table_with_trac_ik_beside():
     assert "ur5e dls: " in result.output and "puma560 dls: " in result.output
     bad = CliRunner().invoke(app, ["bench", "--pose", "--samples", "0"])
     assert bad.exit_code == 1 and "--samples must be >= 1" in bad.output
+
+
+def test_the_solvers_are_interleaved_and_cpu_time_is_kept(ur5e, monkeypatch):
+    calls = []
+
+    class Recorder:
+        def __init__(self, robot, name):
+            self.name = name
+
+        def solve(self, target, q_seed):
+            calls.append(self.name)
+            return q_seed, None, None
+
+    monkeypatch.setitem(pb.PEER_CLASSES, "rec_a", lambda robot: Recorder(robot, "a"))
+    monkeypatch.setitem(pb.PEER_CLASSES, "rec_b", lambda robot: Recorder(robot, "b"))
+    rows = pb.run_pose_benchmark([ur5e], [], peers=("rec_a", "rec_b"), samples=3)
+    assert calls == ["a", "b", "b", "a", "a", "b"]  # target by target, the first rotating
+    assert all(r.mean_cpu_s is not None and r.mean_cpu_s >= 0 for r in rows)
+
+
+@pytest.mark.parametrize("name", ["ur5e", "panda"])
+def test_trac_ik_peer_has_dhkits_fk_and_its_answers_pass_the_recheck(name, capfd):
+    pytest.importorskip("pytracik", reason="TRAC-IK's binding is in the peers extra")
+    robot = dhkit.load_robot(name)
+    peer = pb.TracIKPeer(robot)  # checks KDL's FK on the URDF against dhkit's
+    qs, targets = pb.pose_targets(robot, 12, seed=2)
+    row = pb.run_one(robot, peer, peer.label, (qs, targets))
+    assert row.violations == 0 and row.wrong_claims == 0  # eps 1e-5/sqrt 3: a success passes the norm test
+    assert row.accurate >= 6
+    assert capfd.readouterr().out == ""  # the C++ side's prints are silenced
