@@ -11,6 +11,7 @@ target; the evidence check refines those of the target's cell.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -33,6 +34,7 @@ class Archive:
     jacobians: np.ndarray
     axes: np.ndarray
     grid: int
+    rotations: np.ndarray | None = None  # (cells, 8 K, 3, 3) tool orientations of the optima (float32)
 
     def cell(self, workspace, target: np.ndarray):
         """``(q (8 K, n), points (8 K, 3), J (8 K, 3, n), axes (8 K, n, 3))`` of the cell around ``target``."""
@@ -41,6 +43,19 @@ class Archive:
         i, j, k = (min(max(int(c), 0), g - 2) for c in cell)
         index = (i * (g - 1) + j) * (g - 1) + k
         return self.optima[index], self.points[index], self.jacobians[index], self.axes[index]
+
+    def pose_cell(self, workspace, target: np.ndarray):
+        """``(q (8 K, n), points (8 K, 3), rotations (8 K, 3, 3))`` of the cell around ``target``, as
+        writable C arrays of float64 (what the compiled pose start reads)."""
+        g = self.grid
+        cell = np.floor((target - workspace.lower) / np.maximum(workspace.extent, 1e-12) * (g - 1))
+        i, j, k = (min(max(int(c), 0), g - 2) for c in cell)
+        index = (i * (g - 1) + j) * (g - 1) + k
+        return self._writable[0][index], self._writable[1][index], self._writable[2][index]
+
+    @cached_property
+    def _writable(self):
+        return (np.array(self.optima), np.array(self.points), np.array(self.rotations, dtype=np.float64))
 
     def nearest(self, workspace, target: np.ndarray) -> tuple[np.ndarray, float]:
         """The optimum of the cell whose tool point is nearest to ``target``, and that distance [m]."""
@@ -93,7 +108,9 @@ def build(kin: Kinematics, size: int, seed: int, grid: int, neighbours: int, dam
     arrays = [np.ascontiguousarray(a[rows]) for a in (flat, -minus_points, jac, joint_axes)]
     for a in arrays:  # solves read views of these: never write through one
         a.setflags(write=False)
-    return Archive(*arrays, g)
+    rotations = np.ascontiguousarray(robot.fk_batch_transforms(flat)[:, :3, :3].astype(np.float32)[rows])
+    rotations.setflags(write=False)
+    return Archive(*arrays, g, rotations)
 
 
 def lm_many(kin: Kinematics, qs: np.ndarray, targets: np.ndarray, steps: int, damping: float) -> np.ndarray:
