@@ -30,16 +30,9 @@ def walled():
     return robot_from_string(ARM.format(zones=WALL))
 
 
-def _controller(robot, solver="dls", **kw):
-    """A controller whose solves never reach a deadline, so a busy machine cannot change the path."""
-    from dhkit.solvers import make_solver
-
-    return Controller(robot, make_solver(solver, robot, time_limit=1000.0, restarts=3), time_budget=1000.0, **kw)
-
-
 def _drive(robot, axes, steps, *, mode="position", q0=None, solver="dls", controller=None):
     """Run ``steps`` ticks of constant input on simulated actuators; every command and event."""
-    ctl = controller or _controller(robot, solver, mode=mode)
+    ctl = controller or Controller(robot, solver, mode=mode)
     act = SimulatedActuators(robot, q0=robot.home if q0 is None else q0)
     cmds, prev = [], None
     for _ in range(steps):
@@ -126,7 +119,7 @@ def test_the_controller_drives_a_robot_out_of_a_zone_it_started_in(walled):
 
 def test_no_zones_no_change():
     plain = robot_from_string(ARM.format(zones=""))
-    ctl = _controller(plain, "dls")
+    ctl = Controller(plain, "dls")
     assert not ctl.keep_out
     _, _, cmds, _ = _drive(plain, [1.0, 0.0, -0.3], 20, q0=np.radians([0.0, 60.0, -90.0]), controller=ctl)
     assert all(c.keepout is None and c.event is None for c in cmds)
@@ -138,7 +131,7 @@ def test_the_winch_stops_the_hook_at_a_hook_zone():
     xml = (resources.files("dhkit.robots") / "knuckle.xml").read_text().replace(
         "</robot>", '<keepout name="sea" type="halfspace" xyz="0 0 -10" normal="0 0 1" applies="hook"/></robot>')
     crane = robot_from_string(xml)
-    ctl = _controller(crane, "dls", mode="velocity", chain="end_effector")
+    ctl = Controller(crane, "dls", mode="velocity", chain="end_effector")
     act = SimulatedActuators(crane, q0=crane.home, q_sub0=np.array([5.0]))
     hits = []
     for _ in range(900):  # the winch pays out (axis 2 up = rope longer) at full speed, 1 m/s
@@ -158,7 +151,7 @@ def test_at_sea_the_vessel_zones_stay_fixed_in_the_base_frame():
     from dhkit.sea.vessel import VesselState
 
     crane = dhkit.load_robot("knuckle")
-    ctl = _controller(crane, "dls", mode="position")
+    ctl = Controller(crane, "dls", mode="position")
     ctl.set_compensation(Compensator(crane, "tip"))
     # the operator asks for a point low over the deck while the vessel heaves up 2 m: the compensated target
     # goes 2 m lower in the base frame, into the deck; the stage stops the jib at the deck
