@@ -36,7 +36,7 @@ from rich.table import Table
 from dhkit.model.robot import load_robot, shipped_robots
 from dhkit.reports.sea import AXES, efficiency_text, sea_report
 from dhkit.sea.spectrum import SeaState, wave_components
-from dhkit.sea.vessel import VesselMotion, box_hull_rao, read_rao_csv
+from dhkit.sea.vessel import VesselMotion, named_rao
 from dhkit.sim.mjcf import DEFAULT_TIMESTEP
 from dhkit.sim.plant import MujocoPlant
 
@@ -100,7 +100,8 @@ def more_seeds(console: Console, robot, seeds: list[int], duration: float, rao=N
                                  rao=rao)
             off, on = summary["runs"]
             e = on["efficiency"]
-            cells.append(f"{efficiency_text(e['tip_z'])} / {efficiency_text(e['hook_z'])} ({100 * on['saturation']:.1f} %); "
+            cells.append(f"{efficiency_text(e['tip_z'])} / {efficiency_text(e['hook_z'])} "
+                         f"({100 * on['saturation']:.1f} %); "
                          f"off {off['std']['hook_z']:.2f} m")
         more.add_row(f"{hs:g}", f"{tp:g}", *cells)
     console.print(more)
@@ -113,14 +114,14 @@ def main() -> None:
     ap.add_argument("--more-seeds", default="201,202,203,204,205",
                     help="comma-separated seeds for part 3 (empty: skip); not the tune set 0-19")
     ap.add_argument("--rtf-seconds", type=float, default=20.0, help="simulated seconds for the real-time factor")
-    ap.add_argument("--rao", default=None, help="box: the box-hull stand-in, or an RAO CSV (default: the shipped)")
+    ap.add_argument("--rao", default=None, help="bem: the shipped Capytaine table, box, or an RAO CSV (default: box)")
     ap.add_argument("--headings", default="0,30,60,90,120,150,180", help="part 4's wave headings [deg] (empty: skip)")
     ap.add_argument("--heading-seeds", default="101,202,303", help="part 4's report seeds (not the tune set 0-19)")
     ap.add_argument("--heading-duration", type=float, default=120.0, help="simulated seconds per part 4 run")
     ap.add_argument("--jobs", type=int, default=2, help="processes for part 4")
     ap.add_argument("--only-headings", action="store_true", help="run part 4 only")
     args = ap.parse_args()
-    rao = None if args.rao is None else box_hull_rao() if args.rao == "box" else read_rao_csv(args.rao)
+    rao = None if args.rao is None else named_rao(args.rao)
     console = Console(width=150)
     headings = [int(x) for x in args.headings.split(",") if x.strip()]
     if args.only_headings:

@@ -40,7 +40,8 @@ def in_process():
     robot = load_robot("knuckle")
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(sea_module, "SETTLE", 0.0)
-        return {m: run_at_sea(robot, SEA, compensation=m, duration=DURATION, seed=1) for m in ("off", "tip+winch")}
+        return {m: run_at_sea(robot, SEA, compensation=m, duration=DURATION, seed=1, settle=0.0)
+                for m in ("off", "tip+winch")}
 
 
 def _after(run, t0):
@@ -86,7 +87,8 @@ def test_a_third_party_vessel_fmu_drives_the_crane_as_the_built_in_sea(in_proces
     try:
         with pytest.MonkeyPatch.context() as mp:
             mp.setattr(sea_module, "SETTLE", 0.0)
-            run = run_at_sea(robot, SEA, compensation="tip+winch", duration=DURATION, seed=1, motion=motion)
+            run = run_at_sea(robot, SEA, compensation="tip+winch", duration=DURATION, seed=1, motion=motion,
+                             settle=0.0)
     finally:
         motion.close()
     ref = in_process["tip+winch"]

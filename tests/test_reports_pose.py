@@ -102,7 +102,7 @@ def test_cli_bench_pose_prints_the_table_with_trac_ik_beside():
     result = CliRunner().invoke(app, ["bench", "--pose", "--robot", "ur5e", "--robot", "puma560", "--solver",
                                       "dls", "--no-peers", "--samples", "3"], env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
-    assert "TRAC-IK published (UR5)" in result.output and "99.17 %" in result.output
+    assert "TRAC-IK" in result.output and "published" in result.output and "99.17 %" in result.output  # (wraps)
     assert "ur5e dls: " in result.output and "puma560 dls: " in result.output
     bad = CliRunner().invoke(app, ["bench", "--pose", "--samples", "0"])
     assert bad.exit_code == 1 and "--samples must be >= 1" in bad.output

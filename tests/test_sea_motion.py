@@ -11,8 +11,8 @@ from dhkit.sea.spectrum import SeaState, jonswap, wave_components
 from dhkit.sea.vessel import (
     DOFS,
     VesselMotion,
+    bem_rao,
     box_hull_rao,
-    default_rao,
     parse_mru_log,
     parse_rao_csv,
     rao_to_csv,
@@ -70,9 +70,9 @@ def test_velocity_and_acceleration_are_the_derivatives_of_the_pose():
 
 @pytest.mark.parametrize("which", ["shipped BEM", "box stand-in"])
 def test_shipped_rao_table_and_the_box_alternative(which):
-    text = (resources.files("dhkit.sea") / "rao_default_90m.csv").read_text()
+    text = (resources.files("dhkit.sea") / "rao_bem_90m.csv").read_text()
     assert text.startswith("# Capytaine 3.0.0 linear potential-flow BEM (dhkit rao")  # its source, in the header
-    table = default_rao() if which == "shipped BEM" else box_hull_rao()
+    table = bem_rao() if which == "shipped BEM" else box_hull_rao()
     assert "90 m x 20 m x 6.5 m" in table.source
     assert parse_rao_csv(rao_to_csv(box_hull_rao()), "box.csv").source == box_hull_rao().source
     # long waves: the hull follows the surface (heave RAO 1), short waves: nothing moves it

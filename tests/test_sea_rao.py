@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from dhkit.sea.vessel import default_rao, parse_rao_csv, rao_to_csv
+from dhkit.sea.vessel import bem_rao, parse_rao_csv, rao_to_csv
 
 pytest.importorskip("capytaine")
 
@@ -80,8 +80,8 @@ def test_table_round_trips_through_the_csv_with_its_source(run):
     np.testing.assert_allclose(table.rao, run.table.rao, rtol=1e-4, atol=1e-9)
 
 
-def test_shipped_default_is_the_bem_table():
-    table = default_rao()
+def test_shipped_bem_table_names_its_source():
+    table = bem_rao()
     assert table.source.startswith("Capytaine 3.0")
     assert "box hull 90 m x 20 m x 6.5 m draft" in table.source and "roll damping 5 % of critical" in table.source
     long = int(np.argmin(table.omega))

@@ -7,7 +7,7 @@ import pytest
 
 from dhkit.sea.errors import SeaStateError
 from dhkit.sea.spectrum import SeaState, spreading_angles, wave_components
-from dhkit.sea.vessel import VesselMotion, box_hull_rao, default_rao
+from dhkit.sea.vessel import VesselMotion, bem_rao, box_hull_rao
 
 HEAD = math.radians(150.0)
 
@@ -51,7 +51,7 @@ def test_spreading_keeps_the_variance_and_the_frequencies():
 
 def test_large_s_is_long_crested():
     assert SeaState(2.5, 9.0, spreading=math.inf).spreading is None  # infinity is long-crested exactly
-    table, t = default_rao(), np.linspace(0, 60, 61)
+    table, t = bem_rao(), np.linspace(0, 60, 61)
 
     def poses(spreading):
         sea = SeaState(2.5, 9.0, heading=HEAD, spreading=spreading)
@@ -80,7 +80,7 @@ def test_same_seed_same_directions_and_rao_at_directions():
     sea = SeaState(2.5, 9.0, spreading=4)
     a, b = wave_components(sea, 8), wave_components(sea, 8)
     np.testing.assert_array_equal(a.direction, b.direction)
-    table = default_rao()
+    table = bem_rao()
     w = np.linspace(0.3, 1.5, 7)
     for heading in (0.0, 1.0, math.pi, -2.0, 4.0):
         np.testing.assert_allclose(table.at_directions(w, np.full(7, heading)), table.at(w, heading), atol=1e-12)

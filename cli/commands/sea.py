@@ -40,8 +40,8 @@ def register(app: typer.Typer) -> None:
             str, typer.Option("--mode", help="Controller mode: position (stick holds x_w) or velocity (released).")
         ] = "position",
         rao: Annotated[
-            Path | None, typer.Option("--rao", help="Your vessel's RAO CSV (docs/reports.md), or 'box' for the "
-                                                    "box-hull stand-in; default: the 90 m vessel's Capytaine table.")
+            Path | None, typer.Option("--rao", help="Your vessel's RAO CSV (docs/reports.md), or 'bem' for the "
+                                                    "90 m vessel's Capytaine table; default: its box-hull model.")
         ] = None,
         mru_log: Annotated[
             Path | None, typer.Option("--mru-log", help="Replay a recorded MRU log CSV instead of a sea state.")
@@ -68,7 +68,7 @@ def register(app: typer.Typer) -> None:
         from dhkit.reports.sea import MAX_DURATION, SETTLE, efficiency_text, sea_report
         from dhkit.sea.mru import MRUSpec
         from dhkit.sea.spectrum import SeaState
-        from dhkit.sea.vessel import box_hull_rao, read_mru_log, read_rao_csv
+        from dhkit.sea.vessel import named_rao, read_mru_log
 
         if mode not in ("position", "velocity"):
             fail(f"--mode must be position or velocity, got '{mode}'")
@@ -81,7 +81,7 @@ def register(app: typer.Typer) -> None:
                  f"run, got {duration:g}")
         r = load(robot)
         sea = SeaState(hs, tp, gamma=gamma, heading=math.radians(heading), spreading=spread)
-        table = None if rao is None else box_hull_rao() if str(rao) == "box" else read_rao_csv(rao)
+        table = None if rao is None else named_rao(rao)
         motion = read_mru_log(mru_log) if mru_log is not None else None
         spec = MRUSpec.parse(mru) if mru is not None else None
         if sea_fmu is not None:

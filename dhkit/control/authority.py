@@ -18,8 +18,9 @@ largest whose envelope stays within ``SHARE`` of every joint's speed and acceler
 gets what is left of each joint. Vertical first for ``tip`` compensation; with ``tip+winch`` the winch
 serves the heave, so the arm serves horizontal first (the tip's horizontal motion is what swings the
 hook) and the winch takes up the height the arm gives up. The winch's gain is found the same way from
-the rope's own speed and acceleration. A gain falls as fast as the envelope says, but its own change (``k_dot d``) is kept within
-``RATE_SHARE`` of the joints' (and the winch's) speeds, and it recovers slowly (``RECOVER`` per second).
+the rope's own speed and acceleration. A gain falls as fast as the envelope says, but its own change
+(``k_dot d``) is kept within ``RATE_SHARE`` of the joints' (and the winch's) speeds, and it recovers
+slowly (``RECOVER`` per second).
 Nothing integrates: the reference is the operator's point plus a share of an exact displacement, so it
 never winds up or drifts from the operator's target, whatever the shaper had to cut.
 

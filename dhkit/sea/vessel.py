@@ -39,7 +39,8 @@ ROTATIONS = np.array([False, False, False, True, True, True])
 MIRROR = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])  # heading beta -> -beta
 RAO_COLUMNS = ("heading_deg", "period_s") + tuple(f"{d}_{k}" for d in DOFS for k in ("amp", "phase"))
 LOG_COLUMNS = ("t",) + DOFS
-DEFAULT_RAO = "rao_default_90m.csv"
+DEFAULT_RAO = "rao_default_90m.csv"  # the box-hull model (box_hull_rao), the default the compensation was tuned on
+BEM_RAO = "rao_bem_90m.csv"  # Capytaine's BEM table of the same hull (dhkit rao), selectable: --rao bem
 G = 9.81  # [m/s^2]
 
 
@@ -266,9 +267,25 @@ def read_rao_csv(path: str | Path) -> RAOTable:
 
 
 def default_rao() -> RAOTable:
-    """The shipped RAO table of a ~90 m offshore vessel (:data:`BOX_HULL_SOURCE`)."""
+    """The default RAO table of the ~90 m offshore vessel: the box-hull model (:func:`box_hull_rao`)."""
     ref = resources.files("dhkit.sea") / DEFAULT_RAO
     return parse_rao_csv(ref.read_text(encoding="utf-8"), f"dhkit/sea/{DEFAULT_RAO}")
+
+
+def bem_rao() -> RAOTable:
+    """The shipped BEM table of the same hull (Capytaine via ``dhkit rao``; ``--rao bem``). Not yet the default:
+    the compensation's authority was tuned on the box model and loses hook-z efficiency on this table."""
+    ref = resources.files("dhkit.sea") / BEM_RAO
+    return parse_rao_csv(ref.read_text(encoding="utf-8"), f"dhkit/sea/{BEM_RAO}")
+
+
+def named_rao(text: str) -> RAOTable:
+    """``box`` (the default box-hull model), ``bem`` (the shipped BEM table) or a path to an RAO CSV."""
+    if str(text) == "box":
+        return box_hull_rao()
+    if str(text) == "bem":
+        return bem_rao()
+    return read_rao_csv(text)
 
 
 @dataclass(frozen=True)
