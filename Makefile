@@ -17,7 +17,7 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	bash scripts/ensure-chromium.sh
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2  # pytest-xdist: two workers on the two cores
 
 bench: $(STAMP)
 	$(PY) benchmarks/fk.py

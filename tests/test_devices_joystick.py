@@ -277,15 +277,18 @@ def test_joystick_source_reads_axes_hat_and_buttons_through_pygame(vjoy):
         source.close()
 
 
-def test_input_list_shows_the_virtual_joystick_and_its_axes(vjoy):
+def test_input_list_shows_the_virtual_joystick_and_its_axes(vjoy, monkeypatch):
     from typer.testing import CliRunner
 
+    from dhkit_cli.commands import serve
     from dhkit_cli.main import app
+
+    monkeypatch.setattr(serve.console, "width", 200)  # made at import: COLUMNS below comes too late for it
 
     vjoy.axis(0, 0.5)
     result = CliRunner().invoke(app, ["input", "--list"], env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
-    assert "Logitech Extreme 3D Pro" in result.output and "extreme3dpro" in result.output
+    assert "Logitech Extreme 3D Pro" in result.output and "extreme3dpro" in result.output, result.output
     assert "+0.50" in result.output  # the axes as they are now
     vjoy.axis(0, 0.0)
 

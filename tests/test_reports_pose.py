@@ -98,11 +98,14 @@ def test_the_mujoco_model_for_mink_has_dhkits_fk(name):
         assert np.allclose(data.site_xmat[site].reshape(3, 3), t[:3, :3], atol=1e-9)
 
 
-def test_cli_bench_pose_prints_the_table_with_trac_ik_beside():
+def test_cli_bench_pose_prints_the_table_with_trac_ik_beside(monkeypatch):
+    from dhkit_cli import common
+
+    monkeypatch.setattr(common.console, "width", 200)  # made at import: COLUMNS below comes too late for it
     result = CliRunner().invoke(app, ["bench", "--pose", "--robot", "ur5e", "--robot", "puma560", "--solver",
                                       "dls", "--no-peers", "--samples", "3"], env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
-    assert "TRAC-IK" in result.output and "published" in result.output and "99.17 %" in result.output  # (wraps)
+    assert "TRAC-IK published (UR5)" in result.output and "99.17 %" in result.output
     assert "ur5e dls: " in result.output and "puma560 dls: " in result.output
     bad = CliRunner().invoke(app, ["bench", "--pose", "--samples", "0"])
     assert bad.exit_code == 1 and "--samples must be >= 1" in bad.output
