@@ -159,3 +159,14 @@ def test_the_shipped_osp_case_is_the_generated_one():
     shipped = Path(__file__).parent.parent / "examples" / "osp" / "OspSystemStructure.xml"
     assert shipped.read_text() == system_structure(load_robot("knuckle"))
     assert (knuckle_case() / "OspSystemStructure.xml").read_text() == shipped.read_text()
+
+
+def test_a_shipped_robot_packs_into_an_fmu_from_any_folder(tmp_path, monkeypatch):
+    """A shipped robot's ``path`` is its name (robots/knuckle.xml), not a file here: the FMU packs the text."""
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(app, ["fmu", "knuckle", "--part", "plant", "-o", "plant.fmu"])
+    assert result.exit_code == 0, result.output
+    with zipfile.ZipFile(tmp_path / "plant.fmu") as z:
+        packed = [n for n in z.namelist() if n.endswith(".xml") and "resources" in n and "knuckle" in z.read(n).decode(
+            "utf-8", "replace")[:2000]]
+    assert packed and validation_problems(tmp_path / "plant.fmu") == []

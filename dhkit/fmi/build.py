@@ -4,7 +4,6 @@ completed (units, descriptions, model structure) so that FMPy's validation finds
 from __future__ import annotations
 
 import json
-import shutil
 import tempfile
 import zipfile
 from dataclasses import dataclass
@@ -66,9 +65,10 @@ def build_fmu(part: str, out: str | Path, robot=None) -> BuiltFmu:
         files = [tmp / CONFIG]
         (tmp / CONFIG).write_text(json.dumps(config, indent=2) + "\n")
         if config["robot"]:
-            if robot.path is None:
+            text = getattr(robot.spec, "text", None)  # the file as read: a shipped robot's path is only its name
+            if text is None:
                 raise InvalidParameterError(f"robot '{robot.name}' was not read from a file; the FMU packs the file")
-            shutil.copyfile(robot.path, tmp / ROBOT_FILE)
+            (tmp / ROBOT_FILE).write_text(text, encoding="utf-8")
             files.append(tmp / ROBOT_FILE)
         staged = tmp / "staged.fmu"
         try:
