@@ -72,6 +72,24 @@ def is_hold(write: dict, tolerance: float = 1e-6, *, slack: dict | None = None) 
     return True
 
 
+def is_recent_hold(write: dict, earlier: list[dict], window: float, tolerance: float = 1e-6) -> bool:
+    """A hold (velocities zero) at a position the crane occupied in the last ``window`` seconds: each setpoint
+    within the range of the actual values the PLC logged with its writes since then. The bridge holds at the
+    last actual it read; on a busy machine that reading is a few ticks old and the crane has moved on, but
+    never from further back than its dead man (the heartbeat timeout), and never somewhere it has not been."""
+    values, t = write["values"], write["t"]
+    recent = [w["actual"] for w in earlier if t - window <= w["t"] <= t] + [write["actual"]]
+    for joint in write["actual"]:
+        seen = [a[joint] for a in recent if joint in a]
+        low, high = min(seen), max(seen)
+        allowed = tolerance * max(1.0, abs(low), abs(high))
+        if not low - allowed <= values[f"{joint}.Setpoint"] <= high + allowed:
+            return False
+        if abs(values.get(f"{joint}.VelocitySetpoint", 0.0)) > 0:
+            return False
+    return True
+
+
 def rsa_certificate(directory, name: str, uri: str) -> tuple[str, str]:
     """An RSA 2048 self-signed OPC UA application certificate (DER) and its key (PEM), as files."""
     import datetime

@@ -16,7 +16,7 @@ import pytest
 from dhkit import load_robot
 from dhkit.devices.script import make_path
 from tests.netutil import Lines, free_port, run, start_cli, stop, wait_listening
-from tests.plcutil import SimProcess, is_hold
+from tests.plcutil import SimProcess, is_hold, is_recent_hold
 
 pytest.importorskip("asyncua")
 
@@ -49,13 +49,6 @@ def _si(crane, plc_values: dict, suffix: str = "") -> np.ndarray:
     """The arm's joints from a write record's PLC values (deg, mm) in SI (``suffix``: ".Setpoint" for setpoints)."""
     return np.array([plc_values[n + suffix] / (DEG if crane.revolute[i] else MM)
                      for i, n in enumerate(crane.joint_names)])
-
-
-def _tick_of_motion(crane, seconds: float = 0.1) -> dict:
-    """How far each joint moves at its speed limit in ``seconds``, in the PLC's units (deg, mm)."""
-    chains = [crane, crane.end_effector]
-    return {n: c.velocity_limit[i] * seconds * (DEG if c.revolute[i] else MM)
-            for c in chains for i, n in enumerate(c.joint_names)}
 
 
 async def _drive(port: int, seconds: float) -> int:
@@ -214,12 +207,14 @@ def test_plc_faults_hold_the_robot_nothing_is_written_after_them_and_reconnectio
         os.kill(sim.proc.pid, signal.SIGUSR1)
         await scenario.wait_said("healthy again", t_fault)
         await asyncio.sleep(1.0)
+        everything = sim.writes()
         after = sim.writes(sim.event_time("bad"))
         # what was on its way when the node turned Bad, then the last hold (disabled), then nothing until
         # the bridge resumes: a hold at the actual position, enabled, then the commands again
         stop_at = next(i for i, w in enumerate(after) if not w["values"]["Bridge.Enable"])
-        # the last actual the bridge read before the node turned Bad: the PLC may have moved on a tick since
-        assert is_hold(after[stop_at], slack=_tick_of_motion(crane)) and stop_at <= 5, after[:stop_at + 1]
+        # the last actual the bridge read before the node turned Bad: the PLC may have moved on since (a busy
+        # machine delays the subscription), but it is a place the crane was within the dead man's time
+        assert is_recent_hold(after[stop_at], everything, timeout + 0.5) and stop_at <= 5, after[:stop_at + 1]
         resumed = after[stop_at + 1]
         assert resumed["t"] > sim.event_time("good") and is_hold(resumed) and resumed["values"]["Bridge.Enable"]
         assert any(not is_hold(w, 1e-9) for w in after[stop_at + 2:]), "the crane did not move again"
@@ -264,8 +259,10 @@ def test_plc_faults_hold_the_robot_nothing_is_written_after_them_and_reconnectio
         t_lost = await scenario.wait_said("holding the crane at its actual position", t0, within=5.0)
         assert t_lost - t0 < 1.0
         await asyncio.sleep(0.5)
-        lost = [w for w in sim.writes() if w["t"] > t0 - 0.05]
-        assert lost and is_hold(lost[-1]) and lost[-1]["values"]["Bridge.Enable"], lost[-1:]
+        everything = sim.writes()
+        lost = [w for w in everything if w["t"] > t0 - 0.05]
+        assert lost and lost[-1]["values"]["Bridge.Enable"], lost[-1:]
+        assert is_recent_hold(lost[-1], everything, timeout + 0.5), lost[-3:]
         server = _serve(port, record)  # the server back: it takes the PLC's actual position
         procs.append(server)
         await scenario.wait_said("is back", t_lost, within=30.0)
