@@ -35,6 +35,7 @@ from rich.table import Table
 from dhkit import load_robot
 from dhkit.devices.script import make_path
 from dhkit.net.clients import InputClient
+from dhkit.net.protocol import StateMsg
 from dhkit.net.server import ControlServer, ServerConfig
 
 CLI = "from dhkit_cli.main import main; main()"
@@ -74,19 +75,19 @@ def _stamped_server(robot, rate: float) -> tuple[ControlServer, dict, dict]:
     """A server whose command sends and state arrivals are time-stamped by seq."""
     server = ControlServer(robot, solver="dls", config=ServerConfig(port=0, rate=rate))
     sent, back = {}, {}
-    emit, on_state = server._emit, server._on_state
+    emit, receive = server._emit, server.session.receive
 
     def stamped_emit(cmd, call, *, stale=False):
         t = time.monotonic()
         emit(cmd, call, stale=stale)
-        sent[server._seq] = t
+        sent[server.session.seq] = t
 
-    def stamped_state(client, msg):
-        if msg.seq is not None and msg.seq not in back:
+    def stamped_receive(client, msg, now):
+        if isinstance(msg, StateMsg) and msg.seq is not None and msg.seq not in back:
             back[msg.seq] = time.monotonic()
-        on_state(client, msg)
+        return receive(client, msg, now)
 
-    server._emit, server._on_state = stamped_emit, stamped_state
+    server._emit, server.session.receive = stamped_emit, stamped_receive
     return server, sent, back
 
 
@@ -127,7 +128,7 @@ async def run_once(robot, rate: float, duration: float, folder: Path, *, plc: bo
                                 "--map", str(map_file), "--port", str(port), log=folder / f"plc-{name}.out"))
         else:
             procs.append(_dhkit("view", "--headless", "--port", str(port), log=folder / f"view-{name}.out"))
-        await _wait(lambda: server._state_from is not None, 120, "the driving view", procs)
+        await _wait(lambda: server.session.state_from is not None, 120, "the driving view", procs)
         await asyncio.sleep(1.0)
         path = make_path("circle", mode="position", radius=0.6, period=6.0)
         async with InputClient(port=port) as client:

@@ -101,7 +101,7 @@ def test_replay_through_a_server_is_exact(tmp_path, youbot):
 
 
 def test_another_robots_recording_is_refused_and_the_refusal_says_what(tmp_path, youbot, knuckle):
-    from dhkit.net.protocol import robot_info
+    from dhkit.net.robot_wire import robot_info
 
     source = ReplaySource.from_file(write_recording(tmp_path / "r.jsonl", youbot, [{"axes": [0, 0, 0]}]))
     source.check_robot(robot_info(youbot))

@@ -171,7 +171,7 @@ def test_run_and_input_share_the_default_period():
     knuckle = dhkit.load_robot("knuckle")
     m = Mapping.for_robot(knuckle)
     from dhkit.jsonable import jsonable
-    from dhkit.net.protocol import robot_info
+    from dhkit.net.robot_wire import robot_info
 
     welcome = {"mapping": m.to_json(), "robot": jsonable(robot_info(knuckle))}  # as the server's welcome has it
     source = _scripted_source(welcome, path="figure8", mode="position", radius=0.15, period=None, duration=None)

@@ -8,13 +8,14 @@ import asyncio
 import json
 import logging
 import socket
+import time
 
 import pytest
 from netutil import make_certificate, run, server_for
 
 from dhkit.errors import InvalidParameterError
+from dhkit.net import auth, fanout
 from dhkit.net import protocol as proto
-from dhkit.net import server as server_mod
 from dhkit.net.clients import ConnectionRefused, InputClient, ViewClient
 from dhkit.net.server import ServerConfig
 
@@ -60,18 +61,18 @@ def test_the_driving_view_gets_every_tick_and_each_tick_is_serialised_once(youbo
             driving = ViewClient(youbot, *server.address, keep_history=True, name="robot")
             await driving.connect()
             task = asyncio.create_task(driving.run())
-            await until(lambda: server._state_from is not None)
+            await until(lambda: server.session.state_from is not None)
             readers = [await raw_view(server) for _ in range(30)]
             stuck = [await raw_view(server, name="never reads") for _ in range(10)]  # never read
             counts = [[] for _ in readers]
             tasks = [asyncio.create_task(count_commands(r, c)) for (r, _), c in zip(readers, counts)]
-            await until(lambda: len(server._views) == 41)
-            first = server._seq
+            await until(lambda: len(server.session.views) == 41)
+            first = server.session.seq
             encoded.clear()
             async with InputClient(*server.address) as client:
                 await client.run(lambda t: proto.ControlInput(axes=(0.2, 0.0, 0.1)), rate=100.0, duration=2.0)
-            ticks = server._seq - first
-            await until(lambda: driving.commands and driving.last_command.seq >= server._seq)
+            ticks = server.session.seq - first
+            await until(lambda: driving.commands and driving.last_command.seq >= server.session.seq)
             task.cancel()
             for t in tasks:
                 t.cancel()
@@ -121,14 +122,14 @@ def test_a_gone_client_is_forgotten_at_once_and_logged_once_with_who_and_why(you
         async with server_for(youbot) as server:
             view = ViewClient(youbot, *server.address, name="robot")
             await view.connect()
-            await until(lambda: server._state_from is not None)
+            await until(lambda: server.session.state_from is not None)
             watcher = ViewClient(youbot, *server.address, feedback=False, name="w")
             await watcher.connect()
             statuses = []
             watcher.on_status = statuses.append
             task = asyncio.create_task(watcher.run())
             view._conn.writer.transport.abort()  # as a process killed: no bye
-            await until(lambda: server._state_from is None and len(server._views) == 1)
+            await until(lambda: server.session.state_from is None and len(server.session.views) == 1)
             await until(lambda: any(s["event"] == "view_disconnected" for s in statuses))
             await until(lambda: watcher.last_command is not None and watcher.last_command.reason == "no driving view")
             task.cancel()
@@ -142,7 +143,7 @@ def test_a_gone_client_is_forgotten_at_once_and_logged_once_with_who_and_why(you
 
 
 def test_a_watcher_that_reads_nothing_is_dropped(youbot, monkeypatch):
-    monkeypatch.setattr(server_mod, "WATCHER_STALL", 0.2)
+    monkeypatch.setattr(fanout, "WATCHER_STALL", 0.2)
 
     async def main():
         async with server_for(youbot, rate=100.0, watch_rate=100.0) as server:
@@ -160,7 +161,7 @@ def test_a_watcher_that_reads_nothing_is_dropped(youbot, monkeypatch):
                 driving = asyncio.create_task(drive())
                 await until(lambda: server.stats["watcher_drops"] == 1, timeout=60.0)
                 driving.cancel()
-            assert len(server._views) == 1 and server._views[0] is server._state_from
+            assert len(server.session.views) == 1 and server.session.views[0] is server.session.state_from
             task.cancel()
             writer.close()
             await view.close()
@@ -206,20 +207,20 @@ def test_tls_with_a_certificate_made_here(youbot, tmp_path):
 def test_repeated_wrong_tokens_from_one_address_are_slowed_down_and_logged(youbot, caplog):
     async def main():
         async with server_for(youbot, token="right") as server:
-            for _ in range(server_mod.TOKEN_FREE_TRIES + 2):
+            for _ in range(auth.TOKEN_FREE_TRIES + 2):
                 with pytest.raises(ConnectionRefused, match="token"):
                     await InputClient(*server.address, token="guess").connect()
-            delays = server._token_delay("127.0.0.1")
+            delays = server.gate.delay("127.0.0.1", time.monotonic())
             assert delays == 0.5 * 2**2  # doubling after the free tries: 0.5 s, 1 s, 2 s
             client = InputClient(*server.address, token="right")  # waits too, then gets in
             await client.connect()
-            assert server._token_delay("127.0.0.1") == 0  # a right token clears the address
+            assert server.gate.delay("127.0.0.1", time.monotonic()) == 0  # a right token clears the address
             await client.close()
 
     with caplog.at_level(logging.WARNING, logger="dhkit.net.server"):
         run(main())
     wrong = [r.message for r in caplog.records if "wrong token" in r.message]
-    assert len(wrong) == server_mod.TOKEN_FREE_TRIES + 2
+    assert len(wrong) == auth.TOKEN_FREE_TRIES + 2
     assert "4 wrong from 127.0.0.1" in wrong[-1] and "next hellos wait 2 s" in wrong[-1]
 
 

@@ -19,6 +19,7 @@ from dhkit.model.robot import Robot
 from dhkit.net import protocol as proto
 from dhkit.net.clients import InputClient, RobotMismatch, ViewClient, robot_from_welcome
 from dhkit.net.notices import LagWatch, ReachWatch
+from dhkit.net.robot_wire import robot_file, robot_info
 from dhkit.net.server import ControlServer, ServerConfig
 from dhkit.solvers.base import Solver
 
@@ -164,12 +165,12 @@ def test_the_view_builds_the_servers_robot_from_the_welcome(tmp_path):
 
 def test_a_welcome_without_the_file_falls_back_to_shipped_robots_or_says_what_to_do():
     youbot = dhkit.load_robot("youbot")
-    assert robot_from_welcome({"robot": proto.robot_info(youbot)}).name == "youbot"  # an older server
+    assert robot_from_welcome({"robot": robot_info(youbot)}).name == "youbot"  # an older server
     with pytest.raises(RobotNotFoundError, match=r"not a shipped robot.*--robot FILE.xml"):
         robot_from_welcome({"robot": {"name": "my_crane", "n": 4}}, "10.0.0.2:8765")
-    built = dhkit.robot_from_string(proto.robot_file(youbot)["xml"])
+    built = dhkit.robot_from_string(robot_file(youbot)["xml"])
     assert proto.robot_fingerprint(built) == proto.robot_fingerprint(youbot)
     from dataclasses import replace
 
     changed = Robot(replace(youbot.spec, joints=youbot.spec.joints[::-1]))
-    assert proto.robot_file(changed) is None  # its text would not give this robot: not sent
+    assert robot_file(changed) is None  # its text would not give this robot: not sent

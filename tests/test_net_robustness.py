@@ -17,7 +17,7 @@ from dhkit.control import ControlInput
 from dhkit.errors import InvalidParameterError
 from dhkit.net import protocol as proto
 from dhkit.net.clients import InputClient, RobotMismatch, ViewClient
-from dhkit.net.server import MAX_ERRORS
+from dhkit.net.connection import MAX_ERRORS
 
 WAIT = 10.0
 DOC = Path(__file__).resolve().parents[1] / "docs" / "protocol.md"
@@ -143,12 +143,12 @@ def test_a_state_outside_the_joint_limits_is_refused_and_not_taken(knuckle):
             await writer.drain()
             err = (await read_errors(reader, 1))[0]
             assert err["field"] == "theta_a[3]" and "telescope" in err["message"] and "[0, 8]" in err["message"]
-            assert server._state is None  # not the robot's state
+            assert server.session.state is None  # not the robot's state
             inside = knuckle.clamp(knuckle.home)
             writer.write(proto.encode({"type": "state", "theta_a": inside.tolist()}))
             await writer.drain()
-            await until(lambda: server._state is not None)
-            np.testing.assert_allclose(server._state.theta_a, inside)
+            await until(lambda: server.session.state is not None)
+            np.testing.assert_allclose(server.session.state.theta_a, inside)
             writer.close()
 
     run(main())

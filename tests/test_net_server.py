@@ -20,7 +20,8 @@ from dhkit.devices.replay import ReplaySource, read_recording, replay_commands
 from dhkit.errors import InvalidParameterError
 from dhkit.net import protocol as proto
 from dhkit.net.clients import ConnectionRefused, InputClient, ViewClient
-from dhkit.net.server import ControlServer, ServerConfig, token_from_env
+from dhkit.net.config import ServerConfig, token_from_env
+from dhkit.net.server import ControlServer
 from dhkit.solvers.base import Solver
 
 WAIT = 5.0  # [s] upper bound of any wait: only reached when something is broken
@@ -172,13 +173,13 @@ def test_second_input_is_refused_unless_it_takes_over(youbot):
             await first.connect()
             with pytest.raises(ConnectionRefused, match="already driving.*takeover"):
                 await InputClient(*server.address).connect()
-            assert server._driver is not None and server.stats["refused"] == 1
+            assert server.session.driver is not None and server.stats["refused"] == 1
             second = InputClient(*server.address, takeover=True)
             await second.connect()
             await until(lambda: first.closed_by_server)
             assert any(s["event"] == "taken_over" for s in first.statuses)
             await second.send(ControlInput(axes=[0, 0, 0]))
-            assert server._driver.hello.takeover
+            assert server.session.driver.hello.takeover
             await second.close()
 
     run(main())
@@ -280,14 +281,14 @@ def test_stuck_view_does_not_slow_the_others(youbot):
 
 
 def test_view_queue_drops_oldest():
-    from dhkit.net.server import _Client
+    from dhkit.net.connection import Connection
 
     class W:
         def get_extra_info(self, name):
             return ("127.0.0.1", 1)
 
     async def main():
-        c = _Client(None, W(), queue_size=3)
+        c = Connection(None, W(), queue_size=3)
         for i in range(5):
             c.send({"i": i})
         c.send({"error": 1}, droppable=False)  # an error is never dropped ...

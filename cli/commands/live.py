@@ -288,7 +288,7 @@ async def live_session(
     if tls_cert:  # this process's own view and input trust the server's certificate (self-signed)
         import os
 
-        from dhkit.net.clients import TLS_CA_ENV
+        from dhkit.net.client_connection import TLS_CA_ENV
 
         os.environ.setdefault(TLS_CA_ENV, tls_cert)
     server = ControlServer(robot, solver=solver, mode=mode, config=config)
@@ -524,7 +524,7 @@ def register(app: typer.Typer) -> None:
         from dhkit.control.mapping import MODES
         from dhkit.devices.script import make_path
         from dhkit.errors import InvalidParameterError
-        from dhkit.net.server import token_from_env
+        from dhkit.net.config import token_from_env
         from dhkit_cli.common import load
 
         # Every option is checked before anything starts (no server, no view, no banner first).

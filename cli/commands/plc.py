@@ -65,7 +65,7 @@ def register(app: typer.Typer) -> None:
         Every node of --map is checked on the PLC before anything is written; a PLC fault or silence stops
         the writes (the server holds), a server that goes away leaves the crane holding where it is.
         """
-        from dhkit.net.server import token_from_env
+        from dhkit.net.config import token_from_env
         from dhkit.plc.bridge import PlcBridge
         from dhkit.plc.mapping import load_map
         from dhkit.plc.nodes import check_endpoint, check_insecure

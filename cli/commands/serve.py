@@ -41,7 +41,7 @@ def use_tls_ca(tls_ca: str | None) -> None:
     """``--tls-ca`` for every client this process opens (the Meshcat view's too): DHKIT_TLS_CA."""
     import os
 
-    from dhkit.net.clients import TLS_CA_ENV, client_ssl_context
+    from dhkit.net.client_connection import TLS_CA_ENV, client_ssl_context
 
     if tls_ca:
         client_ssl_context(tls_ca)  # a missing or bad file is refused before anything starts
@@ -87,7 +87,7 @@ def check_options(
     import math
 
     from dhkit.errors import InvalidParameterError
-    from dhkit.net.clients import check_duration, check_port, check_rate
+    from dhkit.net.config import check_duration, check_port, check_rate
 
     if rate is not None:
         check_rate(rate, "--rate")
@@ -216,7 +216,8 @@ def register(app: typer.Typer) -> None:
         ] = "earth",
     ) -> None:
         """Run the control server for one robot (newline-delimited JSON over TCP; see docs/protocol.md)."""
-        from dhkit.net.server import ControlServer, ServerConfig, token_from_env
+        from dhkit.net.config import ServerConfig, token_from_env
+        from dhkit.net.server import ControlServer
 
         _logging(verbose)
         check_options(rate=rate, port=port, port_zero=True)
@@ -327,7 +328,7 @@ def register(app: typer.Typer) -> None:
             return
         from dhkit.devices.replay import ReplaySource
         from dhkit.net.clients import InputClient, ServerClosed
-        from dhkit.net.server import token_from_env
+        from dhkit.net.config import token_from_env
 
         async def main(make_source):
             client = InputClient(
@@ -454,7 +455,7 @@ def register(app: typer.Typer) -> None:
 
         A --robot other than the server's (name, D-H table, joint names or limits) is refused.
         """
-        from dhkit.net.server import token_from_env
+        from dhkit.net.config import token_from_env
 
         check_options(port=port, duration=duration, lag=lag, meshcat_port=meshcat_port, every=every)
         use_tls_ca(tls_ca)

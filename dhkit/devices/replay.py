@@ -1,6 +1,6 @@
 """Recordings of ``dhkit serve --record FILE``: read them, play their inputs back, re-run their commands.
 
-A recording is JSON lines (see :class:`dhkit.net.server.Recorder` and docs/protocol.md). Two uses:
+A recording is JSON lines (see :class:`dhkit.net.recorder.Recorder` and docs/protocol.md). Two uses:
 
 - :class:`ReplaySource` plays the recorded inputs with their original timing, as an input device
   (``dhkit input --device replay FILE``): :meth:`ReplaySource.play` sends every recorded input exactly

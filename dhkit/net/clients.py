@@ -11,7 +11,6 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-import ssl
 import time
 from collections.abc import Callable
 
@@ -22,200 +21,14 @@ from dhkit.control.mapping import ControlInput
 from dhkit.errors import DHKitError, InvalidParameterError
 from dhkit.jsonable import jsonable
 from dhkit.net import protocol as proto
-from dhkit.net.server import DEFAULT_HOST, DEFAULT_PORT, MAX_RATE
+from dhkit.net.client_connection import ClientConnection, ConnectionRefused, ServerClosed, closed_reason
+from dhkit.net.config import DEFAULT_HOST, DEFAULT_PORT, check_duration, check_rate
 
 log = logging.getLogger(__name__)
 
 
-class ConnectionRefused(DHKitError):
-    """The server refused this client (wrong token, another input driving, bad hello) or is not there."""
-
-
-class ServerClosed(DHKitError):
-    """The server closed the connection (it stopped, or closed this client after too many errors)."""
-
-
-TLS_CA_ENV = "DHKIT_TLS_CA"
-
-
-def client_ssl_context(tls_ca: str | None) -> ssl.SSLContext | None:
-    """A TLS context trusting the certificate authority (or self-signed certificate) in ``tls_ca``
-    (default: the file named by the ``DHKIT_TLS_CA`` environment variable; neither: plain TCP)."""
-    import os
-
-    tls_ca = tls_ca or os.environ.get(TLS_CA_ENV) or None
-    if tls_ca is None:
-        return None
-    try:
-        ctx = ssl.create_default_context(cafile=tls_ca)
-    except FileNotFoundError:
-        raise InvalidParameterError(f"--tls-ca: cannot read {tls_ca}: no such file") from None
-    except (ssl.SSLError, OSError) as exc:
-        raise InvalidParameterError(f"--tls-ca: {tls_ca} is not a PEM certificate ({exc})") from None
-    ctx.minimum_version = ssl.TLSVersion.TLSv1_2
-    return ctx
-
-
-def closed_reason(statuses: list[dict], errors: list[dict], where: str) -> str:
-    """Why the server closed this client's connection, in one line, from the last things it said."""
-    for msg in reversed(errors):
-        if msg.get("fatal"):
-            return f"the server at {where} closed the connection: {msg.get('message')}"
-    for msg in reversed(statuses):
-        if msg.get("event") == "taken_over":
-            return f"{msg.get('message')}; this client stops (the server at {where} closed its connection)"
-        if msg.get("event") == "stopping":
-            return f"the server at {where} stopped and closed the connection"
-    return f"the server at {where} closed the connection without a word (killed, crashed or unreachable)"
-
-
 class RobotMismatch(ConnectionRefused):
     """The view's robot model is not the one the server drives (name or D-H fingerprint differ)."""
-
-
-def check_rate(rate: float, what: str = "rate", *, limit: float = MAX_RATE) -> float:
-    """``rate`` [Hz] must be a finite number > 0 and at most ``limit`` (what the loops can keep)."""
-    if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
-        raise InvalidParameterError(f"{what} must be a finite number of Hz > 0, got {rate}")
-    if rate > limit:
-        raise InvalidParameterError(f"{what} {rate:g} Hz is more than the loop can keep: at most {limit:g} Hz")
-    return float(rate)
-
-
-def check_duration(duration: float | None, what: str = "duration") -> float | None:
-    """``duration`` [s] is ``None`` (no limit) or a finite number >= 0."""
-    if duration is not None and not (math.isfinite(duration) and duration >= 0):
-        raise InvalidParameterError(f"{what} must be a finite number of seconds >= 0, got {duration}")
-    return duration
-
-
-def check_port(port: int, what: str = "port", *, allow_zero: bool = False) -> int:
-    """A TCP port: 1..65535 (0 too where the system picks a free one)."""
-    lowest = 0 if allow_zero else 1
-    if not lowest <= port <= 65535:
-        valid = "0 (any free port) or 1..65535" if allow_zero else "1..65535"
-        raise InvalidParameterError(f"{what} must be {valid}, got {port}")
-    return port
-
-
-class _Connection:
-    """A newline-delimited JSON connection that said hello and got its welcome."""
-
-    def __init__(
-        self,
-        host: str,
-        port: int,
-        role: str,
-        *,
-        token: str | None,
-        takeover: bool = False,
-        feedback: bool = True,
-        name: str = "",
-        tls_ca: str | None = None,
-        server_hostname: str | None = None,
-    ):
-        check_port(port)
-        self.host, self.port, self.role = host, port, role
-        self.ssl = client_ssl_context(tls_ca)
-        self.server_hostname = server_hostname
-        self.hello = {"type": "hello", "version": proto.PROTOCOL_VERSION, "role": role, "name": name}
-        if token:
-            self.hello["token"] = token
-        if takeover:
-            self.hello["takeover"] = True
-        if not feedback:
-            self.hello["feedback"] = False
-        self.reader: asyncio.StreamReader | None = None
-        self.writer: asyncio.StreamWriter | None = None
-        self.welcome: dict | None = None
-
-    async def open(self, timeout: float = 5.0) -> dict:
-        tls = {}
-        if self.ssl is not None:
-            tls = {
-                "ssl": self.ssl,
-                "server_hostname": self.server_hostname or self.host,
-                "ssl_handshake_timeout": timeout,
-            }
-        try:
-            self.reader, self.writer = await asyncio.wait_for(
-                asyncio.open_connection(self.host, self.port, limit=proto.MAX_LINE * 4, **tls), timeout
-            )
-        except ssl.SSLCertVerificationError as exc:
-            raise ConnectionRefused(
-                f"TLS: the server at {self.host}:{self.port} is not the one --tls-ca vouches for ({exc.verify_message})"
-            ) from None
-        except ssl.SSLError as exc:
-            raise ConnectionRefused(
-                f"TLS with {self.host}:{self.port} failed ({exc.reason or exc}); does the server use TLS?"
-            ) from None
-        except (OSError, asyncio.TimeoutError) as exc:
-            raise ConnectionRefused(
-                f"cannot connect to {self.host}:{self.port}: {exc or 'timed out'}; is `dhkit serve` running?"
-            ) from None
-        await self.send(self.hello)
-        while True:
-            try:
-                msg = await asyncio.wait_for(self.recv(), timeout)
-            except asyncio.TimeoutError:
-                raise ConnectionRefused(
-                    f"{self.host}:{self.port} did not answer the hello within {timeout:g} s"
-                    + ("" if self.ssl else "; if the server uses TLS, give --tls-ca")
-                ) from None
-            if msg is None:
-                raise ConnectionRefused(
-                    f"{self.host}:{self.port} closed the connection during the handshake"
-                    + ("" if self.ssl else " (if the server uses TLS, give --tls-ca)")
-                )
-            if msg.get("type") == "welcome":
-                self.welcome = msg
-                return msg
-            if msg.get("type") == "error":
-                field = msg.get("field")
-                raise ConnectionRefused(
-                    f"server refused the {self.role} client: "
-                    + (f"{field}: " if field else "")
-                    + str(msg.get("message"))
-                )
-
-    async def send(self, message: dict) -> None:
-        """Send one message; :class:`ServerClosed` when the server has gone."""
-        if self.writer is None or self.writer.is_closing():
-            raise ServerClosed(f"{self.host}:{self.port} closed the connection")
-        try:
-            self.writer.write(proto.encode(message))
-            await self.writer.drain()
-        except (ConnectionError, OSError) as exc:
-            raise ServerClosed(f"{self.host}:{self.port} closed the connection ({exc})") from None
-
-    async def recv(self) -> dict | None:
-        """The next message, or ``None`` when the server closed the connection."""
-        try:
-            line = await self.reader.readline()
-        except (ConnectionError, ValueError, ssl.SSLError):
-            return None
-        if not line:
-            return None
-        try:
-            return proto.decode_line(line.rstrip(b"\r\n"))
-        except DHKitError as exc:
-            log.warning("unreadable message from the server: %s", exc)
-            return {"type": "error", "field": None, "message": f"unreadable server message: {exc}"}
-
-    async def close(self) -> None:
-        if self.writer is None:
-            return
-        try:
-            self.writer.write(proto.encode({"type": "bye"}))
-            await self.writer.drain()
-        except (ConnectionError, OSError, RuntimeError):
-            pass
-        self.writer.close()
-        try:
-            await asyncio.wait_for(self.writer.wait_closed(), 1.0)
-        except (ConnectionError, OSError, asyncio.TimeoutError):
-            pass
-        self.writer = None
 
 
 class InputClient:
@@ -238,7 +51,7 @@ class InputClient:
         keep_send_times: bool = False,
         tls_ca: str | None = None,
     ):
-        self._conn = _Connection(host, port, "input", token=token, takeover=takeover, name=name, tls_ca=tls_ca)
+        self._conn = ClientConnection(host, port, "input", token=token, takeover=takeover, name=name, tls_ca=tls_ca)
         self.on_message = on_message
         self.keep_send_times = keep_send_times
         self.sent_at: dict[int, float] = {}
@@ -382,7 +195,7 @@ class ViewClient:
         publish_vessel: bool = False,
         publish_swing: bool = False,
     ):
-        self._conn = _Connection(host, port, "view", token=token, feedback=feedback, name=name, tls_ca=tls_ca)
+        self._conn = ClientConnection(host, port, "view", token=token, feedback=feedback, name=name, tls_ca=tls_ca)
         # A plant on a vessel (anything with ``mru()``) also sends the MRU's pose before each state.
         self.publish_vessel = publish_vessel
         # A plant with a hanging hook (``state().swing``) also sends the hook's swing before each state.

@@ -3,7 +3,8 @@
 Every line is one JSON object with a ``type``. :func:`parse_line` turns bytes into a validated,
 typed message or raises :class:`~dhkit.errors.ProtocolError` naming the field that was wrong; the
 server answers that with an ``error`` message and keeps serving. docs/protocol.md documents every
-message with examples; this module is its executable form.
+message with examples; this module is its executable form (its field checks are
+:mod:`dhkit.net.fields`, the robot a welcome describes :mod:`dhkit.net.robot_wire`).
 """
 
 from __future__ import annotations
@@ -18,14 +19,13 @@ import numpy as np
 from dhkit.control.mapping import CHAINS, MODES, ControlInput
 from dhkit.errors import ProtocolError
 from dhkit.jsonable import jsonable
+from dhkit.net.fields import MAX_AXES, boolean, integer, is_number, kind_of, numbers, sender_time, string
 
 PROTOCOL_VERSION = 1
 MAX_LINE = 65536  # [bytes] a longer line is answered with an error and skipped
-MAX_AXES = 16
 MAX_BUTTONS = 32
-MAX_NAME = 200  # [characters] for free-text fields (client name, token)
 ROLES = ("input", "view")
-CLIENT_TYPES = ("hello", "input", "state", "mapping", "ping", "bye")
+CLIENT_TYPES = ("hello", "input", "state", "mapping", "ping", "bye", "vessel", "swing")
 
 
 STATE_TOLERANCE = 0.01  # a reported joint may be this fraction of its range outside its limits (sensor noise)
@@ -156,29 +156,29 @@ def parse_message(obj: dict, dims: Dimensions):
 
 
 def _hello(obj: dict, dims: Dimensions) -> Hello:
-    version = _int(obj, "version", required=True)
+    version = integer(obj, "version", required=True)
     if version != PROTOCOL_VERSION:
         raise ProtocolError(
             f"version {version} is not supported; this server speaks {PROTOCOL_VERSION}", field="version"
         )
-    role = _str(obj, "role", required=True)
+    role = string(obj, "role", required=True)
     if role not in ROLES:
         raise ProtocolError(f"'{role}' is not a role; valid: {', '.join(ROLES)}", field="role")
     return Hello(
         role=role,
         version=version,
-        token=_str(obj, "token"),
-        takeover=_bool(obj, "takeover", default=False),
-        feedback=_bool(obj, "feedback", default=True),
-        name=_str(obj, "name") or "",
+        token=string(obj, "token"),
+        takeover=boolean(obj, "takeover", default=False),
+        feedback=boolean(obj, "feedback", default=True),
+        name=string(obj, "name") or "",
     )
 
 
 def _input(obj: dict, dims: Dimensions) -> InputMsg:
-    axes = _numbers(obj, "axes", required=True, min_len=0, max_len=MAX_AXES, lo=-1.0, hi=1.0)
+    axes = numbers(obj, "axes", required=True, min_len=0, max_len=MAX_AXES, lo=-1.0, hi=1.0)
     buttons = obj.get("buttons", [])
     if not isinstance(buttons, list):
-        raise ProtocolError(f"must be a list of booleans (or 0/1), got {_kind(buttons)}", field="buttons")
+        raise ProtocolError(f"must be a list of booleans (or 0/1), got {kind_of(buttons)}", field="buttons")
     if len(buttons) > MAX_BUTTONS:
         raise ProtocolError(f"has {len(buttons)} entries; at most {MAX_BUTTONS}", field="buttons")
     for i, b in enumerate(buttons):
@@ -188,32 +188,33 @@ def _input(obj: dict, dims: Dimensions) -> InputMsg:
     if obj.get("sub") is not None:
         if dims.m == 0:
             raise ProtocolError("this robot has no end-effector sub-chain; leave 'sub' out", field="sub")
-        sub = _numbers(obj, "sub", required=True, min_len=dims.m, max_len=dims.m, lo=-1.0, hi=1.0)
-    mode = _str(obj, "mode")
+        sub = numbers(obj, "sub", required=True, min_len=dims.m, max_len=dims.m, lo=-1.0, hi=1.0)
+    mode = string(obj, "mode")
     if mode is not None and mode not in MODES:
         raise ProtocolError(f"'{mode}' is not a mode; valid: {', '.join(MODES)}", field="mode")
-    chain = _str(obj, "chain")
+    chain = string(obj, "chain")
     if chain is not None and chain not in CHAINS:
         raise ProtocolError(f"'{chain}' is not a chain; valid: {', '.join(CHAINS)}", field="chain")
     if chain == "end_effector" and dims.m == 0:
         raise ProtocolError("this robot has no end-effector sub-chain; valid: arm", field="chain")
     s = ControlInput(axes=axes, buttons=tuple(bool(b) for b in buttons), sub=sub, mode=mode, chain=chain)
-    return InputMsg(input=s, seq=_int(obj, "seq"))
+    return InputMsg(input=s, seq=integer(obj, "seq"))
 
 
 def _state(obj: dict, dims: Dimensions) -> StateMsg:
-    theta = _numbers(obj, "theta_a", required=True, min_len=dims.n, max_len=dims.n)
-    thetadot = _numbers(obj, "thetadot_a", min_len=dims.n, max_len=dims.n)
+    theta = numbers(obj, "theta_a", required=True, min_len=dims.n, max_len=dims.n)
+    thetadot = numbers(obj, "thetadot_a", min_len=dims.n, max_len=dims.n)
     sub = sub_dot = None
     if dims.m:
-        sub = _numbers(obj, "theta_sub_a", min_len=dims.m, max_len=dims.m)
-        sub_dot = _numbers(obj, "thetadot_sub_a", min_len=dims.m, max_len=dims.m)
+        sub = numbers(obj, "theta_sub_a", min_len=dims.m, max_len=dims.m)
+        sub_dot = numbers(obj, "thetadot_sub_a", min_len=dims.m, max_len=dims.m)
     elif obj.get("theta_sub_a") is not None:
         raise ProtocolError("this robot has no end-effector sub-chain; leave it out", field="theta_sub_a")
     _within_limits("theta_a", theta, dims.lower, dims.upper, dims.names)
     if sub is not None:
         _within_limits("theta_sub_a", sub, dims.sub_lower, dims.sub_upper, dims.sub_names)
-    return StateMsg(theta_a=theta, thetadot_a=thetadot, theta_sub_a=sub, thetadot_sub_a=sub_dot, seq=_int(obj, "seq"))
+    return StateMsg(theta_a=theta, thetadot_a=thetadot, theta_sub_a=sub, thetadot_sub_a=sub_dot,
+                    seq=integer(obj, "seq"))
 
 
 def _within_limits(field: str, values: np.ndarray, lower, upper, names) -> None:
@@ -237,14 +238,14 @@ def _mapping(obj: dict, dims: Dimensions) -> MappingMsg:
     for name in ("k_p", "k_v"):
         if obj.get(name) is not None:
             value = obj[name]
-            if _is_number(value):
+            if is_number(value):
                 if not (value >= 0 and value <= 1e300):
                     raise ProtocolError(f"must be >= 0 (and at most 1e300), got {value:.6g}", field=name)
                 changes[name] = float(value)
             else:
-                changes[name] = _numbers(obj, name, min_len=3, max_len=3, lo=0.0)
+                changes[name] = numbers(obj, name, min_len=3, max_len=3, lo=0.0)
     if obj.get("x_w") is not None:
-        changes["x_w"] = _numbers(obj, "x_w", min_len=3, max_len=3)
+        changes["x_w"] = numbers(obj, "x_w", min_len=3, max_len=3)
     if not changes:
         raise ProtocolError("give at least one of k_p, x_w, k_v", field="k_p")
     return MappingMsg(changes=changes)
@@ -252,20 +253,9 @@ def _mapping(obj: dict, dims: Dimensions) -> MappingMsg:
 
 def _ping(obj: dict, dims: Dimensions) -> Ping:
     ident = obj.get("id")
-    if ident is not None and not (isinstance(ident, (str, bool)) or _is_number(ident)):
-        raise ProtocolError(f"must be a string or a number, got {_kind(ident)}", field="id")
+    if ident is not None and not (isinstance(ident, (str, bool)) or is_number(ident)):
+        raise ProtocolError(f"must be a string or a number, got {kind_of(ident)}", field="id")
     return Ping(id=ident)
-
-
-_PARSERS = {
-    "hello": _hello,
-    "input": _input,
-    "state": _state,
-    "mapping": _mapping,
-    "ping": _ping,
-    "bye": lambda obj, dims: Bye(),
-}
-
 
 
 # ---- at sea: the vessel's pose from the plant or a real MRU (docs/protocol.md, "vessel") ---------------
@@ -286,8 +276,8 @@ class VesselMsg:
 
 
 def _vessel(obj: dict, dims: Dimensions) -> VesselMsg:
-    pose = _numbers(obj, "pose", required=True, min_len=6, max_len=6)
-    vel = _numbers(obj, "velocity", min_len=6, max_len=6)
+    pose = numbers(obj, "pose", required=True, min_len=6, max_len=6)
+    vel = numbers(obj, "velocity", min_len=6, max_len=6)
     for i, name in enumerate(("surge", "sway", "heave")):
         if abs(pose[i]) > VESSEL_MAX_OFFSET:
             raise ProtocolError(f"{name} {pose[i]:g} m is beyond +-{VESSEL_MAX_OFFSET:g} m", field=f"pose[{i}]")
@@ -295,26 +285,13 @@ def _vessel(obj: dict, dims: Dimensions) -> VesselMsg:
         if abs(pose[i]) > VESSEL_MAX_ANGLE:
             raise ProtocolError(f"{name} {pose[i]:g} rad is beyond +-pi/2", field=f"pose[{i}]")
     latency = obj.get("latency", 0.0)
-    if not _is_number(latency) or not 0.0 <= latency <= 10.0:
+    if not is_number(latency) or not 0.0 <= latency <= 10.0:
         raise ProtocolError(f"must be a number 0 to 10 [s], got {latency!r}", field="latency")
-    lever = _numbers(obj, "lever", min_len=3, max_len=3)
+    lever = numbers(obj, "lever", min_len=3, max_len=3)
     if lever is not None and np.any(np.abs(lever) > 500.0):
         raise ProtocolError("is beyond +-500 m of the centre of motion", field="lever")
-    return VesselMsg(pose=pose, velocity=np.zeros(6) if vel is None else vel, t=_time(obj), latency=float(latency),
-                     lever=lever)
-
-
-def _time(obj: dict) -> float | None:
-    """The optional sender's clock ``t`` [s]: a finite number of at most 1e300 (a longer integer would
-    overflow a float)."""
-    t = obj.get("t")
-    if t is None:
-        return None
-    if not _is_number(t):
-        raise ProtocolError(f"must be a number [s], got {_kind(t)}", field="t")
-    if abs(t) > 1e300:
-        raise ProtocolError("is out of range (|t| <= 1e300 s)", field="t")
-    return float(t)
+    return VesselMsg(pose=pose, velocity=np.zeros(6) if vel is None else vel, t=sender_time(obj),
+                     latency=float(latency), lever=lever)
 
 
 def vessel_message(state) -> dict:
@@ -328,9 +305,6 @@ def vessel_message(state) -> dict:
         msg["lever"] = [float(v) for v in lever]
     return msg
 
-
-_PARSERS["vessel"] = _vessel
-CLIENT_TYPES = CLIENT_TYPES + ("vessel",)
 
 # ---- anti-sway: the hook's measured swing from the plant or a rope-angle sensor (docs/protocol.md, "swing") -
 SWING_MAX_ANGLE = math.pi / 2  # [rad] a hook offset beyond the rope's length is not a swing
@@ -357,16 +331,16 @@ class SwingMsg:
 
 
 def _swing(obj: dict, dims: Dimensions) -> SwingMsg:
-    angle = _numbers(obj, "angle", required=True, min_len=2, max_len=2, lo=-SWING_MAX_ANGLE, hi=SWING_MAX_ANGLE)
-    rate = _numbers(obj, "rate", min_len=2, max_len=2, lo=-SWING_MAX_RATE, hi=SWING_MAX_RATE)
+    angle = numbers(obj, "angle", required=True, min_len=2, max_len=2, lo=-SWING_MAX_ANGLE, hi=SWING_MAX_ANGLE)
+    rate = numbers(obj, "rate", min_len=2, max_len=2, lo=-SWING_MAX_RATE, hi=SWING_MAX_RATE)
     length = obj.get("rope_length")
     if length is not None:
-        if not _is_number(length):
-            raise ProtocolError(f"must be a number [m], got {_kind(length)}", field="rope_length")
+        if not is_number(length):
+            raise ProtocolError(f"must be a number [m], got {kind_of(length)}", field="rope_length")
         if not 0 < length <= SWING_MAX_LENGTH:  # a huge integer compares without overflow
             shown = f"{length:g} m" if abs(length) <= 1e300 else "the value"
             raise ProtocolError(f"{shown} is outside (0, {SWING_MAX_LENGTH:g}] m", field="rope_length")
-    t = _time(obj)
+    t = sender_time(obj)
     return SwingMsg(angle=angle, rate=np.zeros(2) if rate is None else rate,
                     rope_length=None if length is None else float(length), t=None if t is None else float(t))
 
@@ -381,99 +355,22 @@ def swing_message(measurement) -> dict:
     return msg
 
 
-_PARSERS["swing"] = _swing
-CLIENT_TYPES = CLIENT_TYPES + ("swing",)
-
-# ---- field checks -------------------------------------------------------------------------------------
-def _kind(value) -> str:
-    return {
-        bool: "a boolean",
-        int: "an integer",
-        float: "a number",
-        str: "a string",
-        list: "a list",
-        dict: "an object",
-        type(None): "null",
-    }.get(type(value), type(value).__name__)
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def _numbers(
-    obj: dict,
-    name: str,
-    *,
-    required: bool = False,
-    min_len: int = 0,
-    max_len: int = MAX_AXES,
-    lo: float | None = None,
-    hi: float | None = None,
-) -> np.ndarray | None:
-    value = obj.get(name)
-    if value is None:
-        if required:
-            raise ProtocolError("missing", field=name)
-        return None
-    if not isinstance(value, list):
-        raise ProtocolError(f"must be a list of numbers, got {_kind(value)}", field=name)
-    if not min_len <= len(value) <= max_len:
-        expected = f"{min_len}" if min_len == max_len else f"{min_len} to {max_len}"
-        raise ProtocolError(f"has {len(value)} values; expected {expected}", field=name)
-    for i, v in enumerate(value):
-        if not _is_number(v):
-            raise ProtocolError(f"must be a number, got {_kind(v)}", field=f"{name}[{i}]")
-        if isinstance(v, int) and abs(v) > 1e300:  # float() of it would overflow
-            raise ProtocolError("is out of range (|value| <= 1e300)", field=f"{name}[{i}]")
-        if not math.isfinite(v):  # 1e999 parses to inf
-            raise ProtocolError(f"must be finite, got {v}", field=f"{name}[{i}]")
-        if (lo is not None and v < lo) or (hi is not None and v > hi):
-            bounds = f"[{lo:g}, {hi:g}]" if hi is not None else f">= {lo:g}"
-            raise ProtocolError(f"{v} is outside {bounds}", field=f"{name}[{i}]")
-    return np.array(value, dtype=float)
-
-
-def _int(obj: dict, name: str, *, required: bool = False) -> int | None:
-    value = obj.get(name)
-    if value is None:
-        if required:
-            raise ProtocolError("missing", field=name)
-        return None
-    if type(value) is not int:
-        raise ProtocolError(f"must be an integer, got {_kind(value)}", field=name)
-    if abs(value) > 2**53:
-        raise ProtocolError("is out of range (|value| <= 2^53)", field=name)
-    return value
-
-
-def _str(obj: dict, name: str, *, required: bool = False) -> str | None:
-    value = obj.get(name)
-    if value is None:
-        if required:
-            raise ProtocolError("missing", field=name)
-        return None
-    if not isinstance(value, str):
-        raise ProtocolError(f"must be a string, got {_kind(value)}", field=name)
-    if len(value) > MAX_NAME:
-        raise ProtocolError(f"is {len(value)} characters long; at most {MAX_NAME}", field=name)
-    return value
-
-
-def _bool(obj: dict, name: str, *, default: bool) -> bool:
-    value = obj.get(name)
-    if value is None:
-        return default
-    if not isinstance(value, bool):
-        raise ProtocolError(f"must be true or false, got {_kind(value)}", field=name)
-    return value
+_PARSERS = {
+    "hello": _hello,
+    "input": _input,
+    "state": _state,
+    "mapping": _mapping,
+    "ping": _ping,
+    "bye": lambda obj, dims: Bye(),
+    "vessel": _vessel,
+    "swing": _swing,
+}
 
 
 # ---- server messages ----------------------------------------------------------------------------------
 def encode(message: dict) -> bytes:
     """One message as a line: compact JSON, finite numbers only (NaN would break strict readers)."""
     return json.dumps(jsonable(message), separators=(",", ":"), allow_nan=False).encode("utf-8") + b"\n"
-
 
 
 def error_message(exc: ProtocolError | str, *, fatal: bool = False) -> dict:
@@ -485,25 +382,10 @@ def error_message(exc: ProtocolError | str, *, fatal: bool = False) -> dict:
 def command_message(cmd, *, seq: int, input_seq: int | None, state_seq: int | None, stale: bool = False) -> dict:
     """A :class:`~dhkit.control.controller.Command` on the wire (SI units)."""
     msg = {
-        "type": "command",
-        "seq": seq,
-        "t": cmd.t,
-        "dt": cmd.dt,
-        "mode": cmd.mode,
-        "chain": cmd.chain,
-        "q": cmd.q,
-        "qdot": cmd.qdot,
-        "position": cmd.position,
-        "target": cmd.target,
-        "xdot": cmd.xdot,
-        "hold": cmd.hold,
-        "reason": cmd.reason,
-        "input_seq": input_seq,
-        "state_seq": state_seq,
-        "solver": cmd.solver,
-        "solve_time_s": cmd.solve_time_s,
-        "error": cmd.error,
-        "stale": stale,
+        "type": "command", "seq": seq, "t": cmd.t, "dt": cmd.dt, "mode": cmd.mode, "chain": cmd.chain,
+        "q": cmd.q, "qdot": cmd.qdot, "position": cmd.position, "target": cmd.target, "xdot": cmd.xdot,
+        "hold": cmd.hold, "reason": cmd.reason, "input_seq": input_seq, "state_seq": state_seq,
+        "solver": cmd.solver, "solve_time_s": cmd.solve_time_s, "error": cmd.error, "stale": stale,
     }
     if cmd.q_sub is not None:
         msg["q_sub"], msg["qdot_sub"] = cmd.q_sub, cmd.qdot_sub
@@ -542,16 +424,23 @@ def command_from_message(msg: dict):
     )
 
 
+def input_fields(s: ControlInput) -> dict:
+    """An input's fields (``axes``, ``buttons``; ``sub``, ``mode``, ``chain`` when given), as the ``input``
+    message and a recording's ``input`` lines carry them."""
+    out: dict = {"axes": s.axes, "buttons": list(s.buttons)}
+    if s.sub is not None:
+        out["sub"] = s.sub
+    if s.mode is not None:
+        out["mode"] = s.mode
+    if s.chain is not None:
+        out["chain"] = s.chain
+    return out
+
+
 def input_message(s: ControlInput, seq: int | None = None) -> dict:
-    msg: dict = {"type": "input", "axes": s.axes, "buttons": list(s.buttons)}
+    msg = {"type": "input", **input_fields(s)}
     if seq is not None:
         msg["seq"] = seq
-    if s.sub is not None:
-        msg["sub"] = s.sub
-    if s.mode is not None:
-        msg["mode"] = s.mode
-    if s.chain is not None:
-        msg["chain"] = s.chain
     return msg
 
 
@@ -563,53 +452,3 @@ def robot_fingerprint(robot) -> str:
     from dhkit.model.robotfile import fingerprint
 
     return fingerprint(robot.spec)
-
-
-
-
-ROBOT_FILE_MAX = 3 * MAX_LINE  # [bytes] the largest robot file a welcome carries (a client reads 4 x MAX_LINE a line)
-
-
-def robot_file(robot) -> dict | None:
-    """``{"name": file name, "xml": text}``: the robot file the robot was parsed from, for the views' welcome
-    (they build the robot from it), or None when there is none that gives this robot (built in code, changed
-    after parsing: the text must reproduce the fingerprint) or it is larger than :data:`ROBOT_FILE_MAX`."""
-    from dhkit.errors import DHKitError
-    from dhkit.model.robotfile import fingerprint, parse_robot
-
-    spec = robot.spec
-    text = getattr(spec, "text", None)
-    if not text or len(text.encode("utf-8")) > ROBOT_FILE_MAX:
-        return None
-    try:
-        if fingerprint(parse_robot(text, spec.path or "<welcome>")) != fingerprint(spec):
-            return None
-    except DHKitError:
-        return None
-    name = (spec.path or f"{robot.name}.xml").replace("\\", "/").rsplit("/", 1)[-1]
-    return {"name": name, "xml": text}
-
-
-def robot_info(robot) -> dict:
-    sub = robot.end_effector
-    return {
-        "name": robot.name,
-        "fingerprint": robot_fingerprint(robot),
-        "n": robot.n,
-        "joint_names": list(robot.joint_names),
-        "lower": robot.lower,
-        "upper": robot.upper,
-        "velocity_limit": robot.velocity_limit,
-        "home": robot.home,
-        "sub": None
-        if sub is None
-        else {
-            "name": sub.name,
-            "m": sub.n,
-            "joint_names": list(sub.joint_names),
-            "lower": sub.lower,
-            "upper": sub.upper,
-            "velocity_limit": sub.velocity_limit,
-            "home": sub.home,
-        },
-    }

@@ -64,7 +64,7 @@ class Security:
 
 def is_loopback(endpoint: str) -> bool:
     """Whether ``opc.tcp://HOST:PORT`` names this machine (127.0.0.0/8, ::1 or localhost)."""
-    from dhkit.net.server import is_loopback as host_is_loopback
+    from dhkit.net.config import is_loopback as host_is_loopback
 
     return host_is_loopback(urlparse(endpoint).hostname or "")
 
