@@ -240,3 +240,35 @@ def test_takeover_is_what_a_refused_input_is_told_and_the_taken_over_one_hears_b
             await first.close()
 
     run(main())
+
+
+def test_fan_out_decimates_the_watchers_and_drops_one_that_reads_nothing_without_a_socket():
+    from dhkit.net.connection import Connection
+    from dhkit.net.fanout import WATCHER_QUEUE, WATCHER_STALL, FanOut
+
+    class Writer:
+        transport = None
+
+        def get_extra_info(self, name):
+            return ("127.0.0.1", 1)
+
+    async def main():
+        driving, *watchers = (Connection(None, Writer(), queue_size=64) for _ in range(4))
+        for phase, view in enumerate(watchers):
+            view.phase = phase
+        fan, dropped = FanOut(watch_every=3), []
+        for seq in range(1, 13):
+            fan.send(b"%d\n" % seq, seq, driving, [driving, *watchers], 0.0, dropped.append)
+        assert driving.pending() == [b"%d\n" % s for s in range(1, 13)]  # every tick
+        for view in watchers:  # one in three, its phase's, until it is WATCHER_QUEUE behind
+            assert view.pending() == [b"%d\n" % s for s in range(1, 13) if s % 3 == view.phase][:WATCHER_QUEUE]
+        stuck = watchers[0]
+        fan.send(b"15\n", 15, driving, [driving, *watchers], 100.0, dropped.append)  # full: it loses this one
+        assert stuck.full_since == 100.0 and not dropped
+        while watchers[1].backlog:  # another watcher reads: it stays
+            await watchers[1].next_message()
+        fan.send(b"18\n", 18, driving, [driving, *watchers], 100.0 + WATCHER_STALL + 1, dropped.append)
+        assert dropped == [stuck] and stuck.closing and stuck.why.startswith("dropped: read nothing")
+        assert not watchers[1].closing and watchers[1].full_since is None
+
+    run(main())
