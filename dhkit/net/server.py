@@ -37,9 +37,6 @@ import asyncio
 import logging
 import os
 import time
-from dataclasses import replace
-
-import numpy as np
 
 from dhkit.control.controller import Command, Controller
 from dhkit.control.mapping import Mapping
@@ -54,7 +51,7 @@ from dhkit.net.notices import LagWatch, ReachWatch
 from dhkit.net.recorder import Recorder
 from dhkit.net.robot_wire import robot_file, robot_info
 from dhkit.net.session_core import Call, SessionCore
-from dhkit.net.ticker import SolveThread, run_slots
+from dhkit.net.ticker import SolveThread, run_slots, stale_repeat
 
 log = logging.getLogger(__name__)
 
@@ -406,8 +403,7 @@ class ControlServer:
         self.stats["stale"] += 1
         if self.session.driver is not None:
             self._notify(self._lag.tick(time.monotonic(), stale=True))
-        reason = "solver overran its time budget"
-        self._emit(replace(self._last, qdot=np.zeros_like(self._last.qdot), hold=True, reason=reason), call, stale=True)
+        self._emit(stale_repeat(self._last), call, stale=True)
 
     def _control(self, call: Call) -> Command:
         """The controller's call for one tick (in the solver thread)."""

@@ -10,6 +10,7 @@ import asyncio
 import concurrent.futures
 import time
 from collections.abc import Awaitable, Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -42,6 +43,15 @@ async def run_slots(period: float, wake: asyncio.Event, tick: Callable[[float], 
         dt = float(np.clip(now - last, 1e-4, 2.0 * period))
         last = now
         await tick(dt)
+
+
+STALE_REASON = "solver overran its time budget"
+
+
+def stale_repeat(last):
+    """The command sent for a tick the solver missed: the last :class:`~dhkit.control.controller.Command`
+    again, held, at zero velocity (the rate is kept; the robot does not move on)."""
+    return replace(last, qdot=np.zeros_like(last.qdot), hold=True, reason=STALE_REASON)
 
 
 class SolveThread:

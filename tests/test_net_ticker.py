@@ -1,0 +1,44 @@
+"""The tick scheduler's rules: a missed tick repeats the last command held, and a slow solve is waited for."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+
+import numpy as np
+
+from dhkit.net import protocol as proto
+from dhkit.net.ticker import STALE_REASON, SolveThread, stale_repeat
+
+
+def test_a_stale_repeat_holds_the_last_place_at_zero_velocity():
+    last = proto.command_from_message({"seq": 3, "t": 1.0, "dt": 0.02, "mode": "velocity", "chain": "arm",
+                                       "q": [0.1, 0.2], "qdot": [0.5, -0.5], "reason": ""})
+    stale = stale_repeat(last)
+    assert stale.hold and stale.reason == STALE_REASON
+    np.testing.assert_array_equal(stale.q, last.q)
+    assert not np.any(stale.qdot) and np.any(last.qdot)  # the last one is not changed
+
+
+def test_a_solve_that_overruns_is_reported_once_per_period_and_its_answer_still_returned():
+    release = threading.Event()
+    overruns = []
+
+    def slow():
+        release.wait(10.0)
+        return "answer"
+
+    def overran():
+        overruns.append(1)
+        if len(overruns) == 3:
+            release.set()
+
+    async def main():
+        thread = SolveThread()
+        thread.start()
+        try:
+            return await thread.within(0.01, overran, slow)
+        finally:
+            thread.shutdown()
+
+    assert asyncio.run(main()) == "answer" and len(overruns) >= 3
