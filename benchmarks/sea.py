@@ -24,17 +24,21 @@ The MRU table (hook_z against latency, noise, bias and the vendor presets; issue
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
 
 from rich.console import Console
 from rich.table import Table
 
 from dhkit.model.robot import load_robot, shipped_robots
-from dhkit.reports.sea import AXES, efficiency_text, sea_report
+from dhkit.reports.sea import AXES, EFFICIENCY_FLOOR, efficiency_text, run_at_sea, sea_report
 from dhkit.sea.spectrum import SeaState, wave_components
 from dhkit.sea.vessel import VesselMotion, named_rao
 from dhkit.sim.mjcf import DEFAULT_TIMESTEP
@@ -43,23 +47,48 @@ from dhkit.sim.plant import MujocoPlant
 SEAS = ((1.0, 7.0), (2.5, 9.0), (4.0, 11.0))
 
 
+def _off_figures(hs: float, tp: float, heading: float, seed: int, duration: float, rao_name: str | None) -> dict:
+    """The off run's figures of one cell (they do not depend on the compensation's code: ``--off-cache``)."""
+    rao = None if rao_name is None else named_rao(rao_name)
+    off = run_at_sea(load_robot("knuckle"), SeaState(hs, tp, heading=math.radians(heading)), compensation="off",
+                     duration=duration, seed=seed, rao=rao)
+    return {"hook_z_std": float(off.hook[:, 2].std()), "swing": float(np.degrees(off.swing.max())),
+            "violations": off.limit_violations}
+
+
 def heading_cell(args: tuple) -> dict:
-    """One cell of part 4: tip+winch against off at one heading, sea state and seed."""
-    hs, tp, heading, seed, duration = args
-    summary = sea_report(load_robot("knuckle"), SeaState(hs, tp, heading=math.radians(heading)), duration=duration,
-                         seed=seed, modes=("off", "tip+winch"))
-    off, on = summary["runs"]
-    return {"hs": hs, "tp": tp, "heading": heading, "seed": seed, "hook_z": on["efficiency"]["hook_z"],
-            "swing": on["swing_max_deg"], "swing_off": off["swing_max_deg"], "authority": on["authority_min"],
-            "violations": on["limit_violations"] + off["limit_violations"], "saturation": on["saturation"]}
+    """One cell of part 4: tip+winch against off at one heading, sea state and seed (``off``: its figures
+    from a cache, or None to run it)."""
+    hs, tp, heading, seed, duration, rao_name, off = args
+    off = off or _off_figures(hs, tp, heading, seed, duration, rao_name)
+    rao = None if rao_name is None else named_rao(rao_name)
+    on = run_at_sea(load_robot("knuckle"), SeaState(hs, tp, heading=math.radians(heading)),
+                    compensation="tip+winch", duration=duration, seed=seed, rao=rao)
+    base = off["hook_z_std"]
+    hook_z = None if base < EFFICIENCY_FLOOR else 1.0 - float(on.hook[:, 2].std()) / base
+    return {"hs": hs, "tp": tp, "heading": heading, "seed": seed, "hook_z": hook_z,
+            "swing": float(np.degrees(on.swing.max())), "swing_off": off["swing"], "authority": on.authority_min,
+            "violations": on.limit_violations + off["violations"], "saturation": on.saturation, "off": off}
 
 
-def heading_table(console: Console, headings: list[int], seeds: list[int], duration: float, jobs: int) -> None:
-    cells = [(hs, tp, h, k, duration) for hs, tp in SEAS for h in headings for k in seeds]
+def _cache_key(hs, tp, heading, seed, duration, rao_name) -> str:
+    return f"{hs:g}/{tp:g}/{heading}/{seed}/{duration:g}/{rao_name or 'box'}"
+
+
+def heading_table(console: Console, headings: list[int], seeds: list[int], duration: float, jobs: int,
+                  rao_name: str | None = None, off_cache: str | None = None) -> list[dict]:
+    cache = json.loads(Path(off_cache).read_text()) if off_cache and Path(off_cache).exists() else {}
+    cells = [(hs, tp, h, k, duration, rao_name, cache.get(_cache_key(hs, tp, h, k, duration, rao_name)))
+             for hs, tp in SEAS for h in headings for k in seeds]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         results = list(pool.map(heading_cell, cells))
+    if off_cache:
+        for r in results:
+            cache[_cache_key(r["hs"], r["tp"], r["heading"], r["seed"], duration, rao_name)] = r["off"]
+        Path(off_cache).write_text(json.dumps(cache, indent=1) + "\n")
     table = Table(title=f"knuckle, tip+winch vs off by wave heading ({duration:g} s per run, seeds "
-                        f"{', '.join(map(str, seeds))}): hook_z efficiency / max swing (off's) / lowest authority")
+                        f"{', '.join(map(str, seeds))}, RAO {rao_name or 'box'}): hook_z efficiency / max swing "
+                        "(off's) / lowest authority")
     for col in ("Hs [m]", "Tp [s]", "heading", *(f"seed {k}" for k in seeds)):
         table.add_column(col, justify="right")
     bad = 0
@@ -68,15 +97,17 @@ def heading_table(console: Console, headings: list[int], seeds: list[int], durat
             row = [r for r in results if r["hs"] == hs and r["heading"] == h]
             cells_txt = []
             for r in row:
-                fail = r["hook_z"] < 0 or r["swing"] > r["swing_off"] + 1e-9 or r["violations"] > 0
+                fail = (r["hook_z"] is not None and r["hook_z"] < 0) or r["swing"] > r["swing_off"] + 1e-9 \
+                    or r["violations"] > 0
                 bad += int(fail)
-                txt = (f"{100 * r['hook_z']:.1f} % / {r['swing']:.1f}° ({r['swing_off']:.1f}°) / "
+                txt = (f"{efficiency_text(r['hook_z'])} / {r['swing']:.1f}° ({r['swing_off']:.1f}°) / "
                        f"{r['authority']:.2f}" + (f" / {r['violations']} viol." if r["violations"] else ""))
                 cells_txt.append(f"[red]{txt}[/]" if fail else txt)
             table.add_row(f"{hs:g}", f"{tp:g}", f"{h}°", *cells_txt)
     console.print(table)
     console.print(f"goal: hook_z >= 0 %, max swing <= off's, 0 limit violations in every cell; "
                   f"{bad} of {len(results)} cells miss it (red)")
+    return results
 
 
 def real_time_factor(robot, seconds: float, seed: int) -> float:
@@ -120,13 +151,15 @@ def main() -> None:
     ap.add_argument("--heading-duration", type=float, default=120.0, help="simulated seconds per part 4 run")
     ap.add_argument("--jobs", type=int, default=2, help="processes for part 4")
     ap.add_argument("--only-headings", action="store_true", help="run part 4 only")
+    ap.add_argument("--off-cache", default=None,
+                    help="a JSON file of part 4's off runs, read and written (they do not depend on the compensation)")
     args = ap.parse_args()
     rao = None if args.rao is None else named_rao(args.rao)
     console = Console(width=150)
     headings = [int(x) for x in args.headings.split(",") if x.strip()]
     if args.only_headings:
         heading_table(console, headings, [int(x) for x in args.heading_seeds.split(",")], args.heading_duration,
-                      args.jobs)
+                      args.jobs, args.rao, args.off_cache)
         return
 
     rtf = Table(title=f"MuJoCo plant, timestep {DEFAULT_TIMESTEP * 1000:g} ms (shared CPU: indicative)")
@@ -165,7 +198,7 @@ def main() -> None:
         more_seeds(console, robot, seeds, args.duration, rao)
     if headings:
         heading_table(console, headings, [int(x) for x in args.heading_seeds.split(",")], args.heading_duration,
-                      args.jobs)
+                      args.jobs, args.rao, args.off_cache)
 
 
 # ---- the MRU: hook_z against the sensor's latency, noise, bias and the vendor presets (issue 21) ----------
