@@ -80,8 +80,14 @@ def heading_table(console: Console, headings: list[int], seeds: list[int], durat
     cache = json.loads(Path(off_cache).read_text()) if off_cache and Path(off_cache).exists() else {}
     cells = [(hs, tp, h, k, duration, rao_name, cache.get(_cache_key(hs, tp, h, k, duration, rao_name)))
              for hs, tp in SEAS for h in headings for k in seeds]
+    cells.sort(key=lambda c: -c[0])  # the largest seas first; each cell is printed (stderr) as it is done
+    results = []
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        results = list(pool.map(heading_cell, cells))
+        for r in pool.map(heading_cell, cells):
+            results.append(r)
+            print(f"Hs {r['hs']:g} heading {r['heading']} seed {r['seed']}: hook_z {efficiency_text(r['hook_z'])}, "
+                  f"swing {r['swing']:.1f} (off {r['swing_off']:.1f}) deg, authority {r['authority']:.2f}, "
+                  f"{r['violations']} violations", file=sys.stderr, flush=True)
     if off_cache:
         for r in results:
             cache[_cache_key(r["hs"], r["tp"], r["heading"], r["seed"], duration, rao_name)] = r["off"]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dhkit.control.authority import RATE_SHARE, RECOVER, SHARE, Authority
-from dhkit.control.compensation import Compensator
+from dhkit.control.compensation import Compensator, LimitShaper
 from dhkit.model.robot import load_robot
 from dhkit.sea.vessel import VesselState
 
@@ -94,3 +94,35 @@ def test_compensated_target_lies_between_held_and_earth_fixed():
     up = np.array([0, math.sin(math.radians(3)), math.cos(math.radians(3))])  # earth z in the rolled frame
     d = full - held
     assert np.allclose(target - held, 0.5 * (d - (d @ up) * up) + (d @ up) * up, atol=1e-9)
+
+
+def test_the_guard_gives_up_compensation_the_joints_do_not_follow():
+    # the feasibility check is told 10 rad/s and 10 rad/s^2, but the joints really accelerate at 0.3 rad/s^2 (a limit it
+    # does not know: a slow valve, a heavier load). Full compensation of 1.5 m at 9 s asks 0.73 rad/s^2:
+    # the shaped joints lag the wave and move the tip further than no compensation would.
+    jac = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+    w, amp = 2 * math.pi / 9.0, 1.5
+
+    def run(guarded: bool) -> tuple[float, float, float]:
+        auth = Authority([10.0, 10.0], [10.0, 10.0])
+        joints = LimitShaper([-10, -10], [10, 10], [10.0, 10.0], [0.3, 0.3], share=1.0)
+        q, target, left, off = np.zeros(2), None, [], []
+        for i in range(int(120.0 / DT)):
+            t = i * DT
+            d = (np.array([amp, 0, 0]) * math.sin(w * t), np.array([0, 0, amp]) * math.sin(w * t))
+            r = (np.array([amp, 0, 0]) * w * math.cos(w * t), np.array([0, 0, amp]) * w * math.cos(w * t))
+            miss = None if target is None else target - jac @ q
+            error = None if miss is None or not guarded else (miss * [1, 1, 0], miss * [0, 0, 1])
+            k_h, k_v = auth.arm(jac, d, r, t, error)
+            target = k_h * d[0] + k_v * d[1]
+            q, _ = joints.track(q, target[[0, 2]], DT)
+            if t >= 60.0:  # the earth-frame motion left: full compensation less what the tip did
+                left.append(d[0] + d[1] - jac @ q)
+                off.append(d[0] + d[1])
+        return float(np.std(left, axis=0).max()), float(np.std(off, axis=0).max()), min(k_h, k_v)
+
+    worse, off, _ = run(guarded=False)
+    assert worse > 1.05 * off  # the failure the guard is for: compensation moves the tip more than none
+    left, off, k = run(guarded=True)
+    assert left < 0.9 * off  # never worse than none, and still some compensation
+    assert 0.1 < k < 0.8  # backed off towards what 0.3 of the 0.73 rad/s^2 asked allows

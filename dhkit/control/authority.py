@@ -21,6 +21,22 @@ hook) and the winch takes up the height the arm gives up. The winch's gain is fo
 the rope's own speed and acceleration. A gain falls as fast as the envelope says, but its own change
 (``k_dot d``) is kept within ``RATE_SHARE`` of the joints' (and the winch's) speeds, and it recovers
 slowly (``RECOVER`` per second).
+The feasibility check is a prediction; a guard checks it against what the joints really do. Each tick
+the last command's tracking error per axis (the target less where the commanded joints put the tip;
+for the winch the wanted rope less the commanded one) is compared with the compensation that was
+asked for (``k d``): the remaining motion is ``(1 - k) d + e``, no more than the uncompensated ``d``
+while ``|e| <= k |d|``. Over each block of ``GUARD_WINDOW`` seconds (from ``GUARD_START``, past the
+gains' own start) the error's rms must stay within ``GUARD`` (a half) of the compensation's, else that
+axis's cap is halved (``CUT``); a block within it raises the cap by ``GUARD_RISE``; each gain is at most
+its cap (and moves towards it as slowly as the feasibility gains do). So compensation the joints do not follow is given up,
+whatever the check predicted (a joint limit, the IK's own answer, a posture change).
+The hook's swing is judged the same way, by a model: two shadow pendulums (small angles, the rope's
+length and the pivot's acceleration as commanded: ``theta'' = -((g + z'') theta + a_xy) / L - 2 (L'/L)
+theta'``) hang one from the compensated tip on the compensated rope and one from the point held on
+the vessel on the operator's rope (what ``off`` does). While the compensated one's rms swing over
+``SWING_WINDOW`` exceeds ``SWING_SHARE`` of the other's, the caps of all three gains fall together at
+``SWING_CUT`` per second (a saturated arm's jerks near the pendulum's own period and a winch paying out
+against a swinging hook both pump it up), and rise again at ``RECOVER``.
 Nothing integrates: the reference is the operator's point plus a share of an exact displacement, so it
 never winds up or drifts from the operator's target, whatever the shaper had to cut.
 
@@ -38,6 +54,17 @@ RELEASE = 30.0  # [s] decay time of the demand's peak-hold envelope (several wav
 RECOVER = 0.05  # [1/s] the fastest a gain rises again (0 to 1 in 20 s)
 RATE_SHARE = 0.1  # a gain's own change moves the joints by at most this share of their speed limits
 SMOOTHING = 0.2  # [s] low-pass of the rope rate estimate (the wave band is below 0.5 Hz)
+GUARD = 0.5  # the tracking error's spread stays within this share of the compensation's, else the cap falls
+GUARD_WINDOW = 10.0  # [s] the guard judges blocks of this length (about a wave period)
+GUARD_FLOOR = 0.02  # [m] a tracking error below this (rms) is never the compensation's fault
+GUARD_START = 20.0  # [s] the first block starts this long after the first tick (the gains' start transient)
+CUT = 0.5  # a block the joints did not follow halves the cap; a block they did raises it by GUARD_RISE
+GUARD_RISE = 0.25
+SWING_WINDOW = 30.0  # [s] the shadow pendulums' rms swing is over about this long
+SWING_SHARE = 0.9  # the compensated shadow swings at most this share of the uncompensated one
+SWING_CUT = 0.1  # [1/s] the fastest the swing check lowers a cap
+SWING_DAMPING = 0.02  # the shadows' damping ratio (a hook in air: a little)
+GRAVITY = 9.81  # [m/s^2]
 DAMPING = 1e-3  # [m] the pseudo-inverse's damping (near singular postures: no huge joint speeds)
 
 
@@ -57,6 +84,54 @@ class _Envelope:
     def update(self, share: np.ndarray, elapsed: float) -> np.ndarray:
         self.peak = np.maximum(np.abs(share), self.peak * math.exp(-elapsed / RELEASE))
         return self.peak
+
+
+class _Block:
+    """Mean squares of a vector over the current block of the guard (``GUARD_WINDOW`` seconds)."""
+
+    def __init__(self):
+        self.error = self.wanted = self.time = 0.0
+
+    def add(self, error, wanted, elapsed: float) -> None:
+        e, w = np.atleast_1d(np.asarray(error, float)), np.atleast_1d(np.asarray(wanted, float))
+        self.error += float(e @ e) * elapsed
+        self.wanted += float(w @ w) * elapsed
+        self.time += elapsed
+
+
+class _Pendulum:
+    """A shadow hook: the rope's small angles ``(2,)`` from the earth vertical below a moving pivot (earth
+    frame) on a rope of varying length; :meth:`step` returns the rms swing [rad] over ``SWING_WINDOW``."""
+
+    def __init__(self):
+        self.theta, self.rate = np.zeros(2), np.zeros(2)
+        self._last: tuple | None = None  # (t, pivot, velocity, rope)
+        self.square = self.weight = 0.0
+
+    def step(self, pivot, rope: float, now: float) -> float:
+        pivot, rope = np.asarray(pivot, float), max(float(rope), 0.5)
+        last = self._last
+        if last is None or now <= last[0]:
+            self._last = (float(now), pivot, None, rope)
+            return math.sqrt(self.square)
+        h = float(now) - last[0]
+        vel = (pivot - last[1]) / h
+        acc = np.zeros(3) if last[2] is None else (vel - last[2]) / h
+        rope_rate = (rope - last[3]) / h
+        self._last = (float(now), pivot, vel, rope)
+        steps = max(1, int(math.ceil(h / 0.01)))
+        for i in range(steps):  # semi-implicit Euler, the rope's length interpolated across the tick
+            length = last[3] + (rope - last[3]) * (i + 0.5) / steps
+            w2 = max(GRAVITY + acc[2], 0.1) / length
+            self.rate = self.rate + h / steps * (-w2 * self.theta - acc[:2] / length
+                                                 - (2 * rope_rate / length + 2 * SWING_DAMPING * math.sqrt(w2))
+                                                 * self.rate)
+            self.theta = np.clip(self.theta + h / steps * self.rate, -1.5, 1.5)
+        decay = math.exp(-h / SWING_WINDOW)
+        self.weight = self.weight * decay + h
+        a = h / self.weight
+        self.square = (1 - a) * self.square + a * float(self.theta @ self.theta)
+        return math.sqrt(self.square)
 
 
 class Authority:
@@ -81,13 +156,20 @@ class Authority:
         self._winch_env = _Envelope(2)
         self._arm_last: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, qdot_v, qdot_h)
         self._winch_last: tuple[float, float, float | None] | None = None  # (t, offset, rate)
+        self.cap = {"h": 1.0, "v": 1.0, "w": 1.0}  # the guard's upper bounds of the gains
+        self._block = {key: _Block() for key in self.cap}  # the guard's current block per axis
+        self._first: float | None = None
+        self.swing_cap = {"w": 1.0, "v": 1.0, "h": 1.0}  # the swing check's caps
+        self._shadows = (_Pendulum(), _Pendulum())  # (compensated, as off)
+        self._hook_last: float | None = None
         self.lowest = 1.0  # the lowest gain since the reset (reports)
 
     # ---- the arm ----------------------------------------------------------------------------------
     def arm(self, jac: np.ndarray, delta: tuple[np.ndarray, np.ndarray], rate: tuple[np.ndarray, np.ndarray],
-            now: float) -> tuple[float, float]:
+            now: float, error: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[float, float]:
         """``(k_h, k_v)`` for this tick. ``jac`` ``(3, n)`` at the last command; ``delta``/``rate`` the
-        (horizontal, vertical) displacement [m] of full compensation and its velocity [m/s], robot frame."""
+        (horizontal, vertical) displacement [m] of full compensation and its velocity [m/s], robot frame;
+        ``error`` the (horizontal, vertical) tracking error [m] of the last command (the guard), or None."""
         inv = _pinv(np.asarray(jac, float), self.weights)
         qdot_h, qdot_v = inv @ rate[0], inv @ rate[1]
         last, self._arm_last = self._arm_last, (float(now), qdot_v, qdot_h)
@@ -106,6 +188,10 @@ class Authority:
         room_v, room_a = SHARE - goal_1 * first[0], SHARE - goal_1 * first[1]
         goal_2 = min(_gain(room_v, second[0]), _gain(room_a, second[1]))
         goal_v, goal_h = (goal_1, goal_2) if self.priority == "vertical" else (goal_2, goal_1)
+        if error is not None:  # the guard: compensation the joints did not follow is given up
+            goal_h = min(goal_h, self._guard("h", error[0], self.k_h * np.asarray(delta[0], float), now, elapsed))
+            goal_v = min(goal_v, self._guard("v", error[1], self.k_v * np.asarray(delta[1], float), now, elapsed))
+        goal_h, goal_v = min(goal_h, self.swing_cap["h"]), min(goal_v, self.swing_cap["v"])
         # a gain's own change moves the joints by k_dot * (J^+ d): keep that within RATE_SHARE of their speeds
         with np.errstate(divide="ignore", invalid="ignore"):
             move_h = float(np.max(np.abs(inv @ delta[0]) / self.vmax, initial=0.0))
@@ -118,8 +204,9 @@ class Authority:
         return self.k_h, self.k_v
 
     # ---- the winch --------------------------------------------------------------------------------
-    def winch(self, offset: float, now: float) -> float:
-        """``k_w`` for this tick: ``offset`` [m] is the rope that full heave compensation would add."""
+    def winch(self, offset: float, now: float, error: float | None = None) -> float:
+        """``k_w`` for this tick: ``offset`` [m] is the rope that full heave compensation would add; ``error``
+        [m] the last command's (the wanted rope less the commanded one; the guard), or None."""
         if self.winch_limits is None:
             return 1.0
         last = self._winch_last
@@ -136,9 +223,50 @@ class Authority:
         share = np.array([rate / vmax, 0.0 if last[2] is None else (rate - last[2]) / elapsed / amax])
         peak = self._winch_env.update(np.nan_to_num(share), elapsed)
         goal = _gain(SHARE, np.array([peak.max()]))
+        if error is not None:
+            goal = min(goal, self._guard("w", error, self.k_w * float(offset), now, elapsed))
+        goal = min(goal, self.swing_cap["w"])
         self.k_w = _approach(self.k_w, goal, elapsed, abs(offset) / vmax)
         self.lowest = min(self.lowest, self.k_w)
         return self.k_w
+
+
+    # ---- the hook's swing ---------------------------------------------------------------------------
+    def hook(self, pivot, rope: float, pivot_off, rope_off: float, now: float) -> float:
+        """The swing check: ``pivot``/``rope`` the tip (earth frame [m]) and rope length [m] as commanded this
+        tick, ``pivot_off``/``rope_off`` without compensation. Returns the shadows' rms swing ratio."""
+        comp, off = self._shadows[0].step(pivot, rope, now), self._shadows[1].step(pivot_off, rope_off, now)
+        last, self._hook_last = getattr(self, "_hook_last", None), float(now)
+        if self._first is None:
+            self._first = float(now)
+        if last is None or now <= last or now - self._first < GUARD_START:
+            return comp / off if off > 0 else 0.0
+        elapsed = float(now) - last
+        caps = self.swing_cap
+        if comp > SWING_SHARE * off + 1e-3:  # all of it: the winch's, the arm's vertical and horizontal
+            for a in caps:
+                caps[a] = max(0.0, caps[a] - SWING_CUT * elapsed)
+        else:
+            for a in caps:
+                caps[a] = min(1.0, caps[a] + RECOVER * elapsed)
+        return comp / off if off > 0 else 0.0
+
+    def _guard(self, axis: str, error, wanted, now: float, elapsed: float) -> float:
+        """The cap of ``axis`` (``h``, ``v``, ``w``) after this tick's tracking ``error`` and the compensation
+        ``wanted`` of the last command (see the module's docstring)."""
+        if self._first is None:
+            self._first = float(now)
+        if now - self._first < GUARD_START:
+            return self.cap[axis]
+        block = self._block[axis]
+        block.add(error, wanted, elapsed)
+        if block.time >= GUARD_WINDOW:
+            if math.sqrt(block.error / block.time) > GUARD * math.sqrt(block.wanted / block.time) + GUARD_FLOOR:
+                self.cap[axis] *= CUT
+            else:
+                self.cap[axis] = min(1.0, self.cap[axis] + GUARD_RISE)
+            self._block[axis] = _Block()
+        return self.cap[axis]
 
 
 def _gain(room, demand: np.ndarray) -> float:

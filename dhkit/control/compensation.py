@@ -187,6 +187,8 @@ class Compensator:
         if self.estimator is not None:
             self.estimator.reset()
         self._goal: np.ndarray | None = None  # the operator's earth-frame tip goal (earth coordinates)
+        self._target: np.ndarray | None = None  # the last compensated robot-frame target (target())
+        self._x_op: np.ndarray | None = None  # its point held on the vessel (what off commands)
         self.winch_offset = 0.0  # [m] rope added by compensation on the last tick (the controller books it)
         self.ticks = 0
         self.saturated_ticks = 0
@@ -257,7 +259,7 @@ class Compensator:
     def target(self, x_earth: np.ndarray, now: float, lead: float) -> np.ndarray:
         """The robot-frame point ``(3,)`` that is earth-fixed point ``x_earth`` ``lead`` [s] from now."""
         if not self.active(now):
-            self._goal = None
+            self._goal = self._target = self._x_op = None
             return self._frozen_target(x_earth)
         base = self._base_in_earth(now, lead)
         world = self.mount @ np.append(x_earth, 1.0)
@@ -267,13 +269,18 @@ class Compensator:
         x_op = np.asarray(x_earth, dtype=float)  # the point held on the vessel: no compensation
         up = base[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # the earth vertical in the robot frame
         delta, rate = _split(full - x_op, up), _split((ahead - full) / _EPS, up)
-        k_h, k_v = self.authority.arm(self._jacobian(), delta, rate, now)
-        return x_op + k_h * delta[0] + k_v * delta[1]
+        tip, jac = self._jacobian(both=True)  # the guard: how far the last command fell short of its target
+        error = None if self._target is None or self.arm_shaper.q is None else _split(self._target - tip, up)
+        k_h, k_v = self.authority.arm(jac, delta, rate, now, error)
+        self._target, self._x_op = x_op + k_h * delta[0] + k_v * delta[1], x_op
+        return self._target
 
-    def _jacobian(self) -> np.ndarray:
-        """The arm's position Jacobian ``(3, n)`` at the last command (home before the first)."""
+    def _jacobian(self, both: bool = False):
+        """The arm's position Jacobian ``(3, n)`` at the last command (home before the first); ``both``:
+        ``(tip, jacobian)``."""
         q = self.arm_shaper.q if self.arm_shaper.q is not None else self.robot.home
-        return self.robot.position_jacobian_batch(np.asarray(q, float)[None])[1][0]
+        p, jac = self.robot.position_jacobian_batch(np.asarray(q, float)[None])
+        return (p[0], jac[0]) if both else jac[0]
 
     def _frozen_target(self, x_earth: np.ndarray) -> np.ndarray:
         # stale or waiting: the last known pose, held still (never extrapolated), or the calm sea
@@ -313,9 +320,15 @@ class Compensator:
             self.winch_offset = 0.0
             return float(rope_operator)
         tip = np.append(self.robot.fk_batch(np.asarray(q_arm, float)[None])[0], 1.0)
-        at_sea = (self._base_in_earth(now, lead) @ tip)[2]
-        offset = float(at_sea - self._goal[2])
-        return float(rope_operator) + self.authority.winch(offset, now) * offset
+        base = self._base_in_earth(now, lead)
+        at_sea = base @ tip
+        offset = float(at_sea[2] - self._goal[2])
+        shaper = self.winch_shaper
+        error = None if shaper.q is None or shaper.wanted is None else float(shaper.wanted[0] - shaper.q[0])
+        rope = float(rope_operator) + self.authority.winch(offset, now, error) * offset
+        if self._x_op is not None:  # the swing check: the hook as commanded against as without compensation
+            self.authority.hook(at_sea[:3], rope, (base @ np.append(self._x_op, 1.0))[:3], float(rope_operator), now)
+        return rope
 
     # ---- shaping: what is commanded is what the joints can do ---------------------------------------
     def shape_arm(self, arm: dict, q_last, theta_a, mode: str, dt: float, *, fresh: bool = True) -> dict:
