@@ -126,3 +126,20 @@ def test_the_guard_gives_up_compensation_the_joints_do_not_follow():
     left, off, k = run(guarded=True)
     assert left < 0.9 * off  # never worse than none, and still some compensation
     assert 0.1 < k < 0.8  # backed off towards what 0.3 of the 0.73 rad/s^2 asked allows
+
+
+def test_the_swing_check_cuts_all_gains_while_the_compensated_hook_swings_more():
+    # a 5 m rope (pendulum period 4.5 s); without compensation the tip moves with a 9 s wave, as commanded
+    # it moves less but with a jerk at the pendulum's own period: the shadow hook swings more, all caps fall
+    w, w0 = 2 * math.pi / 9.0, math.sqrt(9.81 / 5.0)
+    caps = []
+    for jerk in (0.0, 0.3):
+        auth = Authority([1.0], [1.0], winch=(1.0, 1.0))
+        for i in range(int(80.0 / DT)):
+            t = i * DT
+            off = np.array([0.0, 1.0 * math.sin(w * t), 0.0])
+            on = 0.5 * off + np.array([0.0, jerk * math.sin(w0 * t), 0.0])
+            auth.hook(on, 5.0, off, 5.0, t)
+        caps.append(dict(auth.swing_cap))
+    assert caps[0] == {"w": 1.0, "v": 1.0, "h": 1.0}  # half the motion, no jerk: it swings less, nothing cut
+    assert all(c < 0.2 for c in caps[1].values())  # swinging more than without compensation: all cut

@@ -28,8 +28,8 @@ asked for (``k d``): the remaining motion is ``(1 - k) d + e``, no more than the
 while ``|e| <= k |d|``. Over each block of ``GUARD_WINDOW`` seconds (from ``GUARD_START``, past the
 gains' own start) the error's rms must stay within ``GUARD`` (a half) of the compensation's, else that
 axis's cap is halved (``CUT``); a block within it raises the cap by ``GUARD_RISE``; each gain is at most
-its cap (and moves towards it as slowly as the feasibility gains do). So compensation the joints do not follow is given up,
-whatever the check predicted (a joint limit, the IK's own answer, a posture change).
+its cap (and moves towards it as slowly as the feasibility gains do). So compensation the joints do
+not follow is given up, whatever the check predicted (a joint limit, the IK's own answer, a posture).
 The hook's swing is judged the same way, by a model: two shadow pendulums (small angles, the rope's
 length and the pivot's acceleration as commanded: ``theta'' = -((g + z'') theta + a_xy) / L - 2 (L'/L)
 theta'``) hang one from the compensated tip on the compensated rope and one from the point held on
@@ -40,7 +40,9 @@ against a swinging hook both pump it up), and rise again at ``RECOVER``.
 Nothing integrates: the reference is the operator's point plus a share of an exact displacement, so it
 never winds up or drifts from the operator's target, whatever the shaper had to cut.
 
-Constants chosen on seeds 0-19 of the benchmark's sea states (benchmarks/sea.py), not on its report seeds.
+Constants chosen on seeds 0-19 of the benchmark's sea states (benchmarks/sea.py), not on its report seeds
+(101, 202, 303); the guard's and the swing check's (``GUARD*``, ``CUT``, ``SWING_*``) from the reasoning
+above, checked on seed 0 (Hs 4 m, beam seas) and the tests, not tuned further.
 """
 
 from __future__ import annotations
