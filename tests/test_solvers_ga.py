@@ -8,8 +8,8 @@ import pytest
 import dhkit
 from dhkit.errors import InvalidParameterError
 from dhkit.solvers.base import SolveRequest, make_solver
-from dhkit.solvers.ga import (
-    GASolver,
+from dhkit.solvers.ga import GASolver
+from dhkit.solvers.operators import (
     elitism,
     hybrid_crossover,
     mutate,

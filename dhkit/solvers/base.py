@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from typing import Any, ClassVar
@@ -18,7 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from dhkit.errors import InvalidParameterError, UnknownSolverError
-from dhkit.model.dh import matrix_rpy, rpy_matrix
+from dhkit.model.dh import rpy_matrix
 from dhkit.solvers.zones import ZoneCheck
 
 DEFAULT_TOLERANCE = 1e-3  # [m] a target counts as reached within 1 mm
@@ -77,13 +78,16 @@ class SolveRequest:
 
     target: np.ndarray  # (3,) world frame [m]
     q_seed: np.ndarray  # (n,)
-    deadline: float  # the solver's clock() value by which to return (time.perf_counter() unless injected)
+    deadline: float  # the ``clock()`` value by which to return
     rotation: np.ndarray | None = None  # (3, 3) desired tool orientation in the world frame
     orientation_weight: float = 0.0  # [m/rad]: how much 1 rad of orientation error counts
     extras: dict = field(default_factory=dict)
     # (3,) per-axis weights of the position error, normalised to a largest weight of 1, or None for
     # the default (1, 1, 1): solvers minimise |weights * (target - p)| (see :func:`weigh`)
     weights: np.ndarray | None = None
+    # the solver's clock (:attr:`Solver.clock`): every deadline check reads ``request.clock()``, never the
+    # wall clock directly, so that an injected clock (one that counts work) decides when a solve stops
+    clock: Callable[[], float] = time.perf_counter
 
 
 class Solver(ABC):
@@ -126,8 +130,9 @@ class Solver(ABC):
         self.orientation_tolerance = None if orientation_tolerance is None else float(orientation_tolerance)
         self.rng = np.random.default_rng(seed)
         self._last_q: np.ndarray | None = None
-        # The clock the deadline is measured on; a test may inject one that counts work instead of time.
-        self.clock = time.perf_counter
+        # The clock the deadline and ``time_s`` are measured on (every solver reads it through
+        # ``request.clock``); a test may inject one that counts work, or time.thread_time (CPU, not wall).
+        self.clock: Callable[[], float] = time.perf_counter
         # Built now, not inside the first solve's time limit: the workspace sample, Pinocchio (its
         # import, ~0.5 s, and the model) and the batch-FK constants, all cached on the robot.
         robot.workspace  # noqa: B018
@@ -163,7 +168,8 @@ class Solver(ABC):
         if rotation is not None and weight == 0.0:
             weight = 0.1 * self.robot.workspace.reach  # 1 rad counts like 10 % of the reach
         limit = self.time_limit if time_limit is None else float(time_limit)
-        request = SolveRequest(target, q_seed, start + limit, rotation, weight, weights=self._weights)
+        request = SolveRequest(target, q_seed, start + limit, rotation, weight, weights=self._weights,
+                               clock=self.clock)
         q, iterations, reason = self._solve(request)
         return self._result(request, q, iterations, reason, start)
 
@@ -309,11 +315,6 @@ def _replace(result: IKResult, **changes) -> IKResult:
     from dataclasses import replace
 
     return replace(result, **changes)
-
-
-def rotation_rpy(rotation: np.ndarray) -> np.ndarray:
-    """Roll-pitch-yaw [rad] of a 3x3 rotation (re-exported for solvers)."""
-    return matrix_rpy(rotation)
 
 
 # ---- registry -----------------------------------------------------------------------------------------

@@ -23,7 +23,6 @@ their range, so that a 1.7 m arm and a 134 m crane, and revolute and prismatic j
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -143,7 +142,7 @@ class DLSSolver(Solver):
         zones = self.zone_check
         clear = not zones or zones.depth(q) == 0.0  # once clear, every step is projected to stay clear
         while it < self.max_iterations and not (position_only and err <= self.accuracy):
-            if time.perf_counter() > request.deadline:
+            if request.clock() > request.deadline:
                 break
             it += 1
             lam = mu * (cost + self.damping)  # grows with the error: small steps far from a solution
@@ -241,7 +240,7 @@ class DLSSolver(Solver):
         clear = zones.penetration(q) == 0.0 if zones else None  # clear rows stay clear: a step in is refused
         iterations = 0
         for _ in range(max_iterations):
-            if not active.any() or time.perf_counter() > request.deadline:
+            if not active.any() or request.clock() > request.deadline:
                 break
             idx = np.flatnonzero(active)
             iterations += 1
@@ -302,7 +301,7 @@ class DLSSolver(Solver):
         order = order[np.argsort(dist[order])]  # the nearest stored samples, nearest first
         finals = [] if best_in else [math.sqrt(best_cost) * self._scale]  # cost in metres: the position error
         started, near_used, rounds = 0, 0, 0
-        while time.perf_counter() < request.deadline:
+        while request.clock() < request.deadline:
             if self.restarts is not None and started >= self.restarts:
                 return best_q, iterations, (f"stationary: {started} restarts used" if started
                                             else "stationary")

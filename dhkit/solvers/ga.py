@@ -19,7 +19,8 @@ of 0.01 is 1 % of the workspace's size on every robot (17 mm on the youBot, 1.3 
 A per-axis normalisation would distort distances (a flat SCARA box would weigh z five times more);
 one scalar keeps the cost a true, isotropic distance.
 
-The operators are small pure functions so that each one can be tested alone.
+The operators are small pure functions in :mod:`dhkit.solvers.operators` (shared with the memetic
+solver's evolution), so that each one can be tested alone.
 
 The paper's stop, ``cost < 0.01``, is the default (``step_stop=None``). In velocity mode it hardly
 moves the robot: a tick's step (``x_t - x_a``, eq. 7) is far shorter than 1 % of the workspace, so the
@@ -67,80 +68,11 @@ from dhkit.solvers.base import (
     check_parameters,
     weigh,
 )
+from dhkit.solvers.operators import elitism, limit_violation, mate, mutate
 from dhkit.solvers.zones import penalise
 
 LOCAL_MUTATION = 0.1  # velocity mode with step_stop: mutation size, a fraction of the step's reach box
-FITNESS_EPS = 1e-6  # keeps 1 / cost finite at cost 0; far below the 0.01 stop
 CHUNK_ROWS = 1024  # costs are evaluated this many rows at a time, the clock read between chunks (~1 ms each)
-
-
-# ---- operators (pure: inputs are not modified, randomness only from ``rng``) -----------------------
-def sus_select(fitness: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
-    """Stochastic universal sampling: ``k`` indices drawn in proportion to ``fitness`` ``(N,)`` >= 0.
-
-    One random offset and ``k`` equally spaced pointers on the cumulative fitness wheel: the
-    expected count of each individual is ``k f_i / sum f`` and the spread around it is below one.
-    """
-    fitness = np.asarray(fitness, dtype=float)
-    if fitness.ndim != 1 or fitness.size == 0 or np.any(fitness < 0) or not np.all(np.isfinite(fitness)):
-        raise InvalidParameterError("fitness must be a non-empty 1-D array of finite values >= 0")
-    total = fitness.sum()
-    if total <= 0:  # all equally unfit: uniform choice
-        fitness, total = np.ones_like(fitness), float(fitness.size)
-    step = total / k
-    pointers = rng.uniform(0.0, step) + step * np.arange(k)
-    idx = np.searchsorted(np.cumsum(fitness), pointers, side="right")
-    return np.minimum(idx, fitness.size - 1)
-
-
-def single_point_crossover(a: np.ndarray, b: np.ndarray,
-                           rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Children of parent rows ``a``, ``b`` ``(P, n)``: genes before a random cut from one parent,
-    after it from the other."""
-    pairs, n = a.shape
-    cut = rng.integers(1, n, size=pairs) if n > 1 else np.zeros(pairs, dtype=int)
-    from_a = np.arange(n)[None, :] < cut[:, None]
-    return np.where(from_a, a, b), np.where(from_a, b, a)
-
-
-def uniform_crossover(a: np.ndarray, b: np.ndarray,
-                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Children of ``a``, ``b`` ``(P, n)``: each gene from either parent with probability 1/2."""
-    from_a = rng.random(a.shape) < 0.5
-    return np.where(from_a, a, b), np.where(from_a, b, a)
-
-
-def hybrid_crossover(a: np.ndarray, b: np.ndarray, rng: np.random.Generator,
-                     switch: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
-    """Per mating, single-point crossover with probability ``switch``, else uniform (the paper's hybrid)."""
-    s1, s2 = single_point_crossover(a, b, rng)
-    u1, u2 = uniform_crossover(a, b, rng)
-    single = (rng.random(a.shape[0]) < switch)[:, None]
-    return np.where(single, s1, u1), np.where(single, s2, u2)
-
-
-def mutate(pop: np.ndarray, rate: float, size: float, lower: np.ndarray, upper: np.ndarray,
-           rng: np.random.Generator) -> np.ndarray:
-    """Each gene, with probability ``rate``, gets a uniform random value in ``+-size * (upper - lower)``.
-
-    No clamping: a gene may leave its limits; the cost's penalty (the paper's mechanism) weeds it out.
-    """
-    span = np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float)
-    hit = rng.random(pop.shape) < rate
-    delta = rng.uniform(-size, size, size=pop.shape) * span
-    return np.where(hit, pop + delta, pop)
-
-
-def elitism(pop: np.ndarray, cost: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The ``k`` lowest-cost rows of ``pop`` (copies, best first) and their costs."""
-    order = np.argsort(cost, kind="stable")[:k]
-    return pop[order].copy(), cost[order].copy()
-
-
-def limit_violation(pop: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """Sum over genes of the distance outside the limits, in joint ranges ``(N,)`` (0 inside)."""
-    span = np.maximum(upper - lower, 1e-12)
-    return ((np.maximum(lower - pop, 0.0) + np.maximum(pop - upper, 0.0)) / span).sum(axis=1)
 
 
 def rotation_angle_batch(target: np.ndarray, rotations: np.ndarray) -> np.ndarray:
@@ -285,7 +217,7 @@ class GASolver(Solver):
             return self.cost(pop, request), True
         cost = np.full(len(pop), np.inf)
         for start in range(0, len(pop), CHUNK_ROWS):
-            if start and self.clock() >= request.deadline:
+            if start and request.clock() >= request.deadline:
                 return cost, False
             cost[start : start + CHUNK_ROWS] = self.cost(pop[start : start + CHUNK_ROWS], request)
         return cost, True
@@ -319,7 +251,6 @@ class GASolver(Solver):
         pop = self._initial_population(request.q_seed)
         cost, _ = self._costs(pop, request)  # the first chunk (the carried elites, the seed) always
         children_count = self.population_size - self.elite_count
-        pairs = (children_count + 1) // 2
         generation = 0
         while True:
             best = float(cost.min()) if self._reach is None else self._reachable_best(pop, cost)
@@ -329,21 +260,18 @@ class GASolver(Solver):
             if self.max_generations is not None and generation >= self.max_generations:
                 reason = "max_generations"
                 break
-            if self.clock() >= request.deadline:
+            if request.clock() >= request.deadline:
                 reason = "time_limit"
                 break
             elites, elite_cost = elitism(pop, cost, self.elite_count)
-            fitness = 1.0 / (cost + FITNESS_EPS)
-            parents = pop[self.rng.permutation(sus_select(fitness, 2 * pairs, self.rng))]
-            c1, c2 = hybrid_crossover(parents[:pairs], parents[pairs:], self.rng, self.crossover_switch)
-            children = np.concatenate([c1, c2])[:children_count]
+            children = mate(pop, cost, children_count, self.rng, self.crossover_switch)
             if self._reach is None:
                 children = mutate(children, self.mutation_rate, self.mutation_size, lower, upper, self.rng)
             else:  # the step's reach box is the search space: mutations sized to it, children kept in it
                 lo, hi = self._reach_box()
                 children = np.clip(mutate(children, max(self.mutation_rate, 1.0 / self.robot.n), LOCAL_MUTATION,
                                           lo, hi, self.rng), lo, hi)
-            if len(children) > CHUNK_ROWS and self.clock() >= request.deadline:  # breeding a large one is costly
+            if len(children) > CHUNK_ROWS and request.clock() >= request.deadline:  # breeding a large one is costly
                 reason = "time_limit"
                 break
             child_cost, complete = self._costs(children, request)

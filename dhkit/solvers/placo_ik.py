@@ -25,7 +25,6 @@ A warm start carries such a branch along a path. ``restarts`` adds starts: the r
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -136,7 +135,7 @@ class PlacoSolver(Solver):
                 return best_q, best, best_err, steps, "converged"
             if steps >= self.max_iterations:
                 return best_q, best, best_err, steps, "max_iterations"
-            if time.perf_counter() >= request.deadline:
+            if request.clock() >= request.deadline:
                 return best_q, best, best_err, steps, "time_limit"
             self._regularization.set_weight(mu)
             try:
@@ -209,7 +208,7 @@ class PlacoSolver(Solver):
         # seed; the others are uniform random
         home_first = not np.array_equal(request.q_seed, self.robot.clamp(self.robot.home))
         for k in range(self.restarts):
-            if (err <= self.tolerance and not inside) or time.perf_counter() >= request.deadline:
+            if (err <= self.tolerance and not inside) or request.clock() >= request.deadline:
                 break
             start = (self.robot.clamp(self.robot.home) if home_first and k == 0
                      else self._random_start())
@@ -222,7 +221,7 @@ class PlacoSolver(Solver):
                 q, best, err, inside = q_r, best_r, err_r, r_in
             reason = (f"{'converged' if err <= self.tolerance and not inside else 'stationary'}: "
                       f"after {k + 1} restarts")
-        if time.perf_counter() >= request.deadline and err > self.tolerance:
+        if request.clock() >= request.deadline and err > self.tolerance:
             reason = "time_limit"
         return q, steps, reason
 

@@ -24,7 +24,6 @@ archive (0.3-0.7 s), which otherwise happens before the first solve's clock star
 
 from __future__ import annotations
 
-import time
 from functools import cached_property
 
 import numpy as np
@@ -244,7 +243,7 @@ class MemeticSolver(Solver):
                                                 self.fast_iterations, self.damping, self.rng, request.deadline)
             return q, err, stat, spent, self.kin.reached(self.kin.one(q, request)[0], request)
         robot, made, spent = self.robot, 0, 0
-        while made < self.pose_restarts and time.perf_counter() < request.deadline:
+        while made < self.pose_restarts and request.clock() < request.deadline:
             batch = min(RESTART_BATCH, self.pose_restarts - made)
             starts = self.rng.uniform(robot.lower, robot.upper, size=(batch, robot.n))
             qs, errors, stats, its, hits, done = self._compiled.refine_many(starts, request, self.fast_iterations,
@@ -313,7 +312,7 @@ class MemeticSolver(Solver):
         if hit and depth == 0.0:
             self._carry(q[None], np.array([err]))
             return q, iterations, "converged"
-        if time.perf_counter() >= deadline:
+        if request.clock() >= deadline:
             self._carry(q[None], np.array([err]))
             return (zoned.fallback(q, request) if depth else q), iterations, "time_limit"
         # 2. evidence of a better basin: the archive's optima around the target and the carried elites

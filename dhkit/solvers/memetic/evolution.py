@@ -3,23 +3,23 @@
 The population (the stalled point, the evidence, random immigrants) evolves: generation 0 refines
 the evidence, later ones the ``elite_count`` best with distinct costs, each for up to ``lm_steps``
 bounded steps (:func:`~dhkit.solvers.memetic.rows.newton_rows`); the others are bred with the GA's
-operators (stochastic universal sampling, hybrid crossover, mutation) projected onto the limits,
-plus immigrants. Stops when the best is within the goal (``converged``), after ``stall_generations``
-without gain (``stationary``), at ``max_generations``, or at the deadline (``time_limit``).
+operators (:mod:`dhkit.solvers.operators`: stochastic universal sampling, hybrid crossover, mutation)
+projected onto the limits, plus immigrants. Stops when the best is within the goal (``converged``),
+after ``stall_generations`` without gain (``stationary``), at ``max_generations``, or at the deadline
+(``time_limit``).
 """
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from dhkit.solvers.base import SolveRequest
-from dhkit.solvers.ga import FITNESS_EPS, hybrid_crossover, mutate, sus_select
 from dhkit.solvers.memetic.evidence import Stalled
 from dhkit.solvers.memetic.kinematics import Kinematics
 from dhkit.solvers.memetic.rows import newton_rows
+from dhkit.solvers.operators import mate, mutate
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,7 @@ def evolve(kin: Kinematics, request: SolveRequest, stalled: Stalled, pool: np.nd
         if settings.max_generations is not None and generation >= settings.max_generations:
             reason = "max_generations"
             break
-        if time.perf_counter() >= request.deadline:
+        if request.clock() >= request.deadline:
             reason = "time_limit"
             break
         pop, cost, done = _breed(kin, request, pop, cost, done, elites, settings, rng)
@@ -115,11 +115,8 @@ def _breed(kin, request, pop, cost, done, elites, settings: Breeding, rng):
     """The next generation: the elites kept, the rest bred with the GA's operators plus immigrants."""
     lower, upper, n = kin.robot.lower, kin.robot.upper, kin.robot.n
     rest = settings.population_size - len(elites)
-    pairs = (rest + 1) // 2
-    parents = pop[rng.permutation(sus_select(1.0 / (cost + FITNESS_EPS), 2 * pairs, rng))]
-    c1, c2 = hybrid_crossover(parents[:pairs], parents[pairs:], rng, settings.crossover_switch)
-    children = mutate(np.concatenate([c1, c2])[:rest], settings.mutation_rate, settings.mutation_size,
-                      lower, upper, rng)
+    children = mutate(mate(pop, cost, rest, rng, settings.crossover_switch), settings.mutation_rate,
+                      settings.mutation_size, lower, upper, rng)
     k = int(round(settings.immigrant_fraction * rest))
     if k:
         children[-k:] = rng.uniform(lower, upper, size=(k, n))

@@ -9,8 +9,6 @@ budget is spent.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from dhkit.solvers.base import SolveRequest
@@ -39,7 +37,7 @@ def refine(kin: Kinematics, q: np.ndarray, request: SolveRequest, steps: int, de
     err = float(np.sqrt(r @ r))
     mu, newton, stationary, it = damping, False, False, 0
     eye = kin.eye
-    while it < steps and not kin.reached(r, request) and time.perf_counter() < deadline:
+    while it < steps and not kin.reached(r, request) and request.clock() < deadline:
         it += 1
         ju = jac * span
         g = ju.T @ r  # descent direction in u: minus the gradient of |r|^2 / 2
@@ -101,7 +99,7 @@ def restarts(kin: Kinematics, request: SolveRequest, best: tuple, count: int, st
     so far; returns the best ``(q, err, stationary)``, the iterations spent and the restarts made."""
     robot = kin.robot
     iterations = made = 0
-    while made < count and time.perf_counter() < deadline:
+    while made < count and request.clock() < deadline:
         made += 1
         q, err, stat, it = refine(kin, rng.uniform(robot.lower, robot.upper), request, steps, deadline, damping)
         iterations += it

@@ -7,8 +7,6 @@ live rows' trials are evaluated and accepted.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from dhkit.solvers.base import SolveRequest
@@ -40,7 +38,7 @@ def newton_rows(kin: Kinematics, qs: np.ndarray, request: SolveRequest, steps: i
     done = kin.reached_rows(r, request)
     it = 0
     eye, outer = kin.eye, kin.outer
-    while it < steps and time.perf_counter() < deadline:
+    while it < steps and request.clock() < deadline:
         live = np.flatnonzero(~done)
         if live.size == 0:
             break
