@@ -49,8 +49,9 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def start_server(port: int, *extra: str, stderr=subprocess.DEVNULL) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "dhkit_cli.main", "serve", "--robot", "scara", "--rate", f"{RATE:g}",
+def start_server(port: int, *extra: str, stderr=subprocess.DEVNULL, robot: str = "scara",
+                 rate: float = RATE) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "dhkit_cli.main", "serve", "--robot", robot, "--rate", f"{rate:g}",
            "--port", str(port), "--max-clients", "1000", *extra]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=stderr, text=True)
     deadline = time.monotonic() + 120

@@ -106,7 +106,8 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
         start = time.monotonic()
         before = dict(acc)
         await tick(self, loop, dt)
-        ticks.append((start, time.process_time(), *(acc[k] - before[k] for k in ("solver", "control", "encode", "send"))))
+        spent = (acc[k] - before[k] for k in ("solver", "control", "encode", "send"))
+        ticks.append((start, time.process_time(), *spent))
 
     srv.ControlServer._tick = timed_tick
 
@@ -118,10 +119,10 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
         profile.enable()
 
     def dump():
+        Path(stats_path).write_text(json.dumps({"ticks": ticks}))
         if profile is not None:
             profile.disable()
             profile.dump_stats(os.environ["DHKIT_LOOP_PROFILE"])
-        Path(stats_path).write_text(json.dumps({"ticks": ticks}))
 
     atexit.register(dump)
     from dhkit_cli.main import app
@@ -199,7 +200,6 @@ async def drive_rows(robot, port: int, rate: float, rows: list[tuple[str, str]],
         row["missed"] = int(seqs.max() - seqs.min() + 1 - len(np.unique(seqs))) if len(seqs) else 0
         row["received"] = len(seqs)
         row["stale"] = int(sum(bool(m.get("stale")) for _, m in got))
-        row["solver_ms"] = float(np.median([m["solve_time_s"] for _, m in got if m.get("solve_time_s")] or [np.nan])) * 1e3
         del row["sent_at"]
     return out
 
@@ -243,7 +243,7 @@ def bench_robot(name: str, rate: float, rows: list[tuple[str, str]], seconds: fl
                 crowd.wait()
             server.send_signal(signal.SIGTERM)
             try:
-                server.wait(30)
+                server.wait(120)
             except subprocess.TimeoutExpired:
                 server.kill()
                 server.wait()

@@ -1,14 +1,16 @@
-"""Soak: the control server for minutes at 100 Hz with scripted input and watchers that come and go.
+"""Soak: the control server for minutes at its rate with scripted input and watchers that come and go.
 
-``dhkit serve --robot scara --rate 100`` runs in its own process (its log on stderr: warnings and
-errors only). This process is the plant and the input: a driving view with the simulated actuators
-(SimulatedActuators: the MuJoCo plant is being built in another branch; swap it in when it lands)
-and a scripted figure-eight at 100 Hz. A crowd process keeps 5 watchers coming and going (each stays
-5-30 s, leaves, returns 1-5 s later). Printed: ticks the driving view missed (gaps in ``seq``), stale
+``dhkit serve --robot scara --rate 100`` (``--robot``, ``--rate``, ``--solver`` choose others) runs in
+its own process (its log on stderr: warnings and errors only). This process is the plant and the input:
+a driving view with the simulated actuators (SimulatedActuators: the MuJoCo plant is being built in
+another branch; swap it in when it lands) and a scripted figure-eight at the same rate. A crowd process
+keeps 5 watchers coming and going (each stays 5-30 s, leaves, returns 1-5 s later).
+Printed: ticks the driving view missed (gaps in ``seq``), stale
 commands, the server's memory (VmRSS) each minute and its growth after the first minute, and the
 server's warning lines. Goals (issue 13): no missed tick, growth < 5 MB, no warnings.
 
-Run: ``.venv/bin/python benchmarks/soak.py [--minutes 10]``.
+Run: ``.venv/bin/python benchmarks/soak.py [--minutes 10]``; an arm at 500 Hz (issue 22):
+``.venv/bin/python benchmarks/soak.py --rate 500 --robot ur5e --solver memetic --watchers 10 --minutes 10``.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from load import RATE, cpu_s, free_port, rss_mb, start_crowd, start_server, stick  # noqa: E402
 
 
-async def soak(robot, port: int, seconds: float, pid: int, samples: list) -> dict:
+async def soak(robot, port: int, seconds: float, pid: int, samples: list, rate: float = RATE) -> dict:
     from dhkit.net.clients import InputClient, ViewClient
 
     seqs = []
@@ -48,7 +50,7 @@ async def soak(robot, port: int, seconds: float, pid: int, samples: list) -> dic
 
     sampler = asyncio.create_task(sample())
     async with InputClient("127.0.0.1", port, name="script") as client:
-        await client.run(stick(), rate=RATE, duration=seconds)
+        await client.run(stick(), rate=rate, duration=seconds)
     samples.append((seconds, rss_mb(pid), cpu_s(pid)))
     sampler.cancel()
     await asyncio.sleep(0.1)
@@ -64,6 +66,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--minutes", type=float, default=10.0, help="how long [min]")
     parser.add_argument("--watchers", type=int, default=5, help="watchers that come and go")
+    parser.add_argument("--rate", type=float, default=RATE, help="control loop and input rate [Hz]")
+    parser.add_argument("--robot", default="scara", help="shipped robot name")
+    parser.add_argument("--solver", default=None, help="the server's solver (default: dhkit serve's)")
     args = parser.parse_args()
 
     from rich.console import Console
@@ -71,15 +76,16 @@ def main() -> None:
 
     import dhkit
 
-    robot = dhkit.load_robot("scara")
+    robot = dhkit.load_robot(args.robot)
     port = free_port()
     with tempfile.TemporaryFile("w+") as log:
-        server = start_server(port, stderr=log)
+        extra = ("--solver", args.solver) if args.solver else ()
+        server = start_server(port, *extra, stderr=log, robot=args.robot, rate=args.rate)
         crowd = None
         samples: list = []
         try:
             crowd = start_crowd(port, args.watchers, 0, churn=True, seed=1)
-            result = asyncio.run(soak(robot, port, 60.0 * args.minutes, server.pid, samples))
+            result = asyncio.run(soak(robot, port, 60.0 * args.minutes, server.pid, samples, args.rate))
         finally:
             if crowd is not None:
                 crowd.kill()
@@ -99,7 +105,8 @@ def main() -> None:
     console.print(mem)
     base = next((rss for t, rss, _ in samples if t >= min(60.0, 0.1 * 60 * args.minutes)), samples[0][1])
     growth = samples[-1][1] - base
-    table = Table(title=f"soak: dhkit serve --robot scara --rate {RATE:g}, {args.minutes:g} min, "
+    table = Table(title=f"soak: dhkit serve --robot {args.robot} --rate {args.rate:g}"
+                        + (f" --solver {args.solver}" if args.solver else "") + f", {args.minutes:g} min, "
                         f"{args.watchers} watchers coming and going, simulated-actuator plant")
     for col in ("", "measured", "goal", ""):
         table.add_column(col)
@@ -109,7 +116,7 @@ def main() -> None:
 
     row("ticks missed by the driving view", f"{result['missed']} of {result['ticks']} (longest gap "
         f"{result['longest gap']})", "0", result["missed"] == 0)
-    expected = RATE * 60.0 * args.minutes
+    expected = args.rate * 60.0 * args.minutes
     table.add_row("ticks the server ran, of rate x time", f"{result['ticks']} of {expected:.0f} "
                   f"({100 * result['ticks'] / expected:.1f} %)", "(no goal: the machine's load)", "")
     row("memory growth after the first minute", f"{growth:+.1f} MB", "< 5 MB", growth < 5.0)
