@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import orjson
 
 from dhkit.control.mapping import CHAINS, MODES, ControlInput
 from dhkit.errors import ProtocolError
@@ -120,6 +121,9 @@ def _reject_constant(name: str):
     raise ProtocolError(f"{name} is not allowed; every number must be finite")
 
 
+_DECODER = json.JSONDecoder(parse_constant=_reject_constant)
+
+
 def decode_line(line: bytes) -> dict:
     """One line (without its newline) as a JSON object; NaN, Infinity and non-objects are refused."""
     if len(line) > MAX_LINE:
@@ -129,7 +133,7 @@ def decode_line(line: bytes) -> dict:
     except UnicodeDecodeError as exc:
         raise ProtocolError(f"line is not UTF-8 (byte {exc.start})") from None
     try:
-        obj = json.loads(text, parse_constant=_reject_constant)
+        obj = _DECODER.decode(text)  # one decoder: json.loads(text, parse_constant=...) builds one per call
     except json.JSONDecodeError as exc:
         raise ProtocolError(f"malformed JSON at column {exc.colno}: {exc.msg}") from None
     except RecursionError:
@@ -470,8 +474,21 @@ def _bool(obj: dict, name: str, *, default: bool) -> bool:
 
 
 # ---- server messages ----------------------------------------------------------------------------------
+def _plain(value):
+    """orjson's fallback for numpy values: what :func:`jsonable` makes of them (arrays via ``tolist``)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError
+
+
 def encode(message: dict) -> bytes:
     """One message as a line: compact JSON, finite numbers only (NaN would break strict readers)."""
+    try:  # orjson writes NaN/inf as null like jsonable, 20x faster; what it cannot take goes the long way
+        return orjson.dumps(message, default=_plain, option=orjson.OPT_APPEND_NEWLINE)
+    except TypeError:
+        pass
     return json.dumps(jsonable(message), separators=(",", ":"), allow_nan=False).encode("utf-8") + b"\n"
 
 

@@ -37,6 +37,7 @@ import logging
 import os
 import socket
 import ssl
+import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -378,6 +379,9 @@ class ControlServer:
         self._input_event = asyncio.Event()
         self._stopped = asyncio.Event()
         self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="dhkit-solve")
+        # The solver thread keeps the GIL up to the switch interval (5 ms) while the loop's thread waits: at
+        # 500 Hz 2.5 ticks. A tenth of a tick keeps the loop's timers and reads on time (the process's setting).
+        sys.setswitchinterval(min(sys.getswitchinterval(), 0.1 * self.config.period))
         if self.config.record:
             self._recorder = Recorder(
                 self.config.record,

@@ -39,6 +39,7 @@ class ZoneCheck:
         self.robot = robot
         self.scale = float(robot.workspace.scale)
         self.checks = 0  # configurations checked since construction (for the benchmarks)
+        self._clear: np.ndarray | None = None  # the last configuration depth() found clear
 
     def __bool__(self) -> bool:
         return self.keepout is not None
@@ -53,11 +54,19 @@ class ZoneCheck:
 
     def depth(self, q) -> float:
         """The penetration [m] of one configuration ``(n,)``."""
-        return float(self.penetration(q)[0])
+        d = float(self.penetration(q)[0])
+        self._clear = np.array(q, dtype=float) if d == 0.0 else None  # hits(q) of the same q is then ()
+        return d
 
     def hits(self, q) -> tuple[str, ...]:
         """The names of the zones configuration ``q`` penetrates."""
-        return () if self.keepout is None else self.keepout.hits(q)
+        if self.keepout is None:
+            return ()
+        # a solver's answer was checked with depth() just before: clear there is clear here (both at
+        # margin 0), without building the capsules again (a third of the keep-out time per tick at 500 Hz)
+        if self._clear is not None and np.array_equal(self._clear, q):
+            return ()
+        return self.keepout.hits(q)
 
     def report(self, q) -> tuple[str, ...]:
         """The zones ``q`` penetrates, also when this check is disabled (``zones=False``): for the result."""
