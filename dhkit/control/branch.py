@@ -217,26 +217,31 @@ def local_refine(robot, q0, target, rotation=None, weight: float = 0.0,
     target = np.asarray(target, dtype=float)
     use_rot = rotation is not None and weight > 0
 
-    def residual(q):
+    def measure(q):
+        """The residual the steps minimise and :func:`tool_errors`' error, from one Pinocchio FK (a
+        fifth of the batch path's time for one q: this loop is most of a 500 Hz tick's controller time)."""
         placement = robot.fk(q)
         r = target - placement[:3, 3]
+        err = float(np.sqrt(r @ r))
         if use_rot:
+            trace = float(np.sum(rotation * placement[:3, :3]))
+            err = float(np.hypot(err, weight * np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))))
             r = np.concatenate([r, weight * pin.log3(rotation @ placement[:3, :3].T)])
-        return r
+        return r, err
 
-    r = residual(q)
-    err = tool_error(robot, q, target, rotation, weight)
+    r, err = measure(q)
+    eye = np.eye(robot.n)
     for _ in range(iterations):
         jac = robot.jacobian(q)
         jac = np.vstack([jac[:3], weight * jac[3:]]) if use_rot else jac[:3]
         jac_u = jac * span  # joints scaled by their range, so revolute and prismatic compare alike
         lam = LOCAL_DAMPING * max(float(np.sum(jac_u * jac_u)), 1e-12)
-        du = np.linalg.solve(jac_u.T @ jac_u + lam * np.eye(robot.n), jac_u.T @ r)
+        du = np.linalg.solve(jac_u.T @ jac_u + lam * eye, jac_u.T @ r)
         du *= min(1.0, LOCAL_TRUST / max(float(np.max(np.abs(du))), 1e-300))
         q_new = robot.clamp(q + du * span)
-        err_new = tool_error(robot, q_new, target, rotation, weight)
+        r_new, err_new = measure(q_new)
         if not err_new < err:
             break
-        q, err = q_new, err_new
-        r = residual(q)
-    return q, err
+        q, err, r = q_new, err_new, r_new
+    # the answer's error as the callers compare it with the solver's (tool_error, the batch FK)
+    return q, tool_error(robot, q, target, rotation, weight)
