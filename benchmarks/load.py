@@ -53,15 +53,21 @@ def start_server(port: int, *extra: str, stderr=subprocess.DEVNULL, robot: str =
                  rate: float = RATE) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "dhkit_cli.main", "serve", "--robot", robot, "--rate", f"{rate:g}",
            "--port", str(port), "--max-clients", "1000", *extra]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=stderr, text=True)
-    deadline = time.monotonic() + 120
+    return wait_listening(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=stderr, text=True), port)
+
+
+def wait_listening(proc: subprocess.Popen, port: int, wait: float = 120.0) -> subprocess.Popen:
+    """``proc`` once something listens on ``port``; killed, and SystemExit, if it died or took longer."""
+    deadline = time.monotonic() + wait
     while True:
         try:
             socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
             return proc
         except OSError:
             if proc.poll() is not None or time.monotonic() > deadline:
-                raise SystemExit(f"dhkit serve did not start (exit {proc.returncode})") from None
+                proc.kill()
+                said = proc.stderr.read()[-400:] if proc.stderr else ""
+                raise SystemExit(f"dhkit serve did not start (exit {proc.returncode}) {said}") from None
             time.sleep(0.1)
 
 

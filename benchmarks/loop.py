@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from load import free_port, start_crowd  # noqa: E402
+from load import free_port, start_crowd, wait_listening  # noqa: E402
 
 HERE = Path(__file__).resolve()
 ARMS = ("ur5e", "panda", "iiwa14", "irb120", "gen3")
@@ -133,19 +133,7 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
 def start_server(robot: str, rate: float, port: int, stats: str, solver: str) -> subprocess.Popen:
     cmd = [sys.executable, str(HERE), "--instrumented", stats, "--", "serve", "--robot", robot, "--solver", solver,
            "--rate", f"{rate:g}", "--port", str(port), "--max-clients", "1000"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    import socket
-
-    deadline = time.monotonic() + 120
-    while True:
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-            return proc
-        except OSError:
-            if proc.poll() is not None or time.monotonic() > deadline:
-                proc.kill()
-                raise SystemExit(f"dhkit serve did not start: {proc.stderr.read()[-400:]}") from None
-            time.sleep(0.1)
+    return wait_listening(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True), port)
 
 
 # ---- the robot and its input, in this process -------------------------------------------------------
