@@ -36,6 +36,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import os
+import sys
 import time
 
 from dhkit.control.controller import Command, Controller
@@ -124,6 +125,9 @@ class ControlServer:
         self._input_event = asyncio.Event()
         self._stopped = asyncio.Event()
         self._solver.start()
+        # The solver thread keeps the GIL up to the switch interval (5 ms) while the loop's thread waits: at
+        # 500 Hz 2.5 ticks. A tenth of a tick keeps the loop's timers and reads on time (the process's setting).
+        sys.setswitchinterval(min(sys.getswitchinterval(), 0.1 * self.config.period))
         if self.config.record:
             self._recorder = Recorder(
                 self.config.record,
