@@ -37,7 +37,8 @@ from dhkit.control.branch import Verdict
 from dhkit.control.mapping import dexterous_configuration
 from dhkit.control.velocity_guard import BACKWARD, STEP_SLACK, StepVerdict
 from dhkit.devices.script import default_period, make_path
-from dhkit.reports.tracking import _start_configuration, plan_tracking
+from dhkit.reports.tracking import plan_tracking
+from dhkit.reports.tracking_paths import start_configuration
 from dhkit.solvers.base import available_solvers, make_solver
 
 DT = 0.02
@@ -107,7 +108,7 @@ def run_velocity(robot, path: str, speed: float, solver: str, guard: bool, secon
     plan = plan_tracking(robot, path, radius=VELOCITY_RADIUS, **options)
     if speed != 1.0:
         plan = plan_tracking(robot, path, radius=VELOCITY_RADIUS * speed, period=plan.period / speed, **options)
-    q0 = _start_configuration(robot, plan.mapping.x_w)
+    q0 = start_configuration(robot, plan.mapping.x_w)
     controller = Controller(robot, make_solver(solver, robot), plan.mapping, mode="velocity")
     if not guard:
         controller.velocity_guard = NoVelocityGuard()

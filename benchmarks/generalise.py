@@ -136,7 +136,7 @@ def run_orders(robot, name: str, targets, orders, seed: int) -> dict:
     """:func:`run_one`'s tuple per order for dhkit solver spec ``name``, the orders interleaved: one
     solver per order, and each target (they share the seeded visiting order unless ``path``) goes to
     every order's solver in turn before the next, so that the machine's load hits every order alike."""
-    from dhkit.reports.bench import solver_spec
+    from dhkit.solvers.spec import solver_spec
 
     solver_name, params = solver_spec(name)  # "memetic:evidence_steps=6" works too
     runs = {}

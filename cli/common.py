@@ -78,8 +78,8 @@ SOLVER_HELP = (
 
 def solver_from_spec(spec: str, robot, **overrides):
     """A solver for ``robot`` from ``NAME[:KEY=VALUE,...]``: the one solver syntax of every command."""
-    from dhkit.reports.bench import solver_spec
     from dhkit.solvers import make_solver
+    from dhkit.solvers.spec import solver_spec
 
     name, params = solver_spec(spec)
     params.update(overrides)

@@ -20,6 +20,9 @@ import numpy as np
 from dhkit.errors import DHKitError
 
 MAX_TABLE_BYTES = 64 << 20  # a path or a target list is kB to MB; refuse anything absurd before reading
+# The largest |coordinate| of a target [m]: 10 km, the bound on every length in a robot file
+# (dhkit.model.robotfile.MAX_LENGTH is this value); beyond it no robot reaches and sums of squares lose digits.
+MAX_COORDINATE = 1e4
 
 
 class TableFileError(DHKitError):
@@ -150,7 +153,8 @@ def read_targets(path: str | Path, *, pose: bool = True) -> NumericTable:
 
     The columns of the returned table are :data:`TARGET_COLUMNS`, :data:`POSE_COLUMNS` or
     :data:`QUATERNION_COLUMNS`, in that order; ``table.data[:, :3]`` are the positions. The one reader
-    of target files (``dhkit ik --targets``, studies).
+    of target files (``dhkit ik --targets``, studies). Every coordinate is within
+    :data:`MAX_COORDINATE` and a quaternion is not zero, else the error names the line and column.
     """
     allowed = (*POSE_COLUMNS, *QUATERNION_COLUMNS[3:]) if pose else TARGET_COLUMNS
     valid = ("the header is x,y,z (metres), x,y,z,roll,pitch,yaw (metres, radians) or x,y,z,qx,qy,qz,qw "
@@ -158,4 +162,12 @@ def read_targets(path: str | Path, *, pose: bool = True) -> NumericTable:
     table = read_numeric_csv(path, what="targets file", valid_columns=valid, is_valid_column=lambda n: n in allowed)
     if table.columns not in ((TARGET_COLUMNS, POSE_COLUMNS, QUATERNION_COLUMNS) if pose else (TARGET_COLUMNS,)):
         raise TableFileError(f"{path}:{table.header_line}: {valid}, in that order; got '{','.join(table.columns)}'")
+    table.check_range(TARGET_COLUMNS, -MAX_COORDINATE, MAX_COORDINATE,
+                      f"metres; a target dhkit solves for is within +-{MAX_COORDINATE:g} m, 10 km, the bound on "
+                      "every length in a robot file")
+    if table.columns == QUATERNION_COLUMNS:
+        norms = np.linalg.norm(table.data[:, 3:7], axis=1)
+        for row in np.flatnonzero(norms < 1e-9):
+            raise TableFileError(f"{table.where(int(row), 'qx')}: the quaternion qx,qy,qz,qw is zero; "
+                                 "it needs a non-zero norm")
     return table

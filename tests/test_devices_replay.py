@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 import dhkit
 from dhkit.devices.replay import RecordingError, ReplaySource
-from dhkit.model.robotfile import fingerprint
+from dhkit.model.fingerprint import fingerprint
 from dhkit.net.clients import InputClient
 from dhkit_cli.main import app
 

@@ -7,9 +7,10 @@ import pytest
 
 import dhkit
 from dhkit.errors import RobotFileError
+from dhkit.model.fingerprint import fingerprint
 from dhkit.model.keepout import Zone, _points, default_link_radius
 from dhkit.model.robot import robot_from_string, shipped_robots
-from dhkit.model.robotfile import fingerprint, parse_robot
+from dhkit.model.robotfile import parse_robot
 
 ARM = """<?xml version="1.0"?>
 <robot name="arm2">

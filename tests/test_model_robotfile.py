@@ -217,7 +217,7 @@ def test_every_shipped_robot_is_within_the_bounds():
 
 
 def test_the_model_fingerprint_is_the_protocols():
-    from dhkit.model.robotfile import fingerprint
+    from dhkit.model.fingerprint import fingerprint
     from dhkit.net.protocol import robot_fingerprint
 
     for name in dhkit.shipped_robots():

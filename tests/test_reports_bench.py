@@ -12,10 +12,10 @@ from dhkit.reports.bench import (
     WITHIN,
     IkpyPeer,
     RTBPeer,
-    parse_solver_spec,
     run_benchmark,
     run_solver,
 )
+from dhkit.solvers.spec import parse_solver_spec
 
 
 @pytest.mark.parametrize("n", [2, 3, 4, 8])
@@ -81,7 +81,7 @@ def test_rtb_peer_has_dhkit_fk(name):
 
 
 def test_solver_spec_values_take_the_type_of_the_default():
-    from dhkit.reports.bench import solver_spec
+    from dhkit.solvers.spec import solver_spec
 
     name, params = solver_spec("ga:population_size=60.0,target_cost=1,refresh=FALSE,max_generations=none")
     assert name == "ga" and params == {"population_size": 60, "target_cost": 1.0, "refresh": False,

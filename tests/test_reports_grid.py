@@ -11,7 +11,8 @@ import dhkit
 from dhkit.errors import InvalidParameterError
 from dhkit.model.workspace import snake_order
 from dhkit.reports import grid as gridmod
-from dhkit.reports.grid import read_csv, solve_grid, target_seed, write_comparison, write_report
+from dhkit.reports.grid import solve_grid, target_seed
+from dhkit.reports.grid_files import read_csv, write_comparison, write_report
 from dhkit.reports.reference import REACHABLE_TOLERANCE, reference
 from dhkit.solvers import base
 from dhkit.solvers.base import Solver, make_solver

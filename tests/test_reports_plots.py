@@ -9,7 +9,8 @@ import pytest
 
 import dhkit
 from dhkit.reports import plots
-from dhkit.reports.grid import solve_grid, write_report
+from dhkit.reports.grid import solve_grid
+from dhkit.reports.grid_files import write_report
 from dhkit.solvers import base
 from dhkit.solvers.base import Solver
 

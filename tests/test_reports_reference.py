@@ -90,9 +90,17 @@ def test_cache_key_follows_kinematics_not_text():
     a = dhkit.load_robot("youbot")
     xml = (resources.files("dhkit.robots") / "youbot.xml").read_text()
     same = dhkit.robot_from_string(xml.replace("<robot ", "<!-- a comment -->\n<robot ", 1))
-    assert refmod.robot_fingerprint(a) == refmod.robot_fingerprint(same)
-    other = dhkit.load_robot("scara")
-    assert refmod.robot_fingerprint(a) != refmod.robot_fingerprint(other)
+    targets = np.zeros((1, 3))
+
+    def key(robot):
+        return refmod._key(robot, targets, 10, 1, 1, 0)
+
+    assert key(a) == key(same)
+    assert key(a) != key(dhkit.load_robot("scara"))
+    # the one robot key: a zone or a velocity limit is another robot, hence another reference
+    walled = xml.replace("</robot>", '<keepout name="wall" type="halfspace" xyz="2 0 0" normal="-1 0 0"/></robot>')
+    assert key(a) != key(dhkit.robot_from_string(walled))
+    assert key(a) != key(dhkit.robot_from_string(xml.replace('velocity="90"', 'velocity="91"', 1)))
 
 
 def test_corrupt_cache_file_is_recomputed(tmp_path):

@@ -11,7 +11,9 @@ import pytest
 import dhkit
 from dhkit.control.mapping import Mapping
 from dhkit.devices.script import ScriptedPath
-from dhkit.reports.tracking import estimate_lag, run_tracking, write_report
+from dhkit.reports.tracking import run_tracking
+from dhkit.reports.tracking_files import write_report
+from dhkit.reports.tracking_measures import estimate_lag
 
 
 @pytest.fixture(autouse=True)
@@ -93,7 +95,8 @@ def test_same_run_same_numbers(youbot):
 
 def test_default_radius_keeps_the_whole_path_reachable(youbot):
     from dhkit.reports.reference import reference
-    from dhkit.reports.tracking import RADIUS_CHECK_POINTS, plan_tracking
+    from dhkit.reports.tracking import plan_tracking
+    from dhkit.reports.tracking_paths import RADIUS_CHECK_POINTS
 
     plan = plan_tracking(youbot, "circle", solver="dls")
     assert plan.radius_auto and plan.radius < 0.5  # 0.5 leaves 45 % of the youBot's circle unreachable
@@ -135,7 +138,7 @@ class InterpBudget:
 def test_lag_estimate_work_is_bounded_and_still_a_quarter_tick(monkeypatch, rate, duration, delay):
     """At --rate 1000 --duration 20 the old search shifted 20000 ticks 8000 times (95 s); at 1e6 Hz it
     never ended. Now at most ~1e7 interpolated samples, and the lag is still found to a quarter tick."""
-    from dhkit.reports.tracking import LAG_CANDIDATES, LAG_POINTS, LAG_REFINE
+    from dhkit.reports.tracking_measures import LAG_CANDIDATES, LAG_POINTS, LAG_REFINE
 
     t = np.arange(int(rate * duration)) / rate
     w = 2 * np.pi / max(duration, 1.0)

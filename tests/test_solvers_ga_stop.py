@@ -46,7 +46,7 @@ def test_the_relative_stop_scales_with_the_step_within_tolerance_and_target_cost
 
 
 def test_the_relative_stop_is_reachable_by_name_from_the_cli_spec(youbot):
-    from dhkit.reports.bench import coerce_params, parse_solver_spec
+    from dhkit.solvers.spec import coerce_params, parse_solver_spec
 
     name, params = parse_solver_spec("ga:step_stop=0.3")
     assert make_solver(name, youbot, **coerce_params(name, params)).step_stop == 0.3

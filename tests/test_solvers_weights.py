@@ -184,7 +184,7 @@ def test_track_report_records_the_weights(tmp_path):
 
 
 def test_bench_labels_record_the_weights():
-    from dhkit.reports.bench import solver_spec, spec_with_weights
+    from dhkit.solvers.spec import solver_spec, spec_with_weights
 
     assert spec_with_weights("dls", "1;1;4") == "dls:weights=1;1;4"
     assert spec_with_weights("ga:refresh=False", (1, 1, 4)) == "ga:refresh=False,weights=1;1;4"

@@ -213,3 +213,50 @@ def test_a_truncated_or_emptied_cell_is_computed_again_and_said(small, tmp_path)
     assert _table(out / "results.parquet").equals(_table(one.results))  # the same rows as before the damage
     again = run_study(study, out, workers=1)  # every cell stored and sound: no engine, nothing computed
     assert again.damaged == () and again.computed == 0 and again.cached == 36
+
+
+ZONED = """
+robots = ["zoned.xml"]
+[targets]
+csv = "targets.csv"
+[[solvers]]
+name = "dls"
+max_iterations = 60
+time_limit = 30.0
+"""
+SCARA = Path(__file__).resolve().parents[1] / "robots" / "scara.xml"
+TARGET_MM = (450.0, 200.0, 300.0)  # a point the SCARA reaches, in the file's unit [mm]
+
+
+def _zoned(folder: Path, xyz_mm) -> None:
+    zone = f'  <keepout name="post" type="box" xyz="{xyz_mm[0]} {xyz_mm[1]} {xyz_mm[2]}" size="80 80 80"/>\n'
+    (folder / "zoned.xml").write_text(SCARA.read_text(encoding="utf-8").replace("</robot>", zone + "</robot>"),
+                                      encoding="utf-8")
+
+
+def test_editing_a_robots_zone_recomputes_its_cells_on_the_same_workers(tmp_path):
+    # The cell key is the robot's whole key (dhkit.model.fingerprint.robot_key), zones included, and a
+    # worker keys its loaded robot by it: a moved zone is another robot, never a stale cached cell.
+    import pyarrow.parquet as pq
+
+    from dhkit import load_robot
+    from dhkit.model.fingerprint import fingerprint
+    from dhkit.sweeps.study import load_study
+
+    (tmp_path / "s.toml").write_text(ZONED, encoding="utf-8")
+    (tmp_path / "targets.csv").write_text("x,y,z\n" + ",".join(f"{v / 1000:g}" for v in TARGET_MM) + "\n")
+    _zoned(tmp_path, (-400.0, 0.0, 100.0))  # far from the target
+    out = tmp_path / "out"
+    with Executor(workers=1) as ex:  # one worker process for all three runs: its cache lives on
+        first = run_study(load_study(tmp_path / "s.toml"), out, executor=ex)
+        before = pq.read_table(first.results).to_pylist()  # results.parquet is rebuilt by every run
+        again = run_study(load_study(tmp_path / "s.toml"), out, executor=ex)
+        _zoned(tmp_path, TARGET_MM)  # the zone moved onto the target
+        moved = run_study(load_study(tmp_path / "s.toml"), out, executor=ex)
+    assert (first.computed, again.computed, again.cached) == (1, 0, 1)  # an unchanged robot: reused
+    assert (moved.computed, moved.cached, moved.failed) == (1, 0, 0)
+    (row,) = pq.read_table(moved.results).to_pylist()
+    assert len(list((out / "cells").glob("*.parquet"))) == 2 and row["key"] != before[0]["key"]
+    assert row["fingerprint"] == fingerprint(load_robot(str(tmp_path / "zoned.xml")).spec)
+    assert before[0]["error"] < 1e-6 and before[0]["success"]
+    assert row["error"] > 0.02 and not row["success"]  # solved with the moved zone, not the cached robot

@@ -140,6 +140,20 @@ def test_a_study_reads_a_targets_file_as_dhkit_ik_does(tmp_path: Path):
         load_study(tmp_path / "s.toml")
 
 
+def test_a_study_refuses_a_target_beyond_10_km_at_its_line(tmp_path: Path):
+    # the targets file's bounds check is dhkit.tables.read_targets', the one reader (dhkit ik uses it too)
+    (tmp_path / "pts.csv").write_text("x,y,z\n0.2,0.0,0.3\n# far\n0.1,20000,0.3\n", encoding="utf-8")
+    (tmp_path / "s.toml").write_text('robots = ["youbot"]\n[targets]\ncsv = "pts.csv"\n[[solvers]]\nname = "dls"\n')
+    with pytest.raises(StudyError) as info:
+        load_study(tmp_path / "s.toml")
+    message = str(info.value)
+    assert message.startswith(f"{tmp_path / 's.toml'}:3: targets.csv: {tmp_path / 'pts.csv'}:4: column 'y': 20000 is "
+                              "outside [-10000, 10000]"), message
+    assert "10 km" in message and "\n" not in message
+    (tmp_path / "pts.csv").write_text("x,y,z\n0.2,0.0,0.3\n0.1,-9999,0.3\n", encoding="utf-8")
+    assert len(load_study(tmp_path / "s.toml").cells()[0].points) == 2  # within the bound: read
+
+
 def test_an_unknown_robot_lists_the_shipped_ones_once_and_a_bad_file_says_its_line(tmp_path: Path):
     study = tmp_path / "s.toml"
     study.write_text('robots = ["nosuch"]\n[targets]\ngrid = 2\n[[solvers]]\nname = "dls"\n', encoding="utf-8")

@@ -12,7 +12,7 @@ import typer
 from rich.table import Table
 
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
-from dhkit.tables import POSE_COLUMNS, TARGET_COLUMNS  # the columns of a targets file
+from dhkit.tables import POSE_COLUMNS  # the columns of a targets file
 from dhkit_cli.commands.serve import WeightsOpt, weights_option
 from dhkit_cli.common import SOLVER_HELP, console, errors_to_exit, fail, fmt, load, print_json
 
@@ -39,18 +39,11 @@ def read_targets_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None, np.ndar
     """Targets ``(N, 3)`` [m], roll-pitch-yaw ``(N, 3)`` [rad] or None, quaternions ``(N, 4)`` ``(x, y, z, w)``
     or None, from a CSV whose header is ``x,y,z``, ``x,y,z,roll,pitch,yaw`` or ``x,y,z,qx,qy,qz,qw``;
     read by :mod:`dhkit.tables`, errors name ``file:line``."""
-    from dhkit.tables import QUATERNION_COLUMNS, TableFileError, read_targets
+    from dhkit.tables import QUATERNION_COLUMNS, read_targets
 
-    table = read_targets(path)
-    for row in range(len(table)):
-        for j, name in enumerate(TARGET_COLUMNS):
-            check_target_value(table.data[row, j], where=table.where(row, name))
+    table = read_targets(path)  # its columns, bounds and quaternions checked there
     rpy = table.data[:, 3:6] if table.columns == POSE_COLUMNS else None
     quaternions = table.data[:, 3:7] if table.columns == QUATERNION_COLUMNS else None
-    if quaternions is not None:
-        for row in np.flatnonzero(np.linalg.norm(quaternions, axis=1) < 1e-9):
-            raise TableFileError(f"{table.where(row, 'qx')}: the quaternion qx,qy,qz,qw is zero; "
-                                 "it needs a non-zero norm")
     return table.data[:, :3], rpy, quaternions
 
 
@@ -141,7 +134,7 @@ def _columns_console():
 
 def solver_from_options(spec: str, extra: list[str] | None = None) -> tuple[str, dict]:
     """``--solver NAME:K=V,...`` (plus ``--param K=V`` items) -> ``(name, params)`` typed by the defaults."""
-    from dhkit.reports.bench import coerce_params, parse_solver_spec, parse_value
+    from dhkit.solvers.spec import coerce_params, parse_solver_spec, parse_value
 
     name, params = parse_solver_spec(spec)
     for item in extra or []:
@@ -384,8 +377,9 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """The IK grid benchmark: every solver (and peer) on every robot, cold and warm, vs the best achievable."""
         import dhkit
-        from dhkit.reports.bench import PEERS, run_benchmark, solver_spec
+        from dhkit.reports.bench import PEERS, run_benchmark
         from dhkit.reports.units import duration_text
+        from dhkit.solvers.spec import solver_spec
 
         check_seed(seed)
         if json_file is not None:
@@ -409,7 +403,7 @@ def register(app: typer.Typer) -> None:
         specs = solver or default_bench_solvers()
         weight_params = weights_option(weights)
         if weight_params:  # every solver's label then records them ("dls:weights=1;1;4")
-            from dhkit.reports.bench import spec_with_weights
+            from dhkit.solvers.spec import spec_with_weights
 
             specs = [spec_with_weights(spec, weight_params["weights"]) for spec in specs]
         loaded = [load(name) for name in robots]

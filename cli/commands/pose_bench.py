@@ -58,9 +58,9 @@ def run_pose_cli(robots, solver_specs, *, peers, samples: int, seed: int, json_f
     ``peers``: True (all of :data:`~dhkit.reports.pose.PEERS`), False, or a list of their names."""
     import json
 
-    from dhkit.reports.bench import solver_spec
     from dhkit.reports.pose import PEERS, run_pose_benchmark
     from dhkit.solvers import available_solvers
+    from dhkit.solvers.spec import solver_spec
 
     solvers = [solver_spec(s) for s in (solver_specs or available_solvers())]
 

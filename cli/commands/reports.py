@@ -237,7 +237,8 @@ def register(app: typer.Typer) -> None:
         robots or solvers, one sub-folder per run and a comparison report.html.
         """
         from dhkit import shipped_robots
-        from dhkit.reports.grid import check_grid_size, comparison_row, solve_grid, write_comparison, write_report
+        from dhkit.reports.grid import check_grid_size, solve_grid
+        from dhkit.reports.grid_files import comparison_row, write_comparison, write_report
         from dhkit.reports.html import folder_name, run_folder
         from dhkit.reports.reference import reference
         from dhkit.solvers import make_solver
@@ -364,7 +365,8 @@ def register(app: typer.Typer) -> None:
         ] = "off",
     ) -> None:
         """Track a scripted input through the live control loop; desired vs actual X, Y, Z (the paper's Fig. 4b)."""
-        from dhkit.reports.tracking import plan_tracking, run_tracking, write_report
+        from dhkit.reports.tracking import plan_tracking, run_tracking
+        from dhkit.reports.tracking_files import write_report
         from dhkit_cli.commands.serve import anti_sway_option
 
         if seed < 0:

@@ -168,7 +168,7 @@ class ReplaySource:
     def check_robot(self, server_robot: dict) -> None:
         """Refuse to play onto a server whose robot (``welcome["robot"]``) is not the recording's.
 
-        The fingerprint (:func:`dhkit.model.robotfile.fingerprint`) decides when both sides have one,
+        The fingerprint (:func:`dhkit.model.fingerprint.fingerprint`) decides when both sides have one,
         else the name; a recording without a robot in its header cannot be checked and is refused.
         """
         rec = self.robot

@@ -92,8 +92,8 @@ class ControllerModel:
         from dhkit.control.compensation import Compensator
         from dhkit.control.controller import Controller
         from dhkit.control.mapping import Mapping
-        from dhkit.reports.bench import solver_spec
         from dhkit.solvers import make_solver
+        from dhkit.solvers.spec import solver_spec
 
         robot, v = self.robot, self.values
         if v["frame"] not in FRAMES:

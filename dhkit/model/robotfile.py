@@ -1,8 +1,8 @@
 """Reading robot files (``robots/*.xml``) safely, with the file and line of every error.
 
-The parser is expat driven by hand: a document type declaration, any entity declaration and any
-external reference are refused outright, so a crafted file can neither read local files nor expand
-entities until memory runs out. The format is documented in ``docs/robot-format.md``.
+The XML is read by :mod:`dhkit.model.safexml` (no DTD, entities or external references: a crafted
+file can neither read local files nor expand entities until memory runs out). The format is
+documented in ``docs/robot-format.md``.
 """
 
 from __future__ import annotations
@@ -10,33 +10,25 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from xml.parsers import expat
 
 import numpy as np
 
 from dhkit.errors import RobotFileError
 from dhkit.model.dh import CONVENTIONS, JOINT_TYPES, DHJoint, pose
+from dhkit.model.safexml import Attributes, XMLNode, read_tree
+from dhkit.tables import MAX_COORDINATE
 
 MAX_FILE_BYTES = 1 << 20  # a D-H table is a few kB; refuse anything absurd before parsing it
 # Every length (d, a, prismatic limits, base and tool offsets) is at most 10 km [m]: longer than any
 # crane or arm, and small enough that sums of squares and products in FK, workspace and URDF stay
 # many orders of magnitude from overflow (1e300 squared is inf).
-MAX_LENGTH = 1e4  # [m]
+MAX_LENGTH = MAX_COORDINATE  # [m] (dhkit.tables: a target's coordinates have the same bound)
 # A revolute joint's limits stay within two full turns either way: real wrists go past one turn (ABB's
 # IRB 120 axis 6: +-400 deg, FANUC J6: +-450 deg), while a larger number is almost always radians
 # written where degrees were meant (angle="rad" with max="90" is 14 turns).
 MAX_REVOLUTE_LIMIT = 4 * math.pi  # [rad]
 ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 LENGTH_UNITS = {"m": 1.0, "mm": 1e-3}
-
-
-@dataclass
-class _Node:
-    tag: str
-    attrs: dict[str, str]
-    line: int
-    children: list[_Node] = field(default_factory=list)
-    text: str = ""
 
 
 @dataclass(frozen=True)
@@ -90,112 +82,12 @@ class RobotSpec:
     text: str | None = field(default=None, compare=False, repr=False)
 
 
-def _parse_tree(data: bytes, path: str) -> _Node:
-    parser = expat.ParserCreate()
-    parser.SetParamEntityParsing(expat.XML_PARAM_ENTITY_PARSING_NEVER)
-    stack: list[_Node] = []
-    root: list[_Node] = []
-
-    def refuse(what: str):
-        def handler(*_args):
-            raise RobotFileError(f"{what} are not allowed in robot files (they could read files "
-                                 "or expand without bound)", path=path, line=parser.CurrentLineNumber)
-        return handler
-
-    def start(tag, attrs):
-        node = _Node(tag, dict(attrs), parser.CurrentLineNumber)
-        if stack:
-            stack[-1].children.append(node)
-        else:
-            root.append(node)
-        stack.append(node)
-
-    def end(_tag):
-        stack.pop()
-
-    def chars(text):
-        if stack:
-            stack[-1].text += text
-
-    parser.StartDoctypeDeclHandler = refuse("document type declarations")
-    parser.EntityDeclHandler = refuse("entity declarations")
-    parser.ExternalEntityRefHandler = refuse("external entities")
-    parser.StartElementHandler = start
-    parser.EndElementHandler = end
-    parser.CharacterDataHandler = chars
-    try:
-        parser.Parse(data, True)
-    except expat.ExpatError as exc:
-        raise RobotFileError(f"not well-formed XML: {expat.errors.messages[exc.code]}",
-                             path=path, line=exc.lineno) from None
-    except LookupError as exc:  # <?xml ... encoding="nonsense"?> (found by tests/test_fuzz_robotfile.py)
-        raise RobotFileError(f"the XML declaration names an unknown encoding ({exc}); use UTF-8",
-                             path=path, line=1) from None
-    return root[0]
-
-
-class _Reader:
-    """Typed access to one element's attributes, each error pointing at its line and field."""
-
-    def __init__(self, node: _Node, path: str, allowed: set[str]):
-        self.node, self.path = node, path
-        unknown = sorted(set(node.attrs) - allowed)
-        if unknown:
-            self.fail(f"unknown attribute on <{node.tag}>; valid: {', '.join(sorted(allowed))}",
-                      unknown[0])
-
-    def fail(self, message: str, fld: str | None = None):
-        raise RobotFileError(message, path=self.path, line=self.node.line,
-                             field=f"{self.node.tag}.{fld}" if fld else self.node.tag)
-
-    def text(self, name: str, default: str | None = None) -> str:
-        value = self.node.attrs.get(name, default)
-        if value is None:
-            self.fail(f"missing required attribute '{name}'", name)
-        return value
-
-    def choice(self, name: str, valid, default: str | None = None) -> str:
-        value = self.text(name, default)
-        if value not in valid:
-            self.fail(f"'{value}' is not valid; valid: {', '.join(valid)}", name)
-        return value
-
-    def number(self, name: str, default: float | None = None) -> float:
-        raw = self.node.attrs.get(name)
-        if raw is None:
-            if default is None:
-                self.fail(f"missing required attribute '{name}'", name)
-            return default
-        try:
-            value = float(raw)
-        except ValueError:
-            self.fail(f"'{raw}' is not a number", name)
-        if not math.isfinite(value):
-            self.fail(f"'{raw}' is not a finite number", name)
-        return value
-
-    def vector(self, name: str, default=(0.0, 0.0, 0.0)) -> tuple[float, float, float]:
-        raw = self.node.attrs.get(name)
-        if raw is None:
-            return tuple(default)
-        parts = raw.replace(",", " ").split()
-        try:
-            values = [float(p) for p in parts]
-        except ValueError:
-            self.fail(f"'{raw}' is not three numbers", name)
-        if len(values) != 3:
-            self.fail(f"'{raw}' has {len(values)} numbers; expected 3", name)
-        if not all(math.isfinite(v) for v in values):
-            self.fail(f"'{raw}' has a non-finite number", name)
-        return tuple(values)
-
-
 class _Units:
     def __init__(self, angle: str, length: str):
         self.angle, self.length = ANGLE_UNITS[angle], LENGTH_UNITS[length]
 
 
-def _leaf(node: _Node, path: str) -> None:
+def _leaf(node: XMLNode, path: str) -> None:
     """Refuse any element inside ``node`` (a <joint>, <base>, <tool>, <description> or <source>)."""
     if node.children:
         child = node.children[0]
@@ -203,7 +95,7 @@ def _leaf(node: _Node, path: str) -> None:
                              f"<{node.tag}> holds no elements", path=path, line=child.line, field=child.tag)
 
 
-def _check_length(r: _Reader, name: str, value: float) -> float:
+def _check_length(r: Attributes, name: str, value: float) -> float:
     """``value`` [m] within :data:`MAX_LENGTH`, else the attribute ``name`` is refused."""
     if abs(value) > MAX_LENGTH:
         r.fail(f"'{r.node.attrs.get(name)}' is {abs(value):.3g} m; lengths are limited to {MAX_LENGTH:g} m "
@@ -211,9 +103,9 @@ def _check_length(r: _Reader, name: str, value: float) -> float:
     return value
 
 
-def _placement(node: _Node, path: str, units: _Units) -> np.ndarray:
+def _placement(node: XMLNode, path: str, units: _Units) -> np.ndarray:
     _leaf(node, path)
-    r = _Reader(node, path, {"xyz", "rpy"})
+    r = Attributes(node, path, {"xyz", "rpy"})
     xyz = np.array(r.vector("xyz")) * units.length
     for value in xyz:
         _check_length(r, "xyz", float(value))
@@ -225,9 +117,9 @@ _JOINT_ATTRS = {"name", "type", "theta", "d", "a", "alpha", "min", "max", "veloc
                 "home"}
 
 
-def _joint(node: _Node, path: str, units: _Units) -> DHJoint:
+def _joint(node: XMLNode, path: str, units: _Units) -> DHJoint:
     _leaf(node, path)
-    r = _Reader(node, path, _JOINT_ATTRS)
+    r = Attributes(node, path, _JOINT_ATTRS)
     name = r.text("name").strip()
     if not name:
         r.fail("joint name is empty", "name")
@@ -272,10 +164,10 @@ def _joint(node: _Node, path: str, units: _Units) -> DHJoint:
                    acceleration=acceleration, home=home)
 
 
-def _mount(node: _Node, path: str, units: _Units) -> MountSpec:
+def _mount(node: XMLNode, path: str, units: _Units) -> MountSpec:
     """``<mount xyz rpy length beam deck/>``: the base on a vessel (lengths in the kinematics' unit)."""
-    r = _Reader(node, path, {"xyz", "rpy", "length", "beam", "deck"})
-    placement = _placement(_Node(node.tag, {k: v for k, v in node.attrs.items() if k in ("xyz", "rpy")},
+    r = Attributes(node, path, {"xyz", "rpy", "length", "beam", "deck"})
+    placement = _placement(XMLNode(node.tag, {k: v for k, v in node.attrs.items() if k in ("xyz", "rpy")},
                                  node.line), path, units)
     sizes = {}
     for name, default in (("length", 90.0), ("beam", 20.0), ("deck", 0.0)):
@@ -286,11 +178,11 @@ def _mount(node: _Node, path: str, units: _Units) -> MountSpec:
     return MountSpec(placement=placement, **sizes)
 
 
-def _link_radius(node: _Node, path: str, units: _Units, radii: list) -> None:
+def _link_radius(node: XMLNode, path: str, units: _Units, radii: list) -> None:
     """``<joint radius=...>``: the capsule radius of the link this joint moves (file's length unit)."""
     if "radius" not in node.attrs:
         return
-    r = _Reader(node, path, _JOINT_ATTRS)
+    r = Attributes(node, path, _JOINT_ATTRS)
     value = r.number("radius") * units.length
     if value <= 0:
         r.fail("link radius must be positive", "radius")
@@ -298,7 +190,7 @@ def _link_radius(node: _Node, path: str, units: _Units, radii: list) -> None:
     radii.append((node.attrs["name"].strip(), value))
 
 
-def _chain(node: _Node, path: str, units: _Units, names: dict[str, int], radii: list | None = None):
+def _chain(node: XMLNode, path: str, units: _Units, names: dict[str, int], radii: list | None = None):
     joints, base, tool = [], np.eye(4), np.eye(4)
     seen_base = seen_tool = False
     for child in node.children:
@@ -344,24 +236,24 @@ def parse_robot(data: bytes | str, path: str = "<string>") -> RobotSpec:
 
 
 def _parse(data: bytes, path: str) -> RobotSpec:
-    root = _parse_tree(data, path)
+    root = read_tree(data, path)
     if root.tag != "robot":
         raise RobotFileError(f"root element is <{root.tag}>; expected <robot>", path=path, line=root.line,
                              field=root.tag)
-    r = _Reader(root, path, {"name", "format"})
+    r = Attributes(root, path, {"name", "format"})
     name = r.text("name").strip()
     if not name:
         r.fail("robot name is empty", "name")
     r.choice("format", ("1",), "1")
     texts = {"description": "", "source": ""}
-    kin: _Node | None = None
-    ee: _Node | None = None
-    mount_node: _Node | None = None
-    zone_nodes: list[_Node] = []
+    kin: XMLNode | None = None
+    ee: XMLNode | None = None
+    mount_node: XMLNode | None = None
+    zone_nodes: list[XMLNode] = []
     for child in root.children:
         if child.tag in texts:
             _leaf(child, path)
-            _Reader(child, path, set())
+            Attributes(child, path, set())
             texts[child.tag] = " ".join(child.text.split())
         elif child.tag == "kinematics":
             if kin is not None:
@@ -386,7 +278,7 @@ def _parse(data: bytes, path: str) -> RobotSpec:
                                  "end_effector, mount, keepout", path=path, line=child.line, field=child.tag)
     if kin is None:
         raise RobotFileError("missing <kinematics> (the D-H table)", path=path, line=root.line, field="robot")
-    kr = _Reader(kin, path, {"convention", "angle", "length"})
+    kr = Attributes(kin, path, {"convention", "angle", "length"})
     convention = kr.choice("convention", CONVENTIONS)
     angle_unit = kr.choice("angle", tuple(ANGLE_UNITS))
     length_unit = kr.choice("length", tuple(LENGTH_UNITS))
@@ -396,7 +288,7 @@ def _parse(data: bytes, path: str) -> RobotSpec:
     joints, base, tool = _chain(kin, path, units, names, radii)
     sub = None
     if ee is not None:
-        er = _Reader(ee, path, {"name", "attach", "orientation"})
+        er = Attributes(ee, path, {"name", "attach", "orientation"})
         attach = er.text("attach", "tool")
         if attach != "tool" and attach not in {j.name for j in joints}:
             er.fail(f"'{attach}' is neither 'tool' nor an arm joint; valid: tool, "
@@ -422,7 +314,7 @@ ZONE_FRAMES = ("base", "vessel")
 ZONE_APPLIES = ("all", "arm", "hook")  # the whole robot, the arm's links only, the sub-chain (rope, hook) only
 
 
-def _zones(nodes: list[_Node], path: str, units: _Units, mount: MountSpec | None, base: np.ndarray,
+def _zones(nodes: list[XMLNode], path: str, units: _Units, mount: MountSpec | None, base: np.ndarray,
            has_sub: bool = True) -> tuple:
     """``<keepout>`` elements -> :class:`~dhkit.model.keepout.Zone` in the base frame (see docs/robot-format.md)."""
     from dhkit.model.keepout import Zone
@@ -430,7 +322,7 @@ def _zones(nodes: list[_Node], path: str, units: _Units, mount: MountSpec | None
     zones, seen = [], {}
     for node in nodes:
         _leaf(node, path)
-        r = _Reader(node, path, {"name", "type", "frame", "applies", "xyz", "size", "radius", "length", "normal"})
+        r = Attributes(node, path, {"name", "type", "frame", "applies", "xyz", "size", "radius", "length", "normal"})
         name = r.text("name").strip()
         if not name:
             r.fail("zone name is empty", "name")
@@ -504,57 +396,3 @@ def read_robot_file(path: str | Path) -> RobotSpec:
     except OSError as exc:
         raise RobotFileError(f"cannot read: {exc.strerror}", path=str(p)) from None
     return parse_robot(data, str(p))
-
-
-_FINGERPRINT_NUMBERS = ("theta", "d", "a", "alpha", "lower", "upper", "velocity")
-
-
-def fingerprint(spec: RobotSpec) -> str:
-    """The robot's one fingerprint (16 hex digits): a hash of what makes two robot files the same robot.
-
-    The D-H convention and table, the joint names, types, limits, speeds and accelerations, base and tool,
-    the sub-chain's, the ``<mount>``, the ``<keepout>`` zones, the link radii and the joints' ``home``; not
-    the name, description or units. The same value as the protocol's ``robot.fingerprint``
-    (docs/protocol.md), report summaries and recording headers.
-    """
-    import hashlib
-    import json
-
-    def joints(js):
-        return [[j.name, str(j.type), *(round(float(getattr(j, k)), 9) for k in _FINGERPRINT_NUMBERS)] for j in js]
-
-    def matrix(m):
-        return [round(float(v), 9) for v in np.asarray(m, dtype=float).ravel()]
-
-    def accelerations(js):
-        return [None if j.acceleration is None else round(float(j.acceleration), 9) for j in js]
-
-    sub = spec.end_effector
-    canon = {
-        "convention": spec.convention,
-        "joints": joints(spec.joints),
-        "base": matrix(spec.base),
-        "tool": matrix(spec.tool),
-        "sub": None if sub is None else {
-            "attach": sub.attach, "orientation": sub.orientation, "joints": joints(sub.joints),
-            "base": matrix(sub.base), "tool": matrix(sub.tool),
-        },
-    }
-    # Added later (issue 12); a key only when the file has it, so older files keep their fingerprint.
-    every = spec.joints + (sub.joints if sub is not None else ())
-    if any(j.acceleration is not None for j in every):
-        canon["acceleration"] = accelerations(every)
-    if spec.mount is not None:
-        m = spec.mount
-        canon["mount"] = {"placement": matrix(m.placement), "length": round(float(m.length), 9),
-                          "beam": round(float(m.beam), 9), "deck": round(float(m.deck), 9)}
-    if spec.keepout:
-        canon["keepout"] = [
-            [z.name, z.type, z.frame, z.applies, matrix(z.center), matrix(z.axes), matrix(z.size),
-             round(float(z.radius), 9), round(float(z.length), 9), matrix(z.normal)] for z in spec.keepout
-        ]
-    if spec.link_radii:
-        canon["link_radii"] = [[name, round(float(r), 9)] for name, r in spec.link_radii]
-    if any(j.home is not None for j in every):  # where the robot starts: a view and a server must agree on it
-        canon["home"] = [None if j.home is None else round(float(j.home), 9) for j in every]
-    return hashlib.sha256(json.dumps(canon, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]

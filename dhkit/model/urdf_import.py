@@ -1,17 +1,9 @@
 """URDF import: a serial chain of a URDF turned into a D-H robot file with the same forward kinematics.
 
-The construction is the common-normal one. Every moving joint's axis is a line in the base frame at
-``q = 0``; consecutive axes give the D-H frames:
-
-* ``standard``: frame ``i`` has ``z_i`` on the axis of joint ``i + 1``, ``x_i`` along the common
-  normal from axis ``i`` to axis ``i + 1`` and its origin where that normal meets axis ``i + 1``;
-* ``modified`` (Craig): frame ``i`` has ``z_i`` on the axis of joint ``i``, ``x_i`` along the common
-  normal to axis ``i + 1`` and its origin where the normal leaves axis ``i``.
-
-Parallel axes have no unique normal: it is taken through the previous frame's origin (so that
-``d = 0``); intersecting axes take ``x = ±(z_i × z_{i+1})``, the sign closest to the previous ``x``;
-coincident axes keep the previous ``x``. What D-H cannot express (where frame 0 sits in the URDF's
-base link, where the tip link sits in the last D-H frame) goes into ``<base>`` and ``<tool>``.
+The URDF is read by :mod:`dhkit.model.safexml`; the D-H frames come from the joints' axis lines at
+``q = 0`` by the common-normal construction (:mod:`dhkit.model.common_normal`). What D-H cannot
+express (where frame 0 sits in the URDF's base link, where the tip link sits in the last D-H frame)
+goes into ``<base>`` and ``<tool>``.
 
 The result is written through the robot-file parser and its FK is checked against the URDF itself
 (Pinocchio's URDF parser) on seeded random joint vectors before anything is returned.
@@ -22,21 +14,27 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from xml.parsers import expat
 from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
 from dhkit.errors import URDFImportError
+from dhkit.model.common_normal import (
+    PARALLEL_TOL,
+    axis_angle,
+    closest_points,
+    dh_frames,
+    row_modified,
+    row_standard,
+)
 from dhkit.model.dh import matrix_rpy, pose
+from dhkit.model.safexml import read_tree
 from dhkit.model.urdf_check import CHECK_SAMPLES, check_against_urdf
 
 __all__ = ["ImportResult", "URDFImportError", "check_against_urdf", "dh_frames", "import_urdf"]
 
 MAX_URDF_BYTES = 8 << 20  # real URDFs with inline comments reach a few hundred kB
-PARALLEL_TOL = 1e-4  # [rad] axes closer to parallel than this are taken as parallel (rounded rpy: 3.1416)
 MAX_PARALLEL_TOL = 1e-2  # [rad] the largest --parallel-tol accepted
-DISTANCE_TOL = 1e-9  # [m] axes closer than this intersect (or coincide)
 FAR_NORMAL = 10.0  # a common normal further than this times the chain's length from it: refused
 CHECK_TOL = 1e-6  # [m] and [rad]: the written file must reproduce the URDF's FK this closely
 SNAPPED_CHECK_TOL = 1e-3  # [m] and [rad]: ... or this closely where axes were taken as parallel
@@ -72,39 +70,15 @@ class ImportResult:
 
 # ---- safe URDF reading -------------------------------------------------------------------------------
 def _parse(data: bytes, path: str):
-    """``(links, joints, robot_name)`` from URDF bytes, with expat and no DTDs or entities."""
-    parser = expat.ParserCreate()
-    parser.SetParamEntityParsing(expat.XML_PARAM_ENTITY_PARSING_NEVER)
-    stack: list[tuple[str, dict, int, list]] = []
-    root: list = []
-
-    def refuse(what):
-        def handler(*_args):
-            raise URDFImportError(f"{what} are not allowed (they could read files or expand without bound)",
-                                  path=path, line=parser.CurrentLineNumber)
-        return handler
-
-    def start(tag, attrs):
-        node = (tag, dict(attrs), parser.CurrentLineNumber, [])
-        (stack[-1][3] if stack else root).append(node)
-        stack.append(node)
-
-    parser.StartDoctypeDeclHandler = refuse("document type declarations")
-    parser.EntityDeclHandler = refuse("entity declarations")
-    parser.ExternalEntityRefHandler = refuse("external entities")
-    parser.StartElementHandler = start
-    parser.EndElementHandler = lambda _tag: stack.pop()
-    try:
-        parser.Parse(data, True)
-    except expat.ExpatError as exc:
-        raise URDFImportError(f"not well-formed XML: {expat.errors.messages[exc.code]}", path=path,
-                              line=exc.lineno) from None
-    tag, attrs, line, children = root[0]
+    """``(links, joints, robot_name)`` from URDF bytes, read by :mod:`dhkit.model.safexml`."""
+    root = read_tree(data, path, error=URDFImportError, files="URDF files")
+    tag, attrs, line, children = root.tag, root.attrs, root.line, root.children
     if tag != "robot":
         raise URDFImportError(f"root element is <{tag}>; expected <robot>", path=path, line=line)
     links: dict[str, int] = {}
     joints: list[URDFJoint] = []
-    for ctag, cattrs, cline, cchildren in children:
+    for c in children:
+        ctag, cattrs, cline = c.tag, c.attrs, c.line
         if ctag == "link":
             lname = cattrs.get("name", "")
             if lname in links:
@@ -112,9 +86,9 @@ def _parse(data: bytes, path: str):
                                       path=path, line=cline, field="link.name")
             links[lname] = cline
         elif ctag == "joint":
-            joints.append(_joint(cattrs, cline, cchildren, path))
+            joints.append(_joint(cattrs, cline, c.children, path))
     if not links:
-        hint = " (this is a dhkit robot file, not a URDF)" if any(c[0] == "kinematics" for c in children) else ""
+        hint = " (this is a dhkit robot file, not a URDF)" if any(c.tag == "kinematics" for c in children) else ""
         raise URDFImportError(f"<robot> has no <link>: not a URDF{hint}", path=path, line=line)
     return links, joints, attrs.get("name", "imported")
 
@@ -146,7 +120,8 @@ def _joint(attrs: dict, line: int, children, path: str) -> URDFJoint:
     origin, axis = np.eye(4), np.array([1.0, 0.0, 0.0])
     lower = upper = velocity = None
     mimic = False
-    for tag, a, cline, _ in children:
+    for node in children:
+        tag, a, cline = node.tag, node.attrs, node.line
         if tag == "parent":
             parent = a.get("link")
         elif tag == "child":
@@ -209,124 +184,6 @@ def _serial_chain(links, joints, base: str, tip: str, path: str) -> list[URDFJoi
     return chain
 
 
-# ---- the common-normal construction -------------------------------------------------------------------
-def _closest(p1, u1, p2, u2):
-    """Closest points ``(c1, c2)`` of two non-parallel lines."""
-    w = p1 - p2
-    b = u1 @ u2
-    den = float(np.cross(u1, u2) @ np.cross(u1, u2))  # 1 - b^2 without its cancellation near parallel
-    s = (b * (u2 @ w) - (u1 @ w)) / den
-    t = ((u2 @ w) - b * (u1 @ w)) / den
-    return p1 + s * u1, p2 + t * u2
-
-
-def _frame(origin, z, x) -> np.ndarray:
-    x = x - (x @ z) * z
-    x /= np.linalg.norm(x)
-    t = np.eye(4)
-    t[:3, :3] = np.column_stack([x, np.cross(z, x), z])
-    t[:3, 3] = origin
-    return t
-
-
-def axis_angle(u1, u2) -> float:
-    """Angle [rad] between two axis lines (directions ``u1``, ``u2``; antiparallel counts as parallel)."""
-    return math.atan2(float(np.linalg.norm(np.cross(u1, u2))), abs(float(u1 @ u2)))
-
-
-def _normal(o_prev, x_prev, p1, u1, p2, u2, parallel_tol=PARALLEL_TOL):
-    """``(x, c1, c2)``: the common normal's direction from line 1 to line 2 and its feet on each line.
-
-    ``o_prev`` (a point on line 1) fixes the normal of parallel lines (within ``parallel_tol`` [rad]),
-    ``x_prev`` the sign of an intersection's normal and the direction of coincident lines.
-    """
-    cross = np.cross(u1, u2)
-    if axis_angle(u1, u2) <= parallel_tol:
-        c1 = p1 + u1 * ((o_prev - p1) @ u1)
-        c2 = p2 + u2 * ((c1 - p2) @ u2)
-        gap = c2 - c1
-        if np.linalg.norm(gap) < DISTANCE_TOL:
-            return x_prev - (x_prev @ u2) * u2, c1, c1
-        return gap, c1, c2
-    c1, c2 = _closest(p1, u1, p2, u2)
-    gap = c2 - c1
-    if np.linalg.norm(gap) < DISTANCE_TOL:
-        x = cross / np.linalg.norm(cross)
-        return (x if x @ x_prev >= 0 else -x), c1, c1
-    return gap, c1, c2
-
-
-def _perpendicular(z, hint) -> np.ndarray:
-    for h in (hint, np.array([1.0, 0, 0]), np.array([0, 1.0, 0])):
-        v = h - (h @ z) * z
-        if np.linalg.norm(v) > 1e-6:
-            return v / np.linalg.norm(v)
-    raise AssertionError("unreachable")
-
-
-def _row_standard(m: np.ndarray):
-    theta = math.atan2(m[1, 0], m[0, 0])
-    alpha = math.atan2(m[2, 1], m[2, 2])
-    d = m[2, 3]
-    a = m[0, 3] * math.cos(theta) + m[1, 3] * math.sin(theta)
-    return theta, d, a, alpha
-
-
-def _row_modified(m: np.ndarray):
-    alpha = math.atan2(-m[1, 2], m[2, 2])
-    theta = math.atan2(-m[0, 1], m[0, 0])
-    a = m[0, 3]
-    d = -m[1, 3] * math.sin(alpha) + m[2, 3] * math.cos(alpha)
-    return theta, d, a, alpha
-
-
-def dh_frames(axes, tip: np.ndarray, convention: str, parallel_tol: float = PARALLEL_TOL):
-    """D-H frames ``(F_0 .. F_n)`` (standard) or ``(F_1 .. F_n)`` (modified) for axis lines at ``q = 0``.
-
-    ``axes`` is a list of ``(point, unit direction)`` in the base frame; ``tip`` the tip placement;
-    axes within ``parallel_tol`` [rad] of parallel are treated as parallel.
-    """
-    n = len(axes)
-    ps = [np.asarray(p, dtype=float) for p, _ in axes]
-    us = [np.asarray(u, dtype=float) for _, u in axes]
-    if convention == "standard":
-        # Frame 0 on axis 1, at the foot of the base origin; x_0 = x_1 where x_1 is defined.
-        o = ps[0] + us[0] * ((np.zeros(3) - ps[0]) @ us[0])
-        x_hint = _perpendicular(us[0], np.array([1.0, 0, 0]))
-        frames_o, frames_x = [o], [x_hint]
-        for i in range(n - 1):
-            x, _c1, c2 = _normal(frames_o[-1], frames_x[-1], ps[i], us[i], ps[i + 1], us[i + 1], parallel_tol)
-            size = np.linalg.norm(x)
-            if i == 0 and size > DISTANCE_TOL and abs(x @ us[0]) < size * max(parallel_tol, 1e-9):
-                frames_x[0] = x / np.linalg.norm(x)
-            frames_o.append(c2)
-            frames_x.append(x / np.linalg.norm(x))
-        # Frame n: z along the last axis, x as the frame before, at the foot of the tip origin.
-        o_last = ps[-1] + us[-1] * ((tip[:3, 3] - ps[-1]) @ us[-1]) if n > 0 else tip[:3, 3]
-        frames_o.append(o_last)
-        frames_x.append(frames_x[-1])
-        zs = [us[0]] + [us[i + 1] for i in range(n - 1)] + [us[-1]]
-        return [_frame(o, z, x) for o, z, x in zip(frames_o, zs, frames_x)]
-    # modified: frame i on axis i; its x along the normal to axis i + 1; origin at the normal's foot on axis i
-    o = ps[0] + us[0] * ((np.zeros(3) - ps[0]) @ us[0])
-    x_prev = _perpendicular(us[0], np.array([1.0, 0, 0]))
-    frames = []
-    origins, xs = [], []
-    for i in range(n):
-        if i < n - 1:
-            x, c1, c2 = _normal(o, x_prev, ps[i], us[i], ps[i + 1], us[i + 1], parallel_tol)
-            x = x / np.linalg.norm(x)
-            origins.append(c1)
-            xs.append(x)
-            o, x_prev = c2, x
-        else:
-            origins.append(o)
-            xs.append(_perpendicular(us[i], x_prev))
-    for i in range(n):
-        frames.append(_frame(origins[i], us[i], xs[i]))
-    return frames
-
-
 # ---- the import -------------------------------------------------------------------------------------
 def _fmt(v: float) -> str:
     if abs(v) < 1e-12:
@@ -355,7 +212,7 @@ def _near_parallel(axes, moving, parallel_tol: float, path: str) -> list[tuple[s
             if angle > 1e-10:  # not float noise of an exact rpy
                 snapped.append((j1.name, j2.name, angle))
             continue
-        c1, c2 = _closest(p1, u1, p2, u2)
+        c1, c2 = closest_points(p1, u1, p2, u2)
         far = max(float(np.linalg.norm(c1 - p1)), float(np.linalg.norm(c2 - p2)))
         if far > FAR_NORMAL * length:
             raise URDFImportError(
@@ -415,13 +272,13 @@ def import_urdf(source: str | Path | bytes, base: str, tip: str, convention: str
     if convention == "standard":
         base_t = frames[0]
         for i in range(len(moving)):
-            rows.append(_row_standard(np.linalg.inv(frames[i]) @ frames[i + 1]))
+            rows.append(row_standard(np.linalg.inv(frames[i]) @ frames[i + 1]))
         tool_t = np.linalg.inv(frames[-1]) @ tip_t
     else:
         base_t = frames[0]
         rows.append((0.0, 0.0, 0.0, 0.0))
         for i in range(1, len(moving)):
-            rows.append(_row_modified(np.linalg.inv(frames[i - 1]) @ frames[i]))
+            rows.append(row_modified(np.linalg.inv(frames[i - 1]) @ frames[i]))
         tool_t = np.linalg.inv(frames[-1]) @ tip_t
 
     lines = ['<?xml version="1.0" encoding="utf-8"?>',

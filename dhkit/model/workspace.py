@@ -3,9 +3,9 @@
 Computing a box takes 0.1 to 0.4 s per arm (60 000 FK samples, then each face pushed out by a bounded
 ascent), so ``dhkit robots`` would spend seconds on eleven arms at every call. The result is kept on disk:
 ``$DHKIT_CACHE_DIR/workspace/`` (default ``~/.cache/dhkit/workspace/``), one small JSON file per key.
-The key is the arm's kinematic fingerprint (joint limits, and the tool position at a fixed set of
-configurations, which covers the D-H rows, base and tool), the sampling settings and
-:data:`ALGORITHM_VERSION`. A file that cannot be read or written is recomputed, never an error.
+The key is the robot's (:func:`dhkit.model.fingerprint.robot_key`: D-H rows, limits, base, tool and
+the rest of the file's robot), the sampling settings and :data:`ALGORITHM_VERSION`. A file that
+cannot be read or written is recomputed, never an error.
 """
 
 from __future__ import annotations
@@ -20,10 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from dhkit.model.fingerprint import robot_key
+
 DEFAULT_SAMPLES = 60_000
 DEFAULT_SEED = 0
 ALGORITHM_VERSION = 1  # bump when compute_workspace() gives another box for the same arm and settings
-PROBES = 32  # configurations whose FK enters the fingerprint
 
 log = logging.getLogger(__name__)
 
@@ -104,30 +105,18 @@ def cache_dir() -> Path:
     return Path(root).expanduser() / "workspace"
 
 
-def kinematic_fingerprint(chain) -> str:
-    """A hash of what the box depends on: the limits and the tool's FK (D-H rows, base, tool) at fixed probes."""
-    lower = np.ascontiguousarray(chain.lower, dtype=np.float64)
-    upper = np.ascontiguousarray(chain.upper, dtype=np.float64)
-    probes = np.random.default_rng(20261216).uniform(0.0, 1.0, size=(PROBES, chain.n))
-    # probes spread over the limits and beyond them: every row moves the tool somewhere
-    q = lower + probes * (upper - lower) + (probes - 0.5)
-    h = hashlib.sha256()
-    h.update(repr((chain.n, lower.tolist(), upper.tolist())).encode())
-    h.update(np.round(np.ascontiguousarray(chain.fk_batch(q), dtype=np.float64), 12).tobytes())
-    return h.hexdigest()[:32]
-
-
-def compute_workspace(chain, samples: int = DEFAULT_SAMPLES, seed: int = DEFAULT_SEED, *,
+def compute_workspace(robot, samples: int = DEFAULT_SAMPLES, seed: int = DEFAULT_SEED, *,
                       cache: bool = True) -> Workspace:
-    """The box of :func:`sample_workspace`, from the disk cache when it is there (see the module's note)."""
+    """The box of :func:`sample_workspace` of a :class:`~dhkit.model.robot.Robot`, from the disk cache
+    when it is there (see the module's note)."""
     if not cache:
-        return sample_workspace(chain, samples, seed)
-    key = hashlib.sha256(repr((ALGORITHM_VERSION, kinematic_fingerprint(chain), samples, seed)).encode())
+        return sample_workspace(robot, samples, seed)
+    key = hashlib.sha256(repr((ALGORITHM_VERSION, robot_key(robot.spec), samples, seed)).encode())
     path = cache_dir() / f"{key.hexdigest()[:32]}.json"
     cached = _load(path)
     if cached is not None:
         return cached
-    ws = sample_workspace(chain, samples, seed)
+    ws = sample_workspace(robot, samples, seed)
     _save(path, ws)
     return ws
 

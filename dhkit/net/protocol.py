@@ -558,9 +558,9 @@ def input_message(s: ControlInput, seq: int | None = None) -> dict:
 def robot_fingerprint(robot) -> str:
     """A short hash of what makes two robot models the same robot (the D-H convention and table, the
     joint names, types, limits, base and tool, and the sub-chain's): the robot file's one fingerprint,
-    :func:`dhkit.model.robotfile.fingerprint`. A view checks it against the server's
+    :func:`dhkit.model.fingerprint.fingerprint`. A view checks it against the server's
     (``robot.fingerprint`` in the welcome) so it never reports another robot's joints."""
-    from dhkit.model.robotfile import fingerprint
+    from dhkit.model.fingerprint import fingerprint
 
     return fingerprint(robot.spec)
 
@@ -575,7 +575,8 @@ def robot_file(robot) -> dict | None:
     (they build the robot from it), or None when there is none that gives this robot (built in code, changed
     after parsing: the text must reproduce the fingerprint) or it is larger than :data:`ROBOT_FILE_MAX`."""
     from dhkit.errors import DHKitError
-    from dhkit.model.robotfile import fingerprint, parse_robot
+    from dhkit.model.fingerprint import fingerprint
+    from dhkit.model.robotfile import parse_robot
 
     spec = robot.spec
     text = getattr(spec, "text", None)

@@ -17,19 +17,14 @@ from the previous solution and carried state, like a path.
 
 from __future__ import annotations
 
-import csv
-import json
-import os
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from dhkit.errors import InvalidParameterError
-from dhkit.jsonable import jsonable
 from dhkit.model.workspace import snake_order
 
 WITHIN = 1e-3  # [m] "within 1 mm of the best achievable", the benchmark's count
@@ -226,7 +221,7 @@ def _pack(results: list[tuple]) -> list[tuple]:
     ]
 
 
-def _worker_solver(fingerprint: str, spec, workspace, solver_name: str, params: dict[str, Any], seed: int):
+def _worker_solver(key_of_robot: str, spec, workspace, solver_name: str, params: dict[str, Any], seed: int):
     """The robot and warmed-up solver of one grid run, built once per worker process."""
     from dhkit.model.robot import Robot
     from dhkit.parallel import worker_cache
@@ -239,14 +234,14 @@ def _worker_solver(fingerprint: str, spec, workspace, solver_name: str, params: 
         _warm_up(robot, solver)
         return robot, solver
 
-    key = ("grid", fingerprint, solver_name, repr(sorted(params.items())), seed)
+    key = ("grid", key_of_robot, solver_name, repr(sorted(params.items())), seed)
     return worker_cache(key, build)
 
 
 def _grid_chunk(task: tuple) -> list[tuple]:
     """One executor task: targets ``indices`` of one grid run, solved cold."""
-    fingerprint, spec, workspace, solver_name, params, seed, targets, indices = task
-    robot, solver = _worker_solver(fingerprint, spec, workspace, solver_name, params, seed)
+    key_of_robot, spec, workspace, solver_name, params, seed, targets, indices = task
+    robot, solver = _worker_solver(key_of_robot, spec, workspace, solver_name, params, seed)
     return _pack(_solve_cold(robot, solver, targets, indices, seed))
 
 
@@ -271,7 +266,7 @@ def solve_grid(
     a :class:`~dhkit.reports.reference.Reference` for the grid (default: computed or read from the
     cache). ``progress(k)`` is called as ``k`` more targets are done.
     """
-    from dhkit.model.robotfile import fingerprint
+    from dhkit.model.fingerprint import fingerprint
     from dhkit.reports.reference import reference as compute_ref
     from dhkit.solvers.base import make_solver
 
@@ -346,112 +341,15 @@ def solve_grid(
 
 def _solve_parallel(robot, solver_name, params, seed, targets, jobs, chunk, progress) -> list[tuple]:
     """Chunks of targets on ``jobs`` Dask workers (:mod:`dhkit.parallel`, as ``dhkit sweep``)."""
+    from dhkit.model.fingerprint import robot_key
     from dhkit.parallel import run_parallel
-    from dhkit.reports.reference import robot_fingerprint
 
     count = targets.shape[0]
-    fingerprint = robot_fingerprint(robot)
     tasks = [
-        (fingerprint, robot.spec, robot.workspace, solver_name, params, seed, targets,
+        (robot_key(robot.spec), robot.spec, robot.workspace, solver_name, params, seed, targets,
          np.arange(i, min(i + chunk, count)))
         for i in range(0, count, chunk)
     ]
     done = (lambda _index, rows: progress(len(rows))) if progress else None
     results = run_parallel(_grid_chunk, tasks, jobs=jobs, progress=done)
     return [row for rows in results for row in rows]
-
-
-# ---- files --------------------------------------------------------------------------------------
-def write_csv(result: GridResult, path: str | Path) -> Path:
-    """``targets.csv``: ``x,y,z``, ``q_<joint>`` (SI), ``error,best,time_s,reachable``, then extras."""
-    path = Path(path)
-    rows = result.rows()
-    columns = [
-        "x",
-        "y",
-        "z",
-        *[f"q_{name}" for name in result.joint_names],
-        "error",
-        "best",
-        "time_s",
-        "reachable",
-        "excess",
-        "success",
-        "iterations",
-        "reason",
-        "index",
-    ]
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=columns)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: (repr(float(v)) if isinstance(v, (float, np.floating)) else v) for k, v in row.items()})
-    return path
-
-
-def read_csv(path: str | Path) -> list[dict[str, str]]:
-    with Path(path).open(newline="", encoding="utf-8") as fh:
-        return list(csv.DictReader(fh))
-
-
-def write_report(result: GridResult, out: str | Path, *, extra: dict[str, Any] | None = None) -> dict[str, Path]:
-    """All outputs of one grid run in ``out``: CSV, summary JSON, PNGs and a self-contained HTML."""
-    from dhkit.reports import html, plots
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    files = {"csv": write_csv(result, out / "targets.csv")}
-    summary = result.summary()
-    if extra:
-        summary.update(extra)
-    files["summary"] = _write_json(out / "summary.json", summary)
-    files["scatter"] = plots.grid_error_scatter(result, out / "error_scatter.png")
-    files["excess"] = plots.grid_excess_histogram(result, out / "excess_hist.png")
-    files["times"] = plots.grid_time_distribution(result, out / "solve_times.png")
-    files["html"] = html.grid_report(
-        result, summary, [files["scatter"], files["excess"], files["times"]], out / "report.html"
-    )
-    return files
-
-
-def write_comparison(results: list[GridResult], out: str | Path) -> dict[str, Path]:
-    """``comparison.json``, a comparison PNG and ``report.html`` across robots and solvers."""
-    from dhkit.reports import html, plots
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    rows = [comparison_row(r) for r in results]
-    files = {"summary": _write_json(out / "comparison.json", rows)}
-    files["plot"] = plots.grid_comparison(results, out / "comparison.png")
-    files["html"] = html.comparison_report(results, rows, files["plot"], out / "report.html")
-    return files
-
-
-def comparison_row(result: GridResult) -> dict[str, Any]:
-    """The comparison table's row for one run (SI units)."""
-    s = result.summary()
-    return {
-        "robot": result.robot,
-        "solver": result.solver,
-        "spec": result.spec,
-        "warm": result.warm,
-        "targets": s["targets"],
-        "reachable": s["reachable"],
-        "within_1mm_of_best": s["within_1mm_of_best"],
-        "success": s["success"],
-        "limit_violations": s["limit_violations"],
-        "time_limit_hits": s["time_limit_hits"],
-        "excess_p95_m": s["excess_m"]["p95"],
-        "excess_max_m": s["excess_m"]["max"],
-        "error_median_m": s["error_m"]["median"],
-        "time_median_s": s["time_s"]["median"],
-        "time_p95_s": s["time_s"]["p95"],
-        "settings": result.settings_text(),
-    }
-
-
-def _write_json(path: Path, obj) -> Path:
-    tmp = path.with_suffix(path.suffix + f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(jsonable(obj), indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-    return path

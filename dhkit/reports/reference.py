@@ -20,8 +20,8 @@ A target is *reachable* when its best achievable error is below :data:`REACHABLE
 nearest reachable point, so the threshold only has to separate those two.
 
 Cache: ``$DHKIT_CACHE_DIR/reference/`` (default ``~/.cache/dhkit``), one ``.npz`` per key; the key
-hashes the arm's kinematics as parsed from the robot file (convention, D-H rows, limits, base and
-tool, in SI), the targets' bytes, the algorithm's settings and :data:`ALGORITHM_VERSION`. Files are
+hashes the robot (:func:`dhkit.model.fingerprint.robot_key`: D-H table, limits, base and tool, zones,
+sub-chain, ...), the targets' bytes, the algorithm's settings and :data:`ALGORITHM_VERSION`. Files are
 written to a temporary name and renamed, so concurrent processes never read a half-written file.
 """
 
@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from dhkit.errors import InvalidParameterError
+from dhkit.model.fingerprint import robot_key
 
 log = logging.getLogger(__name__)
 
@@ -76,28 +77,11 @@ def cache_dir() -> Path:
     return Path(root).expanduser() / "reference"
 
 
-def robot_fingerprint(robot) -> str:
-    """A hash of the arm's kinematics (what the reference depends on), not of comments or names."""
-    h = hashlib.sha256()
-    h.update(str(robot.convention).encode())
-    for j in robot.joints:
-        # repr of a float round-trips exactly: two files with the same numbers hash the same
-        h.update(repr((j.type, j.theta, j.d, j.a, j.alpha, j.lower, j.upper)).encode())
-    h.update(np.ascontiguousarray(robot.base, dtype=float).tobytes())
-    h.update(np.ascontiguousarray(robot.tool, dtype=float).tobytes())
-    return h.hexdigest()
-
-
 def _key(robot, targets: np.ndarray, samples: int, starts: int, iterations: int, seed: int) -> str:
     h = hashlib.sha256()
-    h.update(robot_fingerprint(robot).encode())
+    h.update(robot_key(robot.spec).encode())  # everything of the robot, the zones included
     h.update(np.ascontiguousarray(targets, dtype=np.float64).tobytes())
     h.update(repr((ALGORITHM_VERSION, samples, starts, iterations, seed)).encode())
-    if robot.keepout:  # the zones bound the minimum (a key without them is the zone-free one, as before)
-        for z in robot.keepout.zones:
-            h.update(repr((z.type, z.applies, z.radius, z.length)).encode())
-            for arr in (z.center, z.axes, z.size, z.normal):
-                h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
     return h.hexdigest()[:32]
 
 

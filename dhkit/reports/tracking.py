@@ -23,7 +23,6 @@ lag is removed (the shape error).
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -34,12 +33,16 @@ from typing import Any
 import numpy as np
 
 from dhkit.errors import InvalidParameterError
+from dhkit.reports.tracking_measures import estimate_lag, step_violations
+from dhkit.reports.tracking_paths import (
+    default_period,
+    default_radius,
+    desired_path,
+    reachable_path,
+    start_configuration,
+)
 
-LAG_WINDOW = 2.0  # [s] longest lag searched (also at most half the run)
-REFERENCE_POINTS = 500  # ticks at which the closest reachable point is computed exactly
 MAX_STEPS = 100_000  # duration x rate at most: 33 min at 50 Hz (memory and time stay small)
-RADII = (0.5, 0.4, 0.3, 0.25, 0.2, 0.15, 0.1, 0.05)  # default radius: the largest fully reachable
-RADIUS_CHECK_POINTS = 96  # points of the path checked against the reference for the default radius
 
 
 @dataclass(frozen=True)
@@ -164,108 +167,6 @@ class TrackingResult:
         }
 
 
-LAG_CANDIDATES = 400  # shifts tried per search level (2 s at a quarter tick of 50 Hz: one level)
-LAG_REFINE = 20  # each further level tries this many shifts across two steps of the level before
-LAG_POINTS = 4000  # ticks the alignment is measured on (evenly spread); all of them in shorter runs
-
-
-def estimate_lag(
-    t: np.ndarray, desired: np.ndarray, actual: np.ndarray, window: float = LAG_WINDOW
-) -> tuple[float, float]:
-    """``(lag [s], rmse [m] after shifting)``: the ``tau`` minimising ``|desired(t - tau) - actual(t)|``.
-
-    ``tau`` on a grid of a quarter tick in ``[0, min(window, half the run)]``. The work is bounded
-    whatever the rate and the length: at most :data:`LAG_CANDIDATES` shifts are tried on a coarser
-    grid when a quarter tick would need more, then the best one is refined on finer grids
-    (:data:`LAG_REFINE` shifts each) down to the quarter tick; each shift is measured on at most
-    :data:`LAG_POINTS` ticks. At 50 Hz and a 2 s window this is the plain quarter-tick search.
-    """
-    t = np.asarray(t, dtype=float)
-    if t.size < 4:
-        return 0.0, float(np.sqrt(np.mean(np.sum((desired - actual) ** 2, axis=1))))
-    dt = float(np.median(np.diff(t)))
-    top = min(window, 0.5 * (t[-1] - t[0]))
-    fine = dt / 4
-    sample = np.unique(np.linspace(0, t.size - 1, min(t.size, LAG_POINTS)).round().astype(int))
-    ts, act = t[sample], actual[sample]
-
-    def misfit(tau: float) -> float:
-        keep = ts - tau >= t[0]  # compare only where the shifted desired signal exists
-        shifted = np.stack([np.interp(ts[keep] - tau, t, desired[:, k]) for k in range(3)], axis=1)
-        return float(np.sqrt(np.mean(np.sum((shifted - act[keep]) ** 2, axis=1))))
-
-    def search(taus) -> tuple[float, float]:
-        best_tau, best = 0.0, math.inf
-        for tau in taus:
-            value = misfit(float(tau))
-            if value < best - 1e-15:
-                best_tau, best = float(tau), value
-        return best_tau, best
-
-    step = max(fine, top / LAG_CANDIDATES)
-    best_tau, best = search(np.arange(0.0, top + 1e-12, step))
-    while step > fine * (1 + 1e-9):  # a coarser grid than a quarter tick: refine around its best
-        step_next = max(fine, 2 * step / LAG_REFINE)
-        low, high = max(0.0, best_tau - step), min(top, best_tau + step)
-        taus = np.arange(round(low / fine) * fine, high + 1e-12, step_next)
-        tau, value = search(taus)
-        if value < best - 1e-15:
-            best_tau, best = tau, value
-        step = step_next
-    return best_tau, best
-
-
-def default_period(mapping, radius: float, mode: str, shortest: float = 8.0) -> float:
-    """A scripted path's period [s] that the joints can follow: at least ``shortest``.
-
-    Position mode: the path's peak speed ``2 pi radius max(k_p) / period`` is held to the mapping's
-    comfortable tool speed ``k_v`` (a 40 m crane circles in minutes, a youBot in seconds). Velocity
-    mode already moves at ``k_v * radius`` whatever the period.
-    """
-    if mode != "position":
-        return shortest
-    speed = float(np.max(mapping.k_v))
-    if speed <= 0:
-        return shortest
-    return float(max(shortest, math.ceil(2 * math.pi * radius * float(np.max(mapping.k_p)) / speed)))
-
-
-def _desired_path(script, mapping, t: np.ndarray, x_start: np.ndarray, mode: str, dt: float) -> np.ndarray:
-    """Where the input says the tool should be at ``t`` ``(N,)``: ``(N, 3)`` [m]."""
-    if hasattr(script, "tool_path"):
-        return script.tool_path(t, mapping, x_start=x_start)
-    axes = np.array([script(ti).axis(0, 3) for ti in t])
-    if mode == "position":  # eq. (1) row by row: x_ds = k_p * s + x_w
-        return mapping.k_p * axes + mapping.x_w
-    # velocity: the integral of eq. (2), k_v * s, advanced one tick per sample like the loop
-    steps = mapping.k_v * axes * dt
-    return x_start + np.concatenate([np.zeros((1, 3)), np.cumsum(steps[:-1], axis=0)])
-
-
-def reachable_path(robot, desired: np.ndarray, points: int = REFERENCE_POINTS) -> np.ndarray:
-    """The reachable point closest to each of ``desired`` ``(N, 3)``: exact at ``points`` ticks.
-
-    Between those ticks the *offset* from the desired point is interpolated, not the point itself:
-    where the path is reachable the offset is zero and the result is the desired point exactly.
-    """
-    from dhkit.reports.reference import reference
-
-    count = desired.shape[0]
-    idx = np.unique(np.linspace(0, count - 1, min(points, count)).round().astype(int))
-    exact = np.asarray(reference(robot, desired[idx]).position)
-    if idx.size == count:
-        return exact
-    offset = exact - desired[idx]
-    ticks = np.arange(count)
-    return desired + np.stack([np.interp(ticks, idx, offset[:, k]) for k in range(3)], axis=1)
-
-
-def _start_configuration(robot, point: np.ndarray) -> np.ndarray:
-    from dhkit.reports.reference import reference
-
-    return np.array(reference(robot, np.asarray(point, dtype=float)[None]).q[0])
-
-
 @dataclass(frozen=True)
 class TrackingPlan:
     """A tracking run's options, validated and resolved (defaults filled in) before any work."""
@@ -287,25 +188,6 @@ class TrackingPlan:
 def _check_positive(name: str, value, unit: str) -> None:
     if value is not None and not (math.isfinite(value) and value > 0):
         raise InvalidParameterError(f"{name} must be a finite value > 0 {unit}, got {value}")
-
-
-def default_radius(robot, path: str, mapping, mode: str, period: float | None = None) -> float:
-    """The largest of :data:`RADII` whose whole scripted path the robot can reach (the reference).
-
-    Checked at :data:`RADIUS_CHECK_POINTS` points of one period; if none is fully reachable the
-    smallest. A path the robot cannot follow would measure the workspace, not the solver.
-    """
-    from dhkit.devices.script import make_path
-    from dhkit.reports.reference import reference
-
-    for radius in RADII:
-        per = period if period is not None else default_period(mapping, radius, mode)
-        script = make_path(path, mode=mode, radius=radius, period=per)
-        t = np.linspace(0.0, per, RADIUS_CHECK_POINTS, endpoint=False)
-        pts = script.tool_path(t, mapping, x_start=mapping.x_w)
-        if bool(np.all(reference(robot, pts).reachable)):
-            return radius
-    return RADII[-1]
 
 
 def plan_tracking(
@@ -459,11 +341,11 @@ def run_tracking(
     t = np.arange(steps) * dt
 
     start_point = mapping.position(script(0.0).axis(0, 3)) if mode == "position" else mapping.x_w
-    q0 = _start_configuration(robot, start_point)
+    q0 = start_configuration(robot, start_point)
     actuators = SimulatedActuators(robot, lag=lag, q0=q0)
     controller.sync(q0, actuators.theta_sub)
     x_start = robot.fk_batch(q0[None])[0]
-    desired = _desired_path(script, mapping, t, x_start, mode, dt)
+    desired = desired_path(script, mapping, t, x_start, mode, dt)
 
     n = robot.n
     q, qdot = np.empty((steps, n)), np.empty((steps, n))
@@ -544,104 +426,9 @@ def run_tracking(
     return result
 
 
-def step_violations(robot, theta_a, q_cmd, commanded, dt: float, moving) -> tuple[np.ndarray, np.ndarray]:
-    """``(tool, stream)`` ``(N,)`` booleans per tick: the command's tool step ``FK(q_cmd) - FK(theta_a)``
-    longer than ``commanded`` ``(N, 3)`` [m] + 1 mm or more than 90 deg off it (only where ``moving``), and
-    a command more than ``v_max dt`` from the previous one (the velocity guard's rules, measured)."""
-    from dhkit.control.velocity_guard import BACKWARD, STEP_SLACK
-
-    step = robot.fk_batch(q_cmd) - robot.fk_batch(theta_a)
-    wanted = np.linalg.norm(commanded, axis=1)
-    backward = -np.einsum("ij,ij->i", step, commanded) / np.maximum(wanted, 1e-300)
-    longer = np.linalg.norm(step, axis=1) > wanted + STEP_SLACK + 1e-9
-    tool = moving & (longer | ((wanted > 0) & (backward > BACKWARD)))
-    stream = np.zeros(len(q_cmd), dtype=bool)
-    stream[1:] = np.any(np.abs(np.diff(q_cmd, axis=0)) > robot.velocity_limit * dt * (1 + 1e-9) + 1e-12, axis=1)
-    return tool, stream
-
-
-def write_csv(result: TrackingResult, path: str | Path) -> Path:
-    """``tracking.csv``: ``t``, desired ``x_d,y_d,z_d``, actual ``x,y,z``, ``error``, closest reachable
-    ``x_r,y_r,z_r`` and ``excess``, solve time, hold flag, then actual and commanded joints (SI)."""
-    path = Path(path)
-    names = result.joint_names
-    columns = [
-        "t",
-        "x_d",
-        "y_d",
-        "z_d",
-        "x",
-        "y",
-        "z",
-        "error",
-        "x_r",
-        "y_r",
-        "z_r",
-        "excess",
-        "solve_time_s",
-        "hold",
-        *[f"q_{j}" for j in names],
-        *[f"qdot_{j}" for j in names],
-        *[f"qcmd_{j}" for j in names],
-        *[f"qdotcmd_{j}" for j in names],
-    ]
-    err, excess = result.error, result.excess
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(columns)
-        for k in range(result.t.size):
-            writer.writerow(
-                [
-                    repr(float(v))
-                    for v in (
-                        result.t[k],
-                        *result.desired[k],
-                        *result.actual[k],
-                        err[k],
-                        *result.reachable_path[k],
-                        excess[k],
-                        result.solve_time_s[k],
-                    )
-                ]
-                + [int(result.hold[k])]
-                + [repr(float(v)) for v in (*result.q[k], *result.qdot[k], *result.q_cmd[k], *result.qdot_cmd[k])]
-            )
-    return path
-
-
-def write_report(
-    result: TrackingResult, out: str | Path, phase: Callable[[str], None] | None = None
-) -> dict[str, Path]:
-    """``tracking.csv``, ``summary.json``, the plots and a self-contained ``report.html`` in ``out``;
-    ``phase(name)`` is called as each file is started."""
-    from dhkit.reports import html, plots
-    from dhkit.reports.grid import _write_json
-
-    def start(name: str) -> None:
-        if phase:
-            phase(name)
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    start("tracking.csv")
-    files = {"csv": write_csv(result, out / "tracking.csv")}
-    summary = result.summary()
-    files["summary"] = _write_json(out / "summary.json", summary)
-    start("plots")
-    files["xyz"] = plots.tracking_xyz(result, out / "tracking_xyz.png")
-    files["path3d"] = plots.tracking_path_3d(result, out / "tracking_path.png")
-    start("report.html")
-    files["html"] = html.tracking_report(result, summary, [files["xyz"], files["path3d"]], out / "report.html")
-    return files
-
-
 __all__ = [
     "TrackingPlan",
     "TrackingResult",
-    "default_radius",
-    "estimate_lag",
     "plan_tracking",
     "run_tracking",
-    "write_csv",
-    "write_report",
 ]

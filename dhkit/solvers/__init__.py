@@ -15,10 +15,12 @@ from dhkit.solvers.base import (
     get_solver_class,
     make_solver,
 )
+from dhkit.solvers.spec import coerce_params, parse_solver_spec, parse_value, solver_spec, spec_with_weights
 
 # The solver every command uses unless told otherwise (ik, serve, run, grid-report, track-report):
 # the best one measured by benchmarks/generalise.py (see docs/solvers.md). Change it here only.
 DEFAULT_SOLVER = "memetic"
 
 __all__ = ["DEFAULT_SOLVER", "DEFAULT_TOLERANCE", "ENTRY_POINT_GROUP", "IKResult", "Solver", "SolveRequest",
-           "available_solvers", "get_solver_class", "make_solver"]
+           "available_solvers", "coerce_params", "get_solver_class", "make_solver", "parse_solver_spec", "parse_value",
+           "solver_spec", "spec_with_weights"]

@@ -34,7 +34,8 @@ from typing import Any
 import numpy as np
 
 from dhkit.jsonable import jsonable
-from dhkit.sweeps.study import Cell, Study
+from dhkit.sweeps.cells import Cell
+from dhkit.sweeps.study import Study
 
 logger = logging.getLogger(__name__)
 WARMUP_SEED = 2**31 - 1  # the throw-away warm-up solve's RNG; never a target's stream
@@ -67,23 +68,28 @@ class SweepOutcome:
 
 
 # ---- one cell (runs on a worker) ----------------------------------------------------------------------
-def _robot(source: str):
+def _robot(cell: Cell):
     from dhkit import load_robot
+    from dhkit.errors import DHKitError
+    from dhkit.model.fingerprint import robot_key
     from dhkit.parallel import worker_cache
 
     def build():
-        robot = load_robot(source)
+        robot = load_robot(cell.robot_source)
+        if robot_key(robot.spec) != cell.fingerprint:  # the file was edited after the study was expanded
+            raise DHKitError(f"{cell.robot_source}: the robot file changed while the study ran; run it again")
         _ = robot.workspace  # computed once per worker, not inside a timed solve
         return robot
 
-    return worker_cache(("robot", source), build)
+    # keyed by the robot itself, not only its file: an edited file (a moved zone) is another robot
+    return worker_cache(("robot", cell.robot_source, cell.fingerprint), build)
 
 
 def _solver(cell: Cell):
     from dhkit.parallel import worker_cache
     from dhkit.solvers import make_solver
 
-    robot = _robot(cell.robot_source)
+    robot = _robot(cell)
 
     def build():
         solver = make_solver(cell.setting.name, robot, seed=cell.seed, **cell.setting.kwargs())

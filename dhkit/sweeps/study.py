@@ -20,30 +20,29 @@ A study names robots, solvers with parameter grids, target sets, modes, seeds an
     max_generations = 200              # a single value: fixed
     time_limit = 10.0
 
-A cell is one robot, one solver setting, one batch of targets, one mode, one seed and one
-repetition. Its ``key`` is a hash of all of these (robot by its kinematics' fingerprint, targets by
-their coordinates): results are stored under it, so a rerun skips finished cells. The random numbers
-of a cell come from its key without the batch (``setting_key``) and the target's index: a target's
-answer does not depend on which worker, which batch or which order it was solved in.
+Its cells (one robot, one solver setting, one batch of targets, one mode, one seed and one
+repetition each, with their keys) are expanded by :mod:`dhkit.sweeps.cells`.
 
 Errors name the file, the line, the key and the valid values (``StudyError``).
 """
 
 from __future__ import annotations
 
-import hashlib
 import itertools
-import json
 import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import tomllib
 
 from dhkit.errors import DHKitError
+from dhkit.tables import read_targets
+
+if TYPE_CHECKING:
+    from dhkit.sweeps.cells import Cell
 
 MODES = ("cold", "warm")
 TOP_KEYS = ("name", "description", "robots", "modes", "seeds", "repetitions", "batch", "targets", "solvers")
@@ -51,7 +50,6 @@ TARGET_KEYS = ("grid", "random", "csv", "seed")
 RANDOM_MAX = 100_000  # random targets per study
 SETTINGS_MAX = 10_000  # solver settings per solver entry: a typo in a range should not make a million cells
 BATCH_DEFAULT = 64
-CELL_VERSION = 1  # bump when the meaning of a cell's result changes: old results are then recomputed
 
 
 class StudyError(DHKitError):
@@ -61,15 +59,6 @@ class StudyError(DHKitError):
         self.path, self.line, self.key, self.reason = path, line, key, message
         where = (path or "<study>") + (f":{line}" if line else "")
         super().__init__(f"{where}: " + (f"{key}: " if key else "") + message)
-
-
-@dataclass(frozen=True)
-class TargetSet:
-    """Named targets ``points`` ``(N, 3)`` [m] of one robot; ``warm_order`` the order a warm run visits."""
-
-    name: str  # "grid8", "random100", "csv:targets.csv"
-    points: np.ndarray = field(repr=False, compare=False)
-    warm_order: np.ndarray = field(repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -87,29 +76,6 @@ class SolverSetting:
 
     def kwargs(self) -> dict[str, Any]:
         return dict(self.params)
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One task: ``robot`` x ``setting`` x targets ``indices`` of ``target_set`` x ``mode`` x ``seed`` x repetition.
-
-    ``points`` ``(len(indices), 3)`` [m] are the targets in the order they are solved (snake order in a
-    warm cell). ``robot_source`` is what :func:`dhkit.load_robot` takes (shipped name or file path).
-    """
-
-    key: str
-    setting_key: str
-    robot: str
-    robot_source: str
-    fingerprint: str
-    setting: SolverSetting
-    target_set: str
-    batch: int
-    indices: tuple[int, ...]
-    mode: str
-    seed: int
-    repetition: int
-    points: np.ndarray = field(repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -134,56 +100,9 @@ class Study:
 
     def cells(self) -> list[Cell]:
         """Every cell, in a fixed order (robot, target set, setting, mode, seed, repetition, batch)."""
-        from dhkit import load_robot
-        from dhkit.reports.reference import robot_fingerprint
+        from dhkit.sweeps.cells import study_cells
 
-        out: list[Cell] = []
-        for robot_name in self.robots:
-            robot = load_robot(robot_name)
-            fingerprint = robot_fingerprint(robot)
-            for tset in target_sets(robot, self.targets, self.path):
-                points_hash = hashlib.sha256(np.ascontiguousarray(tset.points, dtype=np.float64).tobytes()).hexdigest()
-                for setting, mode, seed, rep in itertools.product(
-                    self.solvers, self.modes, self.seeds, range(self.repetitions)
-                ):
-                    ident = {
-                        "v": CELL_VERSION,
-                        "robot": fingerprint,
-                        "solver": setting.name,
-                        "params": [[k, v] for k, v in setting.params],
-                        "targets": points_hash,
-                        "mode": mode,
-                        "seed": seed,
-                        "repetition": rep,
-                    }
-                    setting_key = _hash(ident)
-                    order = tset.warm_order if mode == "warm" else np.arange(len(tset.points))
-                    for b, start in enumerate(range(0, len(order), self.batch)):
-                        idx = tuple(int(i) for i in order[start : start + self.batch])
-                        key = _hash({**ident, "indices": idx})
-                        out.append(
-                            Cell(
-                                key=key,
-                                setting_key=setting_key,
-                                robot=robot.name,
-                                robot_source=robot_name,
-                                fingerprint=fingerprint,
-                                setting=setting,
-                                target_set=tset.name,
-                                batch=b,
-                                indices=idx,
-                                mode=mode,
-                                seed=seed,
-                                repetition=rep,
-                                points=tset.points[list(idx)],
-                            )
-                        )
-        return out
-
-
-def _hash(obj) -> str:
-    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=repr).encode()).hexdigest()[:20]
-
+        return study_cells(self)
 
 # ---- reading ----------------------------------------------------------------------------------------
 def key_lines(text: str) -> dict[tuple, int]:
@@ -348,7 +267,7 @@ def _targets(r: _Reader, data: dict, path: Path) -> dict[str, Any]:
             r.fail(("targets", "csv"), f"must be a file name (text); got {t['csv']!r}")
         csv_path = Path(t["csv"]) if Path(t["csv"]).is_absolute() else path.parent / t["csv"]
         try:
-            read_targets_csv(csv_path)
+            read_targets(csv_path, pose=False)  # the one reader of target files, its bounds check included
         except DHKitError as exc:
             r.fail(("targets", "csv"), str(exc))
         out["csv"] = str(csv_path)
@@ -357,8 +276,8 @@ def _targets(r: _Reader, data: dict, path: Path) -> dict[str, Any]:
 
 def _solvers(r: _Reader, data: dict, robots: tuple[str, ...]) -> tuple[SolverSetting, ...]:
     from dhkit import load_robot
-    from dhkit.reports.bench import coerce_params, solver_parameters
     from dhkit.solvers import available_solvers, make_solver
+    from dhkit.solvers.spec import coerce_params, parameter_types
 
     entries = data.get("solvers")
     if not isinstance(entries, list) or not entries or not all(isinstance(e, dict) for e in entries):
@@ -369,7 +288,7 @@ def _solvers(r: _Reader, data: dict, robots: tuple[str, ...]) -> tuple[SolverSet
         name = entry.get("name")
         if name not in available_solvers():
             r.fail(("solvers", i, "name"), f"{name!r} is not a solver; valid: {', '.join(available_solvers())}")
-        known = solver_parameters(name)
+        known = parameter_types(name)
         grids: dict[str, list] = {}
         for key, value in entry.items():
             if key == "name":
@@ -439,31 +358,3 @@ def _range(r: _Reader, where: tuple, table: dict) -> list:
     if all(isinstance(v, int) for v in (start, stop, step)):
         return [start + k * step for k in range(count)]
     return [round(start + k * step, 12) for k in range(count)]
-
-
-# ---- targets ----------------------------------------------------------------------------------------
-def target_sets(robot, targets: dict[str, Any], study_path: Path | None = None) -> list[TargetSet]:
-    """The study's target sets for one robot (grid, random, CSV), each with its warm order."""
-    from dhkit.model.workspace import snake_order
-
-    out = []
-    if "grid" in targets:
-        n = targets["grid"]
-        out.append(TargetSet(f"grid{n}", robot.workspace.grid(n), snake_order(n)))
-    if "random" in targets:
-        count = targets["random"]
-        rng = np.random.default_rng(np.random.SeedSequence([targets.get("seed", 0), count]))
-        q = rng.uniform(robot.lower, robot.upper, size=(count, robot.n))
-        points = robot.fk_batch(q)
-        out.append(TargetSet(f"random{count}", points, np.arange(count)))
-    if "csv" in targets:
-        points = read_targets_csv(Path(targets["csv"]))
-        out.append(TargetSet(f"csv:{Path(targets['csv']).name}", points, np.arange(len(points))))
-    return out
-
-
-def read_targets_csv(path: Path) -> np.ndarray:
-    """Targets ``(N, 3)`` [m] from a CSV with the header ``x,y,z``, read by :func:`dhkit.tables.read_targets`."""
-    from dhkit.tables import read_targets
-
-    return read_targets(path, pose=False).data
