@@ -464,8 +464,8 @@ def input_message(s: ControlInput, seq: int | None = None) -> dict:
 def robot_fingerprint(robot) -> str:
     """A short hash of what makes two robot models the same robot (the D-H convention and table, the
     joint names, types, limits, base and tool, and the sub-chain's): the robot file's one fingerprint,
-    :func:`dhkit.model.robotfile.fingerprint`. A view checks it against the server's
+    :func:`dhkit.model.fingerprint.fingerprint`. A view checks it against the server's
     (``robot.fingerprint`` in the welcome) so it never reports another robot's joints."""
-    from dhkit.model.robotfile import fingerprint
+    from dhkit.model.fingerprint import fingerprint
 
     return fingerprint(robot.spec)

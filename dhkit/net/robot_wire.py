@@ -12,7 +12,8 @@ def robot_file(robot) -> dict | None:
     (they build the robot from it), or None when there is none that gives this robot (built in code, changed
     after parsing: the text must reproduce the fingerprint) or it is larger than :data:`ROBOT_FILE_MAX`."""
     from dhkit.errors import DHKitError
-    from dhkit.model.robotfile import fingerprint, parse_robot
+    from dhkit.model.fingerprint import fingerprint
+    from dhkit.model.robotfile import parse_robot
 
     spec = robot.spec
     text = getattr(spec, "text", None)
