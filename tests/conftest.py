@@ -26,7 +26,7 @@ ARCHIVE_MEMO_BYTES = 64 * 2**20  # larger archives (a test of the memory bound) 
 
 @pytest.fixture(scope="session", autouse=True)
 def _archives_built_once():
-    from dhkit.model.robotfile import fingerprint
+    from dhkit.model.fingerprint import fingerprint
     from dhkit.solvers.memetic import archive
 
     build, built = archive.build, {}
