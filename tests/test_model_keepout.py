@@ -7,9 +7,10 @@ import pytest
 
 import dhkit
 from dhkit.errors import RobotFileError
-from dhkit.model.keepout import Zone, _points, default_link_radius
-from dhkit.model.robot import robot_from_string, shipped_robots
+from dhkit.model.geometry import default_link_radius
+from dhkit.model.robot import robot_from_string
 from dhkit.model.robotfile import fingerprint, parse_robot
+from dhkit.model.zones import Zone
 
 ARM = """<?xml version="1.0"?>
 <robot name="arm2">
@@ -143,20 +144,6 @@ def test_the_fingerprint_covers_acceleration_mount_keepout_and_radii():
 
 
 # ---- geometry ------------------------------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("name", shipped_robots())
-def test_the_capsules_follow_the_viewers_stick_figure(name):
-    from dhkit.viz.meshcat_view import skeleton
-
-    robot = dhkit.load_robot(name)
-    rng = np.random.default_rng(3)
-    qs = robot.lower + (robot.upper - robot.lower) * rng.random((4, robot.n))
-    pts = _points(robot, robot._keepout_plan, qs)
-    for k in range(qs.shape[0]):
-        sk = skeleton(robot, qs[k])
-        np.testing.assert_allclose(pts[k], sk.points, atol=1e-9)
-        assert sk.kinds == robot.link_geometry.arm_kinds
 
 
 def test_signed_distances_of_the_three_shapes():

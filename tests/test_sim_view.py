@@ -18,7 +18,7 @@ def _translation(found) -> np.ndarray:
 
 
 def test_deck_and_robot_ride_with_the_vessel_and_the_hook_swings(browser):  # noqa: F811
-    from dhkit.viz.meshcat_view import open_view
+    from dhkit.viz.view_client import open_view
 
     robot = dhkit.load_robot("knuckle")
     q, q_sub = np.radians([30.0, 35.0, -70.0, 0.0]) + np.array([0, 0, 0, 4.0]), np.array([12.0])
@@ -61,7 +61,7 @@ def sea_scene(browser, t: float = 12.0, path=None):  # noqa: F811
     """The knuckle at sea (Hs 2.5 m, Tp 9 s, heading 150 deg, seed 1) at plant time ``t``: the hull, the
     wave surface from the plant's record and the hook; a screenshot to ``path`` if given. Returns the
     page's sea-surface heights and the record's."""
-    from dhkit.viz.meshcat_view import open_view
+    from dhkit.viz.view_client import open_view
 
     robot = dhkit.load_robot("knuckle")
     q, q_sub = robot.home, robot.end_effector.home

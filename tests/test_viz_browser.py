@@ -137,7 +137,7 @@ def robot_pixels(png: bytes) -> tuple[float, tuple[int, int, int, int]]:
 
 def capture(browser, robot_name: str, path: Path | None = None) -> bytes:
     """A screenshot of the robot's view in a posture of :data:`POSES`."""
-    from dhkit.viz.meshcat_view import open_view
+    from dhkit.viz.view_client import open_view
 
     robot = dhkit.load_robot(robot_name)
     q, q_sub = POSES[robot_name]
@@ -167,7 +167,7 @@ def capture(browser, robot_name: str, path: Path | None = None) -> bytes:
 
 
 def _segment_middle(scene, j: int) -> np.ndarray:
-    from dhkit.viz.meshcat_view import skeleton
+    from dhkit.viz.scene_shapes import skeleton
 
     pts = skeleton(scene.robot, scene.q).points
     j = j % (len(pts) - 1)
@@ -187,7 +187,7 @@ def test_each_robot_is_drawn_lit_and_framed(browser, name):
 
 
 def test_scene_tree_has_the_links_and_they_move(browser):
-    from dhkit.viz.meshcat_view import open_view
+    from dhkit.viz.view_client import open_view
 
     robot = dhkit.load_robot("knuckle")
     with open_view(robot) as view:

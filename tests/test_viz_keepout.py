@@ -10,7 +10,8 @@ import pytest
 
 import dhkit
 from dhkit.model.robot import robot_from_string
-from dhkit.viz.meshcat_view import ZONE_COLOR, ZONE_LIT_COLOR, RobotScene, zone_geometry
+from dhkit.viz.scene import RobotScene
+from dhkit.viz.scene_zones import ZONE_COLOR, ZONE_LIT_COLOR, zone_geometry
 from tests.vizutil import RecordingVis
 
 

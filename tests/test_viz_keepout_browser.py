@@ -43,7 +43,7 @@ def red_fraction(png: bytes) -> float:
 
 def capture(browser, path: Path | None = None) -> tuple[bytes, bytes]:
     """Screenshots before and after the stop: zones unlit, then the deck lit."""
-    from dhkit.viz.meshcat_view import open_view
+    from dhkit.viz.view_client import open_view
 
     robot = dhkit.load_robot("knuckle")
     cmd = stopped_at_the_deck(robot)

@@ -13,14 +13,9 @@ import numpy as np
 import pytest
 
 import dhkit
-from dhkit.viz.meshcat_view import (
-    MeshcatServer,
-    RobotScene,
-    SceneSizes,
-    segment_transform,
-    skeleton,
-    slide_offset,
-)
+from dhkit.viz.meshcat_server import MeshcatServer
+from dhkit.viz.scene import RobotScene
+from dhkit.viz.scene_shapes import SceneSizes, segment_transform, skeleton, slide_offset
 from tests.vizutil import RecordingVis
 
 ROBOTS = dhkit.shipped_robots()
@@ -133,7 +128,8 @@ def test_server_binds_loopback_only_and_stops():
 
 CHILD = textwrap.dedent("""
     import sys, time, dhkit
-    from dhkit.viz.meshcat_view import open_view, MeshcatServer
+    from dhkit.viz.meshcat_server import MeshcatServer
+    from dhkit.viz.view_client import open_view
     if sys.argv[1] == "view":
         with open_view(dhkit.load_robot("scara")) as view:
             print(view.zmq_url, flush=True)
@@ -207,7 +203,7 @@ def test_meshcat_view_client_follows_commands_and_reports_state(tmp_path):
     from dhkit.devices.script import make_path
     from dhkit.net.clients import InputClient
     from dhkit.net.server import ControlServer, ServerConfig
-    from dhkit.viz.meshcat_view import run_view_async
+    from dhkit.viz.view_client import run_view_async
 
     robot = dhkit.load_robot("knuckle")
     record = tmp_path / "rec.jsonl"
@@ -241,7 +237,7 @@ def test_a_taken_port_is_told_in_one_sentence_not_a_traceback():
     """A port we occupy ourselves (never 7000, which others use): "port N is in use", nothing of tornado."""
     import socket
 
-    from dhkit.viz.meshcat_view import MeshcatError
+    from dhkit.viz.meshcat_server import MeshcatError
 
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
@@ -262,7 +258,7 @@ def test_a_frame_goes_to_our_meshcat_bridge_as_one_batch():
 
     import umsgpack
 
-    from dhkit.viz.meshcat_view import batched, connect_visualizer
+    from dhkit.viz.meshcat_server import batched, connect_visualizer
 
     with MeshcatServer() as server:
         vis = connect_visualizer(server.zmq_url)

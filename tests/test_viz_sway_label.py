@@ -17,7 +17,8 @@ import pytest
 
 import dhkit
 from dhkit.control.shaping import AntiSway
-from dhkit.viz.meshcat_view import SceneDrawer, status_png, sway_label
+from dhkit.viz.drawer import SceneDrawer
+from dhkit.viz.scene_label import status_png, sway_label
 from tests.netutil import free_port
 
 SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshots" / "knuckle-anti-sway.png"
@@ -86,7 +87,7 @@ def test_the_drawer_draws_the_label_in_its_thread_without_a_frame():
 def _serve_and_view(robot, meshcat_port: int, ready: list, stop: threading.Event, done: list) -> None:
     """A server with ZVD anti-sway and the Meshcat view client following it (in a thread of its own)."""
     from dhkit.net.server import ControlServer, ServerConfig
-    from dhkit.viz.meshcat_view import run_view_async
+    from dhkit.viz.view_client import run_view_async
 
     async def main():
         server = ControlServer(robot, solver="dls", config=ServerConfig(port=0, rate=20.0))
@@ -183,7 +184,7 @@ if __name__ == "__main__":
 
 
 def test_the_label_shows_the_operators_notices_until_their_opposite_clears_them():
-    from dhkit.viz.meshcat_view import ViewLabel
+    from dhkit.viz.scene_label import ViewLabel
 
     label = ViewLabel()
     assert label.text is None

@@ -267,7 +267,7 @@ async def live_session(
 
     from dhkit.net.clients import InputClient, ViewClient
     from dhkit.net.server import ControlServer, ServerConfig
-    from dhkit.viz.meshcat_view import run_view_async
+    from dhkit.viz.view_client import run_view_async
 
     out = out or console
 

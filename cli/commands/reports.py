@@ -154,27 +154,19 @@ def _grid_table(rows: list[dict[str, Any]]) -> Table:
 def _show_in_meshcat(robot, result) -> None:
     """The error cloud in the Meshcat view beside the robot, until Ctrl-C.
 
-    Uses ``dhkit.viz.meshcat_view.show_error_cloud(robot, targets, error, best=...)`` when the viewer
-    offers it; otherwise the viewer's ``open_view`` with a point cloud added here. Any problem with
-    the (optional) viewer is reported in one line and never fails the report.
+    The viewer's ``open_view`` with a point cloud added here. Any problem with the (optional) viewer is
+    reported in one line and never fails the report.
     """
     import time
 
     from dhkit.reports.plots import error_colours
 
     try:
-        from dhkit.viz import meshcat_view
-
-        show = getattr(meshcat_view, "show_error_cloud", None)
-        if show is not None:
-            handle = show(robot, result.targets, result.error, best=result.best)
-            url = getattr(handle, "web_url", None) or getattr(handle, "url", None)
-            if url:
-                console.print(f"error cloud in Meshcat: {url}")
-            return
         import meshcat.geometry as g
 
-        with meshcat_view.open_view(robot) as view:
+        from dhkit.viz.view_client import open_view
+
+        with open_view(robot) as view:
             colours = error_colours(result.error).T.astype("float32")
             size = 0.012 * float(robot.workspace.scale)
             view.scene.vis[view.scene.path("error_cloud")].set_object(

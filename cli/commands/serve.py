@@ -62,7 +62,7 @@ def _run(coro):
     """
     import signal
 
-    from dhkit.net.session import run_until_signalled
+    from dhkit.signals import run_until_signalled
 
     result, signum = run_until_signalled(coro)
     if signum is not None:
@@ -473,7 +473,7 @@ def register(app: typer.Typer) -> None:
         publish = the_plant is not None and getattr(the_plant, "vessel_motion", None) is not None
         publish_swing = the_plant is not None and the_plant.state().swing is not None  # a hanging hook: 'swing'
         if not headless:
-            from dhkit.viz.meshcat_view import run_view
+            from dhkit.viz.view_client import run_view
 
             result = run_view(
                 plant=the_plant,

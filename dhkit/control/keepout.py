@@ -3,7 +3,7 @@
 The stage sees the step the controller is about to emit, from ``q_ref`` (the previous command in position
 mode, the measured joints in velocity mode; with the sub-chain's joints alongside) to ``q_new``, after the
 limits, the branch guard, the heave compensation and the anti-sway have had their say. It samples the
-straight joint motion (:meth:`dhkit.model.keepout.KeepOut.path_penetration`: no point of the robot moves
+straight joint motion (:meth:`dhkit.model.geometry.KeepOut.path_penetration`: no point of the robot moves
 more than ``max_step`` between samples) and lets it through up to the first sample where the summed
 penetration (capsules inflated by ``margin``) grows above the least it has been so far on this step:
 

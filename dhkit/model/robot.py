@@ -20,7 +20,11 @@ import numpy as np
 
 from dhkit.errors import DHKitWarning, InvalidConfigurationError, RobotNotFoundError
 from dhkit.model.dh import DHJoint, chain_constants
+from dhkit.model.geometry import KeepOut, LinkGeometry, LinkPlan
+from dhkit.model.pinocchio_model import build_model
 from dhkit.model.robotfile import RobotSpec, SubChainSpec, parse_robot, read_robot_file
+from dhkit.model.urdf import robot_to_urdf
+from dhkit.model.workspace import Workspace, compute_workspace
 
 
 def _check_q(q, n: int, what: str = "q") -> np.ndarray:
@@ -77,6 +81,12 @@ class Chain:
     def _neutral(self) -> np.ndarray:
         """The rest of a joint without ``home``: zero where the limits allow it, else the mid-range."""
         return np.where((self.lower <= 0) & (self.upper >= 0), 0.0, 0.5 * (self.lower + self.upper))
+
+    @cached_property
+    def link_plan(self) -> LinkPlan:
+        """The chain's D-H stick figure (:class:`~dhkit.model.geometry.LinkPlan`): the segments the viewer
+        draws and the keep-out capsules follow."""
+        return LinkPlan.of(self)
 
     @cached_property
     def _link_terms(self) -> np.ndarray:
@@ -196,11 +206,18 @@ class SubChain(Chain):
 
     def attachment(self, robot: Robot, q_arm: np.ndarray) -> np.ndarray:
         """World placement ``(4, 4)`` the sub-chain hangs from, for arm joints ``q_arm``."""
-        frames = robot.dh_frames(q_arm)
-        index = -1 if self.attach == "tool" else 1 + robot.joint_names.index(self.attach)
-        place = frames[index].copy()
+        return self.attachment_batch(robot, np.asarray(q_arm, dtype=float)[None])[0]
+
+    def attachment_batch(self, robot: Robot, qs: np.ndarray) -> np.ndarray:
+        """World placements ``(N, 4, 4)`` the sub-chain hangs from, for arm joints ``qs (N, n)``."""
+        frames, tool = robot.joint_frames_batch(qs)
+        if self.attach == "tool":
+            place = tool.copy()
+        else:
+            i = robot.joint_names.index(self.attach)
+            place = frames[:, i] @ robot.frame_after[i]
         if self.orientation == "world":  # hangs with gravity: keep the point, drop the rotation
-            place[:3, :3] = robot.base[:3, :3]
+            place[:, :3, :3] = robot.base[:3, :3]
         return place
 
     def pose(self, robot: Robot, q_arm, q_sub) -> SubChainPose:
@@ -265,8 +282,6 @@ class Robot(Chain):
     # ---- kinematics via Pinocchio -----------------------------------------------------------
     @cached_property
     def _pin(self):
-        from dhkit.model.pinocchio_model import build_model
-
         model = build_model(self)
         return model, model.createData(), model.getFrameId("tool")
 
@@ -293,45 +308,27 @@ class Robot(Chain):
         model, data, tool = self._pin
         return pin.computeFrameJacobian(model, data, self.check_q(q), tool, pin.LOCAL_WORLD_ALIGNED)
 
-    # ---- keep-out zones (dhkit.model.keepout) ---------------------------------------------------
+    # ---- keep-out zones (dhkit.model.geometry) --------------------------------------------------
     @cached_property
-    def keepout(self):
+    def keepout(self) -> KeepOut:
         """The file's ``<keepout>`` zones and the checks against the robot's capsules (a
-        :class:`~dhkit.model.keepout.KeepOut`, falsy when the file has none)."""
-        from dhkit.model.keepout import KeepOut
-
+        :class:`~dhkit.model.geometry.KeepOut`, falsy when the file has none)."""
         return KeepOut(self, tuple(getattr(self.spec, "keepout", ())))
 
     @property
-    def link_geometry(self):
+    def link_geometry(self) -> LinkGeometry:
         """The capsules (segments of the D-H stick figure, one radius each) the zones are checked against
-        and the viewer draws (:class:`~dhkit.model.keepout.LinkGeometry`)."""
+        and the viewer draws (:class:`~dhkit.model.geometry.LinkGeometry`)."""
         return self.keepout.geometry
-
-    @cached_property
-    def _keepout_plan(self):
-        from dhkit.model.keepout import _plan
-
-        return _plan(self)
-
-    @cached_property
-    def _keepout_sub_plan(self):
-        from dhkit.model.keepout import _plan
-
-        return None if self.end_effector is None else _plan(self.end_effector)
 
     # ---- derived artefacts --------------------------------------------------------------------
     def to_urdf(self) -> str:
         """A URDF of the arm (fixed base) that Pinocchio and Placo load with the same FK."""
-        from dhkit.model.urdf import robot_to_urdf
-
         return robot_to_urdf(self)
 
     @cached_property
-    def workspace(self):
+    def workspace(self) -> Workspace:
         """The tool's reachable bounding box and the GA's normalisation (seeded, cached)."""
-        from dhkit.model.workspace import compute_workspace
-
         return compute_workspace(self)
 
     @cached_property

@@ -16,6 +16,7 @@ import numpy as np
 
 from dhkit.errors import RobotFileError
 from dhkit.model.dh import CONVENTIONS, JOINT_TYPES, DHJoint, pose
+from dhkit.model.zones import Zone
 
 MAX_FILE_BYTES = 1 << 20  # a D-H table is a few kB; refuse anything absurd before parsing it
 # Every length (d, a, prismatic limits, base and tool offsets) is at most 10 km [m]: longer than any
@@ -83,7 +84,7 @@ class RobotSpec:
     path: str | None
     mount: MountSpec | None = None
     # <keepout> zones, converted to the base frame (the frame Robot.fk answers in), SI units
-    keepout: tuple = ()  # tuple[dhkit.model.keepout.Zone, ...]
+    keepout: tuple[Zone, ...] = ()
     # per-joint capsule radius overrides from <joint radius=...> [m], (joint name, radius) pairs
     link_radii: tuple[tuple[str, float], ...] = ()
     # the robot file's own text, as parsed (a server hands it to its views: docs/protocol.md, the welcome)
@@ -424,9 +425,7 @@ ZONE_APPLIES = ("all", "arm", "hook")  # the whole robot, the arm's links only, 
 
 def _zones(nodes: list[_Node], path: str, units: _Units, mount: MountSpec | None, base: np.ndarray,
            has_sub: bool = True) -> tuple:
-    """``<keepout>`` elements -> :class:`~dhkit.model.keepout.Zone` in the base frame (see docs/robot-format.md)."""
-    from dhkit.model.keepout import Zone
-
+    """``<keepout>`` elements -> :class:`~dhkit.model.zones.Zone` in the base frame (see docs/robot-format.md)."""
     zones, seen = [], {}
     for node in nodes:
         _leaf(node, path)

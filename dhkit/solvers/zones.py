@@ -1,7 +1,7 @@
 """Keep-out zones on the solvers' side: what every solver shares to keep its answers out of the zones.
 
 The zones are the robot file's ``<keepout>`` elements (:attr:`Robot.keepout`,
-:mod:`dhkit.model.keepout`); a configuration *penetrates* when a capsule of the arm's D-H stick figure
+:mod:`dhkit.model.geometry`); a configuration *penetrates* when a capsule of the arm's D-H stick figure
 enters a zone (:meth:`KeepOut.penetration_batch`, the summed depth [m]). The solvers see the arm's joints
 only, so a zone that applies to the hook alone (``applies="hook"``) is the controller's to keep, not theirs.
 

@@ -1,35 +1,34 @@
-"""Keep-out zones (``<keepout>`` in the robot file) and the robot's link geometry they are checked against.
+"""The robot's link geometry: the D-H link plan (the stick figure the viewer draws), its capsules, and the
+keep-out checks of those capsules against the file's zones (:class:`dhkit.model.zones.Zone`).
 
-Everything is in the robot's **base frame**: the frame :meth:`Robot.fk` answers in (where ``<base>`` places
-D-H frame 0), SI units. A ``frame="vessel"`` zone is converted once, at load, through the ``<mount>``
-(base <- vessel = the mount's placement inverted): it is rigid with the base, so it never moves in the base
-frame, at sea or not.
+Everything is in the robot's **base frame** (the frame :meth:`Robot.fk` answers in), SI units. This module
+sits below :mod:`dhkit.model.robot` (a robot's ``link_plan`` and ``keepout`` are built here): it takes a
+robot or chain as an argument and never imports it.
 
-The robot is a set of **capsules**: one per segment of the D-H stick figure (the same segments and radii the
-Meshcat view draws, :func:`link_geometry`), plus, when the sub-chain's joints ``q_sub`` are given, the
-sub-chain's segments (a crane's rope) and a sphere for its hook. Segments that no joint can move (the
-pedestal, drawn along the first joint's axis) are not checked: they stand where the file puts them.
+The robot is a set of **capsules**: one per segment of the D-H stick figure (:class:`LinkPlan`, the same
+segments the Meshcat view draws, with the radii of :func:`link_geometry`), plus, when the sub-chain's joints
+``q_sub`` are given, the sub-chain's segments (a crane's rope) and a sphere for its hook. Segments that no
+joint can move (the pedestal, drawn along the first joint's axis) are not checked: they stand where the file
+puts them.
 
-A zone is a convex set (box, finite cylinder along its z, half-space). The penetration of a capsule
-(segment ``p0 p1``, radius ``r``) into a zone is ``max(0, r - min_t sd(p0 + t (p1 - p0)))`` with ``sd`` the
-zone's signed distance (negative inside). ``sd`` of a convex set is convex, so the minimum along the segment
-is found by golden-section search (exact at the end points for a half-space, where ``sd`` is linear).
+The penetration of a capsule (segment ``p0 p1``, radius ``r``) into a zone is
+``max(0, r - min_t sd(p0 + t (p1 - p0)))`` with ``sd`` the zone's signed distance (negative inside). ``sd`` of
+a convex set is convex, so the minimum along the segment is found by golden-section search (exact at the end
+points for a half-space, where ``sd`` is linear).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # pragma: no cover
-    from dhkit.model.robot import Robot
+from dhkit.model.zones import Zone
 
-# The radius rule (shared with dhkit.viz.meshcat_view, which draws these same capsules): a link's radius is
-# 2.2 % of the robot's reach unless its joint says otherwise (<joint radius=...>); a prismatic joint's slide
-# is 0.65 of its link's; a sub-chain's rope 0.12 and its other links 0.5 of the default; the hook 1.1.
+# The radius rule (the Meshcat view draws these same capsules): a link's radius is 2.2 % of the robot's reach
+# unless its joint says otherwise (<joint radius=...>); a prismatic joint's slide is 0.65 of its link's; a
+# sub-chain's rope 0.12 and its other links 0.5 of the default; the hook 1.1.
 LINK_RADIUS_FRACTION = 0.022
 SLIDE_FRACTION = 0.65
 ROPE_FRACTION = 0.12
@@ -44,77 +43,18 @@ def default_link_radius(reach: float) -> float:
     return LINK_RADIUS_FRACTION * float(reach)
 
 
-@dataclass(frozen=True)
-class Zone:
-    """One keep-out zone in the base frame [m].
-
-    ``type`` ``box``: ``center``, full ``size`` (3,) along ``axes`` (3, 3) (columns: the zone's x, y, z in the
-    base frame; identity for ``frame="base"``, the vessel's axes for ``frame="vessel"``). ``cylinder``:
-    ``center``, ``radius``, ``length`` along the zone's z (``axes[:, 2]``). ``halfspace``: the point
-    ``center`` and the unit ``normal`` pointing **out** of the zone (into free space): the zone is the side
-    the normal points away from. ``line`` is its line in the robot file (0 when built by hand).
-    """
-
-    name: str
-    type: str
-    frame: str
-    center: np.ndarray
-    axes: np.ndarray = field(default_factory=lambda: np.eye(3))
-    size: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    radius: float = 0.0
-    length: float = 0.0
-    normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
-    applies: str = "all"  # "all", "arm" (the arm's links only) or "hook" (the sub-chain's rope and hook only)
-    line: int = 0
-
-    def __post_init__(self):
-        for name in ("center", "axes", "size", "normal"):
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
-
-    @property
-    def thickness(self) -> float:
-        """The zone's smallest extent [m] (inf for a half-space): what a motion must not jump over."""
-        if self.type == "box":
-            return float(self.size.min())
-        if self.type == "cylinder":
-            return float(min(2.0 * self.radius, self.length))
-        return math.inf
-
-    def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance [m] of ``points (..., 3)`` (base frame) to the zone: negative inside."""
-        p = np.asarray(points, dtype=float)
-        if self.type == "halfspace":
-            return (p - self.center) @ self.normal
-        local = (p - self.center) @ self.axes  # base -> zone axes
-        if self.type == "box":
-            d = np.abs(local) - 0.5 * self.size
-        else:
-            d = np.stack([np.hypot(local[..., 0], local[..., 1]) - self.radius,
-                          np.abs(local[..., 2]) - 0.5 * self.length], axis=-1)
-        outside = np.sqrt(np.sum(np.maximum(d, 0.0) ** 2, axis=-1))
-        return outside + np.minimum(d.max(axis=-1), 0.0)
-
-    def describe(self) -> dict:
-        """A JSON-able summary (base frame, SI)."""
-        out = {"name": self.name, "type": self.type, "frame": self.frame, "applies": self.applies,
-               "center": self.center.tolist()}
-        if self.type == "box":
-            out["size"] = self.size.tolist()
-        elif self.type == "cylinder":
-            out["radius"], out["length"] = self.radius, self.length
-        else:
-            out["normal"] = self.normal.tolist()
-        return out
-
-
 # ---- the link geometry: a batched D-H stick figure -----------------------------------------------------
 
 
 @dataclass(frozen=True)
-class _Plan:
-    """How to compute a chain's stick-figure points from its frames, for a whole batch at once.
+class LinkPlan:
+    """A chain's D-H stick figure as a plan: how to compute its points from the chain's frames, for a whole
+    batch of configurations at once (:meth:`points`). ``chain.link_plan`` is the chain's own.
+
+    Each constant transform ``C`` is drawn from its start frame first along that frame's z (the D-H ``d``,
+    the joint axis) and then straight to C's origin (the D-H ``a``), the classic D-H drawing; a prismatic
+    joint's travel is a ``"slide"`` segment drawn after the fixed part of its axis (as a telescope extends at
+    its tip). Segment ``j`` joins points ``j`` and ``j + 1``; their number does not depend on q.
 
     Point ``k`` is ``F[frame[k]] @ local[k]`` with ``F[-1]`` the chain's base placement and ``F[i]`` joint
     i's moving frame (:meth:`Chain.joint_frames_batch`); where ``minus_q[k] >= 0`` the point's local z is
@@ -127,56 +67,61 @@ class _Plan:
     kinds: tuple[str, ...]  # (K - 1,) "link" | "slide"
     owner: tuple[int, ...]  # (K - 1,) the joint whose frame carries the segment, -1 = the base
 
+    @classmethod
+    def of(cls, chain, eps: float = 1e-9) -> LinkPlan:
+        """The plan of ``chain`` (a Robot or SubChain) from its factorised D-H constants."""
+        frame, local, minus, kinds, owner = [-1], [np.zeros(3)], [-1], [], []
 
-def _plan(chain, eps: float = 1e-9) -> _Plan:
-    """The stick figure of :func:`dhkit.viz.meshcat_view.skeleton`, as a plan (the same points, in order)."""
-    frame, local, minus, kinds, owner = [-1], [np.zeros(3)], [-1], [], []
+        def add(f: int, p, kind: str, m: int = -1) -> None:
+            frame.append(f)
+            local.append(np.asarray(p, dtype=float))
+            minus.append(m)
+            kinds.append(kind)
+            owner.append(f)
 
-    def add(f: int, p, kind: str, m: int = -1) -> None:
-        frame.append(f)
-        local.append(np.asarray(p, dtype=float))
-        minus.append(m)
-        kinds.append(kind)
-        owner.append(f)
+        def constant(f: int, const: np.ndarray) -> None:
+            t = const[:3, 3]
+            along, across = float(t[2]), float(np.hypot(t[0], t[1]))
+            if abs(along) > eps and across > eps:
+                add(f, [0.0, 0.0, along], "link")
+            if abs(along) > eps or across > eps:
+                add(f, t, "link")
 
-    def constant(f: int, const: np.ndarray) -> None:
-        t = const[:3, 3]
-        along, across = float(t[2]), float(np.hypot(t[0], t[1]))
-        if abs(along) > eps and across > eps:
-            add(f, [0.0, 0.0, along], "link")
-        if abs(along) > eps or across > eps:
-            add(f, t, "link")
+        constant(-1, np.linalg.inv(chain.base) @ chain.consts[0])
+        for i in range(chain.n):
+            c = chain.consts[i + 1]
+            if chain.revolute[i]:
+                constant(i, c)
+                continue
+            along = float(c[2, 3])
+            if abs(along) > eps:
+                add(i, [0.0, 0.0, along], "link", m=i)
+            add(i, [0.0, 0.0, along], "slide")
+            if float(np.hypot(c[0, 3], c[1, 3])) > eps:
+                add(i, c[:3, 3], "link")
+        return cls(np.array(frame), np.array(local), np.array(minus), tuple(kinds), tuple(owner))
 
-    constant(-1, np.linalg.inv(chain.base) @ chain.consts[0])
-    for i in range(chain.n):
-        c = chain.consts[i + 1]
-        if chain.revolute[i]:
-            constant(i, c)
-            continue
-        along = float(c[2, 3])
-        if abs(along) > eps:
-            add(i, [0.0, 0.0, along], "link", m=i)
-        add(i, [0.0, 0.0, along], "slide")
-        if float(np.hypot(c[0, 3], c[1, 3])) > eps:
-            add(i, c[:3, 3], "link")
-    return _Plan(np.array(frame), np.array(local), np.array(minus), tuple(kinds), tuple(owner))
+    @property
+    def n_segments(self) -> int:
+        return len(self.kinds)
 
-
-def _points(chain, plan: _Plan, qs: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:
-    """Stick-figure points ``(N, K, 3)`` for ``qs (N, n)``; ``placement (N, 4, 4)`` carries the chain."""
-    frames, _ = chain.joint_frames_batch(qs)
-    n_cfg = qs.shape[0]
-    base = np.broadcast_to(chain.base, (n_cfg, 1, 4, 4))
-    all_frames = np.concatenate([frames, base], axis=1)  # index -1 is the base
-    f = all_frames[:, plan.frame]  # (N, K, 4, 4)
-    local = np.broadcast_to(plan.local, (n_cfg,) + plan.local.shape).copy()
-    slid = plan.minus_q >= 0
-    if np.any(slid):
-        local[:, slid, 2] -= qs[:, plan.minus_q[slid]]
-    pts = np.einsum("nkij,nkj->nki", f[..., :3, :3], local) + f[..., :3, 3]
-    if placement is not None:
-        pts = np.einsum("nij,nkj->nki", placement[:, :3, :3], pts) + placement[:, None, :3, 3]
-    return pts
+    def points(self, chain, qs, placement: np.ndarray | None = None) -> np.ndarray:
+        """Stick-figure points ``(N, K, 3)`` [m] of ``chain`` for ``qs (N, n)``; ``placement (N, 4, 4)`` carries
+        the chain (a sub-chain's attachment), else the points are in the chain's own world frame."""
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        frames, _ = chain.joint_frames_batch(qs)
+        n_cfg = qs.shape[0]
+        base = np.broadcast_to(chain.base, (n_cfg, 1, 4, 4))
+        all_frames = np.concatenate([frames, base], axis=1)  # index -1 is the base
+        f = all_frames[:, self.frame]  # (N, K, 4, 4)
+        local = np.broadcast_to(self.local, (n_cfg,) + self.local.shape).copy()
+        slid = self.minus_q >= 0
+        if np.any(slid):
+            local[:, slid, 2] -= qs[:, self.minus_q[slid]]
+        pts = np.einsum("nkij,nkj->nki", f[..., :3, :3], local) + f[..., :3, 3]
+        if placement is not None:
+            pts = np.einsum("nij,nkj->nki", placement[:, :3, :3], pts) + placement[:, None, :3, 3]
+        return pts
 
 
 @dataclass(frozen=True)
@@ -205,11 +150,11 @@ class LinkGeometry:
         return float(min(radii)) if radii else self.default_radius
 
 
-def link_geometry(robot: Robot) -> LinkGeometry:
+def link_geometry(robot) -> LinkGeometry:
     """The robot's capsules: the default radius rule, the file's ``<joint radius>`` overrides."""
     default = default_link_radius(float(robot.workspace.reach))
     overrides = dict(getattr(robot.spec, "link_radii", ()))
-    plan = robot._keepout_plan
+    plan = robot.link_plan
     names = [("base" if o < 0 else robot.joints[o].name) for o in plan.owner]
     radii = []
     for kind, name in zip(plan.kinds, names):
@@ -219,7 +164,7 @@ def link_geometry(robot: Robot) -> LinkGeometry:
     rng = np.random.default_rng(0)
     lo, hi = robot.lower, robot.upper
     qs = np.vstack([robot.home, lo + (hi - lo) * rng.random((6, robot.n))])
-    pts = _points(robot, plan, qs)
+    pts = plan.points(robot, qs)
     still = np.all(np.linalg.norm(pts - pts[:1], axis=-1) < 1e-9 * max(1.0, default), axis=0)  # (K,)
     checked = ~(still[:-1] & still[1:])
     sub_kinds: tuple[str, ...] = ()
@@ -227,7 +172,7 @@ def link_geometry(robot: Robot) -> LinkGeometry:
     hook = 0.0
     if robot.end_effector is not None:
         sub = robot.end_effector
-        sub_plan = robot._keepout_sub_plan
+        sub_plan = sub.link_plan
         sub_kinds = sub_plan.kinds
         sub_radii = np.array([
             overrides.get(sub.joints[o].name if o >= 0 else "", None)
@@ -250,7 +195,7 @@ class KeepOut:
     ``q_sub``: with ``q_sub`` the rope and hook are checked too, without it the arm only.
     """
 
-    def __init__(self, robot: Robot, zones: tuple[Zone, ...]):
+    def __init__(self, robot, zones: tuple[Zone, ...]):
         self.robot = robot
         self.zones = tuple(zones)
         self._geometry: LinkGeometry | None = None
@@ -284,14 +229,13 @@ class KeepOut:
         """
         robot, geo = self.robot, self.geometry
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
-        pts = _points(robot, robot._keepout_plan, qs)
+        pts = robot.link_plan.points(robot, qs)
         keep = geo.arm_checked
         p0, p1, radii = [pts[:, :-1][:, keep]], [pts[:, 1:][:, keep]], [geo.arm_radii[keep]]
         if q_sub is not None and robot.end_effector is not None:
             sub = robot.end_effector
             q_sub = np.broadcast_to(np.asarray(q_sub, dtype=float), (qs.shape[0], sub.n))
-            attach = _attachments(robot, qs)
-            sp = _points(sub, robot._keepout_sub_plan, q_sub, placement=attach)
+            sp = sub.link_plan.points(sub, q_sub, placement=sub.attachment_batch(robot, qs))
             p0.append(sp[:, :-1])
             p1.append(sp[:, 1:])
             radii.append(geo.sub_radii)
@@ -461,18 +405,4 @@ def _segment_min(zone: Zone, p0: np.ndarray, axis: np.ndarray) -> np.ndarray:
     return np.minimum(fc, fd)
 
 
-def _attachments(robot: Robot, qs: np.ndarray) -> np.ndarray:
-    """``(N, 4, 4)``: where the sub-chain hangs from (batched :meth:`SubChain.attachment`)."""
-    sub = robot.end_effector
-    frames, tool = robot.joint_frames_batch(qs)
-    if sub.attach == "tool":
-        place = tool.copy()
-    else:
-        i = robot.joint_names.index(sub.attach)
-        place = frames[:, i] @ robot.frame_after[i]
-    if sub.orientation == "world":
-        place[:, :3, :3] = robot.base[:3, :3]
-    return place
-
-
-__all__ = ["KeepOut", "LinkGeometry", "Zone", "default_link_radius", "link_geometry"]
+__all__ = ["KeepOut", "LinkGeometry", "LinkPlan", "default_link_radius", "link_geometry"]
