@@ -1,5 +1,4 @@
-"""Signal handling for the long-running commands: SIGINT/SIGTERM stop an event loop cleanly
-(:func:`run_until_signalled`), and SIGTERM runs a synchronous block's ``finally`` clauses (:func:`sigterm_as_exit`)."""
+"""Signal handling: SIGINT/SIGTERM stop an event loop cleanly; SIGTERM runs a block's ``finally`` clauses."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""The robot's link geometry: the D-H link plan (the stick figure the viewer draws), its capsules, and the
-keep-out checks of those capsules against the file's zones (:class:`dhkit.model.zones.Zone`).
+"""The robot's link geometry: the D-H link plan, its capsules, and their keep-out checks against the zones.
 
 Everything is in the robot's **base frame** (the frame :meth:`Robot.fk` answers in), SI units. This module
 sits below :mod:`dhkit.model.robot` (a robot's ``link_plan`` and ``keepout`` are built here): it takes a

@@ -1,5 +1,4 @@
-"""The drawer thread: draws a scene's newest state (and its label) at most ``rate`` times a second, off the
-event loop, dropping frames rather than delaying the control loop."""
+"""The drawer thread: draws a scene's newest state at most ``rate`` times a second, off the event loop."""
 
 from __future__ import annotations
 

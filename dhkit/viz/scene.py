@@ -1,7 +1,4 @@
-"""The robot drawn in a Meshcat visualizer (:class:`RobotScene`): links, joints, frames, tool, the sub-chain
-and hook, target, trail and workspace box, the stage (grid, lights, camera); it composes the keep-out
-zones (:mod:`dhkit.viz.scene_zones`), the sea (:mod:`dhkit.viz.scene_sea`) and the label
-(:mod:`dhkit.viz.scene_label`)."""
+"""The robot drawn in a Meshcat visualizer (:class:`RobotScene`), composing its zones, sea, trail and label."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""The view's label: the server's anti-sway status and the operator's notices (out of reach, the loop falling
-behind) as text, rendered to a PNG and drawn on a thin box over the scene, facing the default camera."""
+"""The view's label: the anti-sway status and the operator's notices, rendered to a PNG drawn over the scene."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""The view's drawing geometry, pure numpy: the stick figure (from the model's own link plan), the
-placements of Meshcat's unit shapes along segments and axes, and the sizes of the drawn parts.
+"""The view's drawing geometry (pure numpy): the stick figure from the model's link plan, placements, sizes.
 
 Geometry comes from the D-H table only (one source of truth): the stick figure is the chain's
 :class:`~dhkit.model.geometry.LinkPlan`, the same segments the keep-out capsules are; each constant ``C_i``

@@ -1,5 +1,4 @@
-"""The keep-out zones in the view: each zone translucent in the base frame, the one that stopped the last
-command lit red (:class:`ZoneScene`, drawn under ``/meshcat/dhkit/zones/<name>``)."""
+"""The keep-out zones in the view: translucent in the base frame, the one that stopped the last command lit red."""
 
 from __future__ import annotations
 

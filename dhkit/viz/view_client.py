@@ -1,5 +1,4 @@
-"""The network view client drawn in Meshcat (:func:`run_view`), and :func:`open_view`: a Meshcat server with
-the robot's scene built, for callers that drive the scene themselves."""
+"""The network view client drawn in Meshcat (:func:`run_view`), and :func:`open_view` for a scene alone."""
 
 from __future__ import annotations
 
