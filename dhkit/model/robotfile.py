@@ -16,6 +16,7 @@ import numpy as np
 from dhkit.errors import RobotFileError
 from dhkit.model.dh import CONVENTIONS, JOINT_TYPES, DHJoint, pose
 from dhkit.model.safexml import Attributes, XMLNode, read_tree
+from dhkit.model.zones import Zone
 from dhkit.tables import MAX_COORDINATE
 
 MAX_FILE_BYTES = 1 << 20  # a D-H table is a few kB; refuse anything absurd before parsing it
@@ -75,7 +76,7 @@ class RobotSpec:
     path: str | None
     mount: MountSpec | None = None
     # <keepout> zones, converted to the base frame (the frame Robot.fk answers in), SI units
-    keepout: tuple = ()  # tuple[dhkit.model.keepout.Zone, ...]
+    keepout: tuple[Zone, ...] = ()
     # per-joint capsule radius overrides from <joint radius=...> [m], (joint name, radius) pairs
     link_radii: tuple[tuple[str, float], ...] = ()
     # the robot file's own text, as parsed (a server hands it to its views: docs/protocol.md, the welcome)
@@ -316,9 +317,7 @@ ZONE_APPLIES = ("all", "arm", "hook")  # the whole robot, the arm's links only, 
 
 def _zones(nodes: list[XMLNode], path: str, units: _Units, mount: MountSpec | None, base: np.ndarray,
            has_sub: bool = True) -> tuple:
-    """``<keepout>`` elements -> :class:`~dhkit.model.keepout.Zone` in the base frame (see docs/robot-format.md)."""
-    from dhkit.model.keepout import Zone
-
+    """``<keepout>`` elements -> :class:`~dhkit.model.zones.Zone` in the base frame (see docs/robot-format.md)."""
     zones, seen = [], {}
     for node in nodes:
         _leaf(node, path)
