@@ -22,6 +22,7 @@ from rich.console import Console
 from rich.table import Table
 
 from dhkit.parallel import Executor
+from dhkit.sweeps.cells import study_cells
 from dhkit.sweeps.runner import run_cell
 from dhkit.sweeps.study import parse_study
 
@@ -75,7 +76,7 @@ def main() -> None:
     load_before = os.getloadavg()[0]
     for batch in args.batches:
         study = parse_study(STUDY.format(batch=batch, targets=args.targets, generations=args.generations))
-        cells = study.cells()
+        cells = study_cells(study)
         one = measure(1, cells)
         two = measure(2, cells)
         for r in (one, two):

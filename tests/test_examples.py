@@ -38,11 +38,12 @@ def test_studies_exist():
 
 @pytest.mark.parametrize("study", STUDIES, ids=[p.name for p in STUDIES])
 def test_every_study_parses_and_its_first_cell_runs(study: Path):
+    from dhkit.sweeps.cells import study_cells
     from dhkit.sweeps.runner import run_cell
     from dhkit.sweeps.study import load_study
 
     loaded = load_study(study)
-    cells = loaded.cells()
+    cells = study_cells(loaded)
     assert cells and len({c.key for c in cells}) == len(cells)
     # the whole of ga_parameters takes hours: four targets of its first cell prove it runs
     first = replace(cells[0], indices=cells[0].indices[:4], points=cells[0].points[:4])

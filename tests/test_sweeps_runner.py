@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from dhkit.parallel import Executor
+from dhkit.sweeps.cells import study_cells
 from dhkit.sweeps.runner import run_cell, run_study, write_cell, write_results
 from dhkit.sweeps.study import parse_study
 
@@ -127,7 +128,7 @@ def test_an_external_scheduler_with_two_workers_gives_the_same_table(small, tmp_
 def _in_this_process(study, out: Path) -> Path:
     """The study's results computed without Dask, one cell after the other (the reference)."""
     (out / "cells").mkdir(parents=True)
-    cells = study.cells()
+    cells = study_cells(study)
     for cell in cells:
         write_cell(out, run_cell(cell))
     return write_results(out, study, cells)
@@ -148,9 +149,9 @@ def test_a_killed_worker_loses_nothing_and_duplicates_nothing(tmp_path):
         outcome = run_study(study, tmp_path / "killed", executor=ex, on_cell=kill_one)
         assert pids[0] not in ex.worker_pids()  # the engine replaced the killed worker
     assert killed and outcome.failed == 0
-    assert outcome.computed == outcome.cells == len(study.cells()) == 12
+    assert outcome.computed == outcome.cells == len(study_cells(study)) == 12
     keys = _table(outcome.results).column("key").to_pylist()
-    assert sorted(set(keys)) == sorted(c.key for c in study.cells()) and len(keys) == 12 * 9  # each cell once
+    assert sorted(set(keys)) == sorted(c.key for c in study_cells(study)) and len(keys) == 12 * 9  # each cell once
     assert _table(outcome.results).equals(_table(reference))
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dhkit.sweeps.cells import study_cells
 from dhkit.sweeps.runner import run_cell
 from dhkit.sweeps.study import StudyError, key_lines, load_study, parse_study
 
@@ -34,12 +35,12 @@ def test_the_issues_form_parses_into_cells():
     ]
     assert len(study.solvers) == 7 and study.solvers[-1].spec == "memetic"
     assert study.swept == ("population_size", "mutation_rate")
-    cells = study.cells()
+    cells = study_cells(study)
     # 2 robots x 7 settings x 2 modes x 2 seeds x 512 targets in batches of 64
     assert len(cells) == 2 * 7 * 2 * 2 * 8
     assert len({c.key for c in cells}) == len(cells)
     assert sum(len(c.indices) for c in cells) == 2 * 7 * 2 * 2 * 512
-    assert [c.key for c in parse_study(ISSUE_FORM, "issue.toml").cells()] == [c.key for c in cells]  # stable
+    assert [c.key for c in study_cells(parse_study(ISSUE_FORM, "issue.toml"))] == [c.key for c in cells]  # stable
     warm = [c for c in cells if c.mode == "warm" and c.robot == "scara"][0]
     assert warm.indices[:3] == (0, 1, 2) and warm.indices[8] == 15  # the snake turns at the end of a row
 
@@ -61,7 +62,7 @@ def test_ranges_lists_and_scalars():
     assert len(specs) == 9
     assert "ga:max_generations=5,mutation_rate=0.02,population_size=150" in specs
     assert study.modes == ("cold",) and study.seeds == (0,)
-    points = study.cells()[0].points
+    points = study_cells(study)[0].points
     assert points.shape == (5, 3)
 
 
@@ -107,7 +108,7 @@ def test_csv_targets_relative_to_the_study(tmp_path: Path):
     (tmp_path / "pts.csv").write_text("x,y,z\n0.2,0.0,0.3\n0.1,0.1,0.3\n", encoding="utf-8")
     (tmp_path / "s.toml").write_text('robots = ["youbot"]\n[targets]\ncsv = "pts.csv"\n[[solvers]]\nname = "dls"\n')
     study = load_study(tmp_path / "s.toml")
-    (cell,) = study.cells()
+    (cell,) = study_cells(study)
     assert cell.target_set == "csv:pts.csv" and np.allclose(cell.points[1], [0.1, 0.1, 0.3])
     (tmp_path / "pts.csv").write_text("x,y,z\n0.2,zero,0.3\n", encoding="utf-8")
     with pytest.raises(StudyError, match=r"pts.csv:2: column .y.: .zero. is not a number"):
@@ -116,8 +117,8 @@ def test_csv_targets_relative_to_the_study(tmp_path: Path):
 
 def test_a_cold_target_gets_the_same_answer_in_any_batch():
     text = BASE.replace('name = "dls"', 'name = "ga"\npopulation_size = 16\nmax_generations = 8\ntime_limit = 30.0')
-    one = parse_study(text.replace("[targets]", "batch = 8\n[targets]")).cells()
-    two = parse_study(text.replace("[targets]", "batch = 3\n[targets]")).cells()
+    one = study_cells(parse_study(text.replace("[targets]", "batch = 8\n[targets]")))
+    two = study_cells(parse_study(text.replace("[targets]", "batch = 3\n[targets]")))
     assert len(one) == 1 and len(two) == 3 and one[0].key != two[0].key
     rows = run_cell(one[0])
     split = [run_cell(c) for c in two]
@@ -132,7 +133,7 @@ def test_a_study_reads_a_targets_file_as_dhkit_ik_does(tmp_path: Path):
 
     (tmp_path / "pts.csv").write_bytes("\ufeff# two targets\nX,Y,Z\n0.2,0.0,0.3\n0.1,0.1,0.3\n".encode())
     (tmp_path / "s.toml").write_text('robots = ["youbot"]\n[targets]\ncsv = "pts.csv"\n[[solvers]]\nname = "dls"\n')
-    (cell,) = load_study(tmp_path / "s.toml").cells()
+    (cell,) = study_cells(load_study(tmp_path / "s.toml"))
     points, rpy, quaternions = ik_reader(tmp_path / "pts.csv")
     assert rpy is None and quaternions is None and np.array_equal(cell.points, points)
     (tmp_path / "pts.csv").write_text("x,y,z,roll,pitch,yaw\n0.2,0,0.3,0,0,0\n", encoding="utf-8")
@@ -151,7 +152,7 @@ def test_a_study_refuses_a_target_beyond_10_km_at_its_line(tmp_path: Path):
                               "outside [-10000, 10000]"), message
     assert "10 km" in message and "\n" not in message
     (tmp_path / "pts.csv").write_text("x,y,z\n0.2,0.0,0.3\n0.1,-9999,0.3\n", encoding="utf-8")
-    assert len(load_study(tmp_path / "s.toml").cells()[0].points) == 2  # within the bound: read
+    assert len(study_cells(load_study(tmp_path / "s.toml"))[0].points) == 2  # within the bound: read
 
 
 def test_an_unknown_robot_lists_the_shipped_ones_once_and_a_bad_file_says_its_line(tmp_path: Path):

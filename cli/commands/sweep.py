@@ -63,6 +63,7 @@ def _sweep(study_file: Path, out: Path | None, workers: int | None, scheduler: s
     """The body of ``dhkit sweep``."""
     import signal
 
+    from dhkit.sweeps.cells import study_cells
     from dhkit.sweeps.report import write_report
     from dhkit.sweeps.runner import finished_keys, run_study
     from dhkit.sweeps.study import load_study
@@ -108,8 +109,8 @@ def _sweep(study_file: Path, out: Path | None, workers: int | None, scheduler: s
         else:
             interrupted = False
     if interrupted:  # the batch-job rule (README): 130 after Ctrl-C, 143 after SIGTERM
-        stored = len(finished_keys(folder) & {c.key for c in study.cells()})
-        err_console.print(f"interrupted: {stored} of {len(study.cells())} cells are stored in "
+        stored = len(finished_keys(folder) & {c.key for c in study_cells(study)})
+        err_console.print(f"interrupted: {stored} of {len(study_cells(study))} cells are stored in "
                           f"{escape(str(folder / 'cells'))}; rerun the same command to resume", highlight=False)
         raise typer.Exit(128 + (signals[0] if signals else signal.SIGINT))
     for bad in outcome.damaged:

@@ -13,14 +13,12 @@ import itertools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from dhkit.sweeps.study import SolverSetting, Study
 from dhkit.tables import read_targets
-
-if TYPE_CHECKING:
-    from dhkit.sweeps.study import SolverSetting, Study
 
 CELL_VERSION = 1  # bump when the meaning of a cell's result changes: old results are then recomputed
 

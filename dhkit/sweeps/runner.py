@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from dhkit.jsonable import jsonable
-from dhkit.sweeps.cells import Cell
+from dhkit.sweeps.cells import Cell, study_cells
 from dhkit.sweeps.study import Study
 
 logger = logging.getLogger(__name__)
@@ -253,7 +253,7 @@ def run_study(
 
     out = Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
-    cells = study.cells()
+    cells = study_cells(study)
     done_keys = finished_keys(out)
     damaged = []
     for cell in cells:

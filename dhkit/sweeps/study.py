@@ -33,16 +33,13 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import tomllib
 
 from dhkit.errors import DHKitError
 from dhkit.tables import read_targets
-
-if TYPE_CHECKING:
-    from dhkit.sweeps.cells import Cell
 
 MODES = ("cold", "warm")
 TOP_KEYS = ("name", "description", "robots", "modes", "seeds", "repetitions", "batch", "targets", "solvers")
@@ -80,7 +77,7 @@ class SolverSetting:
 
 @dataclass(frozen=True)
 class Study:
-    """A checked study file. ``cells()`` expands it (robots are loaded there)."""
+    """A checked study file. :func:`dhkit.sweeps.cells.study_cells` expands it (robots are loaded there)."""
 
     path: Path
     name: str
@@ -98,11 +95,6 @@ class Study:
         """Every parameter some solver entry varies, in first-seen order."""
         return tuple(dict.fromkeys(k for s in self.solvers for k in s.swept))
 
-    def cells(self) -> list[Cell]:
-        """Every cell, in a fixed order (robot, target set, setting, mode, seed, repetition, batch)."""
-        from dhkit.sweeps.cells import study_cells
-
-        return study_cells(self)
 
 # ---- reading ----------------------------------------------------------------------------------------
 def key_lines(text: str) -> dict[tuple, int]:
