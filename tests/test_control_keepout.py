@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -9,6 +11,7 @@ import dhkit
 from dhkit.control import ControlInput, Controller, SimulatedActuators
 from dhkit.control.keepout import KeepOutGuard
 from dhkit.model.robot import robot_from_string
+from dhkit.solvers.base import make_solver
 
 DT = 0.02
 
@@ -30,9 +33,18 @@ def walled():
     return robot_from_string(ARM.format(zones=WALL))
 
 
+def _solver(robot, name="dls"):
+    """The solver with its budget on this thread's CPU time, not the wall clock: on a busy machine the wall
+    clock runs on while other processes have the CPU and cuts the solves short, and the keep-out stage then
+    sees other answers (a push into the wall announced its stop ~29 times instead of once)."""
+    solver = make_solver(name, robot)
+    solver.clock = time.thread_time
+    return solver
+
+
 def _drive(robot, axes, steps, *, mode="position", q0=None, solver="dls", controller=None):
     """Run ``steps`` ticks of constant input on simulated actuators; every command and event."""
-    ctl = controller or Controller(robot, solver, mode=mode)
+    ctl = controller or Controller(robot, _solver(robot, solver), mode=mode)
     act = SimulatedActuators(robot, q0=robot.home if q0 is None else q0)
     cmds, prev = [], None
     for _ in range(steps):
@@ -119,7 +131,7 @@ def test_the_controller_drives_a_robot_out_of_a_zone_it_started_in(walled):
 
 def test_no_zones_no_change():
     plain = robot_from_string(ARM.format(zones=""))
-    ctl = Controller(plain, "dls")
+    ctl = Controller(plain, _solver(plain))
     assert not ctl.keep_out
     _, _, cmds, _ = _drive(plain, [1.0, 0.0, -0.3], 20, q0=np.radians([0.0, 60.0, -90.0]), controller=ctl)
     assert all(c.keepout is None and c.event is None for c in cmds)
