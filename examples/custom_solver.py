@@ -16,8 +16,6 @@ then ``pip install`` that package: ``dhkit.solvers.available_solvers()`` lists `
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 import dhkit
@@ -40,7 +38,7 @@ class JacobianTransposeSolver(Solver):
         p, jac = self.robot.position_jacobian_batch(q[None])
         err = float(np.linalg.norm(request.target - p[0]))
         for it in range(self.max_iterations):
-            if err <= self.tolerance / 10 or time.perf_counter() > request.deadline:
+            if err <= self.tolerance / 10 or request.clock() > request.deadline:
                 return q, it, "converged" if err <= self.tolerance / 10 else "time limit"
             grad = (jac[0].T @ (request.target - p[0])) * span
             trial = self.robot.clamp(q + step * span * grad / (np.linalg.norm(grad) + 1e-12))

@@ -13,13 +13,12 @@ import os
 import numpy as np
 import pytest
 
-from dhkit.devices.joystick import (
+from dhkit.devices.joystick import JoystickSource, list_devices
+from dhkit.devices.profiles import (
     Binding,
     DeviceError,
     DeviceProfile,
-    JoystickSource,
     RawState,
-    list_devices,
     load_profiles,
     parse_profiles,
     profile_for,

@@ -9,8 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from dhkit.devices.joystick import DeviceError
 from dhkit.devices.keyboard import KeyboardState, TerminalKeyboard, parse_keys, terminal_available
+from dhkit.devices.profiles import DeviceError
 
 
 def test_parse_keys_understands_arrows_letters_and_escapes():

@@ -12,7 +12,8 @@ from test_devices_joystick import virtual_joystick_or_skip
 
 import dhkit
 from dhkit.control.mapping import Mapping, dexterous_configuration
-from dhkit.devices.joystick import JoystickSource, load_profiles
+from dhkit.devices.joystick import JoystickSource
+from dhkit.devices.profiles import load_profiles
 from dhkit.model.dh import matrix_rpy
 
 
@@ -35,7 +36,7 @@ def test_the_default_mapping_asks_for_the_orientation_the_arm_has_at_its_working
 
 def test_spacemouse_profile_gives_six_axes():
     profile = load_profiles()["spacemouse"]
-    from dhkit.devices.joystick import RawState
+    from dhkit.devices.profiles import RawState
 
     s = profile.apply(RawState(axes=(0, 0, 0, 0.5, 0, 0), buttons=(False, False)))
     assert s.has_orientation and s.axes[3] > 0.5 and np.allclose(s.axes[:3], 0) and np.allclose(s.axes[4:], 0)

@@ -132,12 +132,12 @@ def test_bad_vessel_fmus_are_one_line_errors(tmp_path):
 
 def test_run_and_view_take_a_vessel_fmu():
     """``dhkit run/view --plant mujoco --sea fmu=...`` build their plant on the FMU's motion."""
-    from dhkit_cli.commands.live import _at_sea_options
+    from dhkit.sim.at_sea import at_sea_setup
 
     robot = load_robot("knuckle")
-    at_sea = _at_sea_options(robot, "mujoco", f"fmu={ship_fmu()},map={ship_map()}", "tip+winch", "earth")
-    plant = at_sea["plant"]
-    assert isinstance(plant.vessel_motion, FmuMotion) and "vessel FMU" in at_sea["description"]
+    at_sea = at_sea_setup(robot, "mujoco", f"fmu={ship_fmu()},map={ship_map()}", "tip+winch", "earth")
+    plant = at_sea.plant
+    assert isinstance(plant.vessel_motion, FmuMotion) and "vessel FMU" in at_sea.description
     plant.advance(0.5)
     assert plant.mru().pose == pytest.approx(plant.vessel_motion.at(0.5)[0], abs=1e-4)  # the servoed vessel
     plant.vessel_motion.close()

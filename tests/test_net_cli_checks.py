@@ -166,7 +166,7 @@ def test_clients_say_when_the_server_goes_away_and_lines_do_not_wrap():
 
 
 def test_run_and_input_share_the_default_period():
-    from dhkit_cli.commands.live import _scripted_source
+    from dhkit.devices.sources import scripted_source
 
     knuckle = dhkit.load_robot("knuckle")
     m = Mapping.for_robot(knuckle)
@@ -174,7 +174,7 @@ def test_run_and_input_share_the_default_period():
     from dhkit.net.protocol import robot_info
 
     welcome = {"mapping": m.to_json(), "robot": jsonable(robot_info(knuckle))}  # as the server's welcome has it
-    source = _scripted_source(welcome, path="figure8", mode="position", radius=0.15, period=None, duration=None)
+    source = scripted_source(welcome, path="figure8", mode="position", radius=0.15, period=None, duration=None)
     expected = default_period(0.15, m.k_p, m.k_v, "position", "figure8")
     assert source.period == pytest.approx(expected)
     assert expected == pytest.approx(suggested_period(0.15, m.k_p, m.k_v, "position", "figure8")) and expected > 40

@@ -7,19 +7,20 @@ import numpy as np
 from typer.testing import CliRunner
 
 from dhkit.model.robot import load_robot
-from dhkit_cli.commands.live import _at_sea_options, live_session
+from dhkit.sim.at_sea import at_sea_setup
+from dhkit_cli.commands.live import live_session
 from dhkit_cli.main import app
 
 
 def test_run_at_sea_headless_compensates_with_the_plants_mru():
     robot = load_robot("knuckle")
-    at_sea = _at_sea_options(robot, "kinematic", "hs=2.5,tp=9,seed=4", "tip+winch", "earth")
+    at_sea = at_sea_setup(robot, "kinematic", "hs=2.5,tp=9,seed=4", "tip+winch", "earth")
     summary = asyncio.run(live_session(
         robot, device="script", why="test", solver="dls", mode="position", rate=50.0, host="127.0.0.1", port=0,
         token=None, duration=3.0, lag=None, meshcat_host="127.0.0.1", meshcat_port=None, path="circle",
         radius=0.1, period=None, joystick_index=0, profile=None, profiles_file=None, headless=True, quiet=True,
         at_sea=at_sea))
-    plant, comp = at_sea["plant"], at_sea["compensator"]
+    plant, comp = at_sea.plant, at_sea.compensator
     assert summary["stats"]["errors"] == 0 and summary["at_sea"].startswith("Hs 2.5 m")
     assert plant.t > 2.0 and np.any(np.abs(plant.mru().pose) > 1e-3)  # the vessel moved the base
     assert comp.ticks > 50 and comp.stale_ticks < comp.ticks  # the controller compensated, fed by the MRU

@@ -92,7 +92,7 @@ def test_run_prints_the_meshcat_url_and_sigterm_leaves_nothing_behind():
 
 
 def test_auto_picks_script_without_joystick_or_when_the_keyboard_is_not_wanted(monkeypatch):
-    from dhkit_cli.commands import live
+    from dhkit.devices import sources as live
 
     monkeypatch.setattr("dhkit.devices.joystick.joystick_available", lambda: False)
     monkeypatch.setattr("dhkit.devices.keyboard.terminal_available", lambda stream=None: True)

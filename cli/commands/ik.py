@@ -482,20 +482,11 @@ def _serve_orientation(solver, point, rpy, result):
     orientation in the position's null space, when that is the better answer (position within the
     tolerance first, then the smaller orientation error); ``note`` (None for a full arm) says what it serves."""
     from dhkit.model.dh import rpy_matrix
-    from dhkit.solvers.orientation import serve_pose, served_rotations
+    from dhkit.solvers.orientation import best_pose_answer
 
-    served = served_rotations(solver.robot, result.q)
+    result, served, position_first = best_pose_answer(solver, point, rpy_matrix(*rpy), result)
     if served.full:
         return result, None
-    alt, served_alt = serve_pose(solver, point, rpy_matrix(*rpy))
-
-    def key(res):
-        missed = res.error > res.tolerance
-        return (missed, res.error if missed else res.orientation_error)
-
-    position_first = key(alt) < key(result)
-    if position_first:
-        result, served = alt, served_alt
     how = ("solved the position first and turned the tool towards the orientation as far as holding the "
            "position allows" if position_first else "the solver's answer weighs both and is the better one")
     left = np.degrees(result.orientation_error)

@@ -14,12 +14,12 @@ import typer
 from rich.live import Live
 from rich.table import Table
 
+from dhkit.devices.sources import DEVICES, choose_device, scripted_source
 from dhkit.sea.mru import CLI_HELP as MRU_HELP
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
 from dhkit_cli.commands.serve import (
     WeightsOpt,
     _run,
-    anti_sway_option,
     check_input_rate,
     check_options,
     console,
@@ -28,7 +28,6 @@ from dhkit_cli.commands.serve import (
 )
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, print_json, solver_from_spec
 
-DEVICES = ("auto", "joystick", "keyboard", "script")
 RUN_DRAW_RATE = 20.0  # [Hz] dhkit run: the view draws in the control loop's process (`dhkit view`: 30 Hz)
 SWITCH_INTERVAL = 0.001  # [s] dhkit run: how long a thread waits for the GIL before asking the holder for it
 
@@ -57,8 +56,9 @@ def list_input_devices(
     profiles_file: str | None = None,
 ) -> None:
     """Print the joysticks SDL sees; on a terminal (or with ``live``) their axes live until Ctrl-C."""
-    from dhkit.devices.joystick import Joystick, list_devices, load_profiles
+    from dhkit.devices.joystick import Joystick, list_devices
     from dhkit.devices.keyboard import terminal_available
+    from dhkit.devices.profiles import load_profiles
 
     devices = list_devices(load_profiles(profiles_file))
     if as_json:
@@ -119,7 +119,7 @@ def open_device(
     Yields the source; its ``description`` says what it is. A device that cannot open says which
     other ``option`` values to use (``--input`` for ``dhkit run``, ``--device`` for ``dhkit input``).
     """
-    from dhkit.devices.joystick import DeviceError
+    from dhkit.devices.profiles import DeviceError
 
     if device == "joystick":
         from dhkit.devices.joystick import JoystickSource
@@ -149,88 +149,6 @@ def open_device(
         raise InvalidParameterError(f"device '{device}' is not one of joystick, keyboard")
 
 
-def choose_device(requested: str, *, keyboard: bool = True) -> tuple[str, str]:
-    """``auto`` -> a joystick if one is attached, else the keyboard on a terminal (unless ``keyboard`` is
-    false), else the scripted demo. Returns ``(device, why)``."""
-    if requested != "auto":
-        return requested, "as asked"
-    from dhkit.devices.joystick import joystick_available
-    from dhkit.devices.keyboard import terminal_available
-
-    if joystick_available():
-        return "joystick", "a joystick is attached"
-    if keyboard and terminal_available():
-        return "keyboard", "no joystick attached; this is a terminal"
-    if not keyboard:
-        return "script", "no joystick attached (keyboard not wanted)"
-    return "script", "no joystick attached and no terminal"
-
-
-class DemoSource:
-    """The scripted demo: a path for the arm and, on a robot with a sub-chain, a slow swing of it
-    (the crane's hook going up and down) so that every part of the view moves."""
-
-    def __init__(self, path, sub_joints: int, period: float, sub_swing=None):
-        self.path, self.sub_joints, self.period = path, sub_joints, period
-        # (rest, amplitude) of the position-mode swing in stick units: around the sub-chain's home, by half
-        # the room to its nearer limit (at most a tenth of its range), so a crane's hook stays near where
-        # the robot file parks it (above the deck) instead of sweeping the whole rope.
-        self.sub_swing = sub_swing
-        self.description = getattr(path, "description", "a scripted path")
-
-    @staticmethod
-    def swing_for(sub: dict, mapping: dict):
-        """``(rest, amplitude)`` in stick units for a welcome's ``robot.sub`` and ``mapping``."""
-        import numpy as np
-
-        home = np.asarray(sub["home"], dtype=float)
-        lower, upper = np.asarray(sub["lower"], dtype=float), np.asarray(sub["upper"], dtype=float)
-        center = np.asarray(mapping["sub_center"], dtype=float)
-        span = np.maximum(np.asarray(mapping["sub_span"], dtype=float), 1e-12)
-        room = 0.5 * np.minimum(np.minimum(home - lower, upper - home), 0.2 * (upper - lower))
-        return (home - center) / span, room / span
-
-    def __call__(self, t: float):
-        from dataclasses import replace
-
-        import numpy as np
-
-        s = self.path(t)
-        if self.sub_joints:
-            # Position mode: a swing about the sub-chain's home (the crane's rope 3..7 m, the hook above
-            # the deck); velocity mode: a cosine of its speed, so the hook oscillates rather than drifts.
-            phase = 2 * np.pi * t / (1.5 * self.period)
-            rest, amplitude = self.sub_swing
-            v = 0.3 * np.cos(phase) if s.mode == "velocity" else rest + amplitude * np.sin(phase)
-            s = replace(s, sub=np.clip(np.broadcast_to(v, (self.sub_joints,)), -1.0, 1.0))
-        return s
-
-    def finished(self, t: float) -> bool:
-        return self.path.finished(t)
-
-
-def _scripted_source(
-    welcome: dict, *, path: str, mode: str, radius: float, period: float | None, duration: float | None
-):
-    from dhkit.devices.script import PATHS, default_period, make_path
-
-    m = welcome["mapping"]
-    kind = path if path in PATHS else "circle"
-    # The same rule as `dhkit input`: the robot's comfortable period, at least 8 s.
-    p = period if period is not None else default_period(radius, m["k_p"], m["k_v"], mode, kind)
-    sub = welcome["robot"].get("sub")
-    source = DemoSource(
-        make_path(path, mode=mode, radius=radius, period=p, duration=duration), int(sub["m"]) if sub else 0, p,
-        DemoSource.swing_for(sub, m) if sub else None,
-    )
-    source.description = (
-        f"the scripted {path} ({mode} mode, radius {radius:g}, period {p:.1f} s" + (", hook swinging)" if sub else ")")
-        if path in PATHS
-        else f"the CSV path {path}"
-    )
-    return source
-
-
 async def live_session(
     robot,
     *,
@@ -255,7 +173,7 @@ async def live_session(
     headless: bool,
     quiet: bool,
     out=None,
-    at_sea: dict | None = None,
+    at_sea=None,
     tls_cert: str | None = None,
     tls_key: str | None = None,
     anti_sway=None,
@@ -267,6 +185,7 @@ async def live_session(
 
     from dhkit.net.clients import InputClient, ViewClient
     from dhkit.net.server import ControlServer, ServerConfig
+    from dhkit.sim.at_sea import with_swing
     from dhkit.viz.meshcat_view import run_view_async
 
     out = out or console
@@ -295,17 +214,17 @@ async def live_session(
     summary: dict = {"robot": robot.name, "input": device, "why": why}
     plant = on_vessel = None
     if at_sea is not None:  # the MuJoCo plant as the view's joints; its MRU feeds the controller in-process
-        plant = at_sea["plant"]
-        if at_sea.get("compensator") is not None:
-            server.controller.set_compensation(at_sea["compensator"])
+        plant = at_sea.plant
+        if at_sea.compensator is not None:
+            server.controller.set_compensation(at_sea.compensator)
             on_vessel = server.controller.receive_vessel
-        summary["at_sea"] = at_sea.get("description", "")
+        summary["at_sea"] = at_sea.description
     if anti_sway is not None:  # shaping retunes from the winch; feedback reads the plant's hook swing in-process
         server.controller.set_anti_sway(anti_sway)
         summary["anti_sway"] = anti_sway.method
         if plant is not None:
             # the tuning is printed from the server's 'anti_sway' status events (status() above)
-            on_vessel = _with_swing(server.controller, plant, on_vessel, None)
+            on_vessel = with_swing(server.controller, plant, on_vessel)
         elif not quiet:
             out.print(f"[cyan]{anti_sway.describe()}[/] (retuned from the winch each tick)", highlight=False)
     view_task = waiter = None
@@ -374,7 +293,7 @@ async def live_session(
             async with InputClient(local, bound_port, token=token, name=f"dhkit run ({device})") as client:
                 welcome = client.welcome
                 if device_cm is None:
-                    source = _scripted_source(
+                    source = scripted_source(
                         welcome, path=path, mode=mode, radius=radius, period=period, duration=duration
                     )
                 else:
@@ -407,26 +326,6 @@ async def live_session(
             summary["cpu_s"] = time.process_time()  # this process's CPU time [s] (all its threads)
             await server.stop()
     return summary
-
-
-def _with_swing(controller, plant, on_vessel, out):
-    """``on_vessel`` (the plant's MRU to the controller, or None) that also hands over the hook's swing and
-    prints the anti-sway's tuning when the rope length changed by more than 5 %."""
-    from dhkit.control.shaping import SwingMeasurement
-
-    shown = {"length": None}
-
-    def feed(mru) -> None:
-        if on_vessel is not None:
-            on_vessel(mru)
-        controller.receive_swing(SwingMeasurement.from_plant(plant.state()))
-        sway = controller.anti_sway
-        last = shown["length"]
-        if out is not None and (last is None or abs(sway.length - last) > 0.05 * last):
-            shown["length"] = sway.length
-            out.print(f"[cyan]{sway.describe()}[/]", highlight=False)
-
-    return feed
 
 
 def register(app: typer.Typer) -> None:
@@ -522,9 +421,11 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Live teleoperation on one machine: control server, Meshcat view and input together."""
         from dhkit.control.mapping import MODES
+        from dhkit.control.shaping import anti_sway_for
         from dhkit.devices.script import make_path
         from dhkit.errors import InvalidParameterError
         from dhkit.net.server import token_from_env
+        from dhkit.sim.at_sea import at_sea_setup
         from dhkit_cli.common import load
 
         # Every option is checked before anything starts (no server, no view, no banner first).
@@ -545,10 +446,10 @@ def register(app: typer.Typer) -> None:
         weight_params = weights_option(weights)
         r = load(robot)
         the_solver = solver_from_spec(solver, r, **weight_params)  # NAME[:KEY=VALUE,...], as ik and bench take it
-        at_sea = _at_sea_options(r, plant, sea, compensation, frame, mru)
+        at_sea = at_sea_setup(r, plant, sea, compensation, frame, mru)
         if anti_sway == "feedback" and at_sea is None:
-            at_sea = _at_sea_options(r, "mujoco", sea, compensation, frame, mru)  # feedback measures the plant's hook
-        sway = anti_sway_option(r, anti_sway, swing_measured=True)
+            at_sea = at_sea_setup(r, "mujoco", sea, compensation, frame, mru)  # feedback measures the plant's hook
+        sway = anti_sway_for(r, anti_sway)
         device, why = choose_device(input_, keyboard=keyboard)
         if device == "script":  # a bad path, radius or period fails here, not after the server started
             make_path(path, mode=mode, radius=radius, period=period if period is not None else 8.0)
@@ -590,58 +491,3 @@ def register(app: typer.Typer) -> None:
         else:
             console.print(f"stopped: {summary.get('inputs', 0)} inputs sent")
 
-
-def _at_sea_options(robot, plant: str, sea: str | None, compensation: str, frame: str,
-                    mru: str | None = None) -> dict | None:
-    """``--plant``/``--sea``/``--compensation``/``--frame``/``--mru`` checked and turned into the plant (or None)."""
-    from dhkit.control.compensation import FRAMES, MODES, Compensator
-    from dhkit.errors import InvalidParameterError
-
-    if plant not in ("kinematic", "mujoco"):
-        raise InvalidParameterError(f"--plant '{plant}' is not one of kinematic, mujoco")
-    if mru is not None and sea is None:
-        raise InvalidParameterError("--mru needs --sea: without a vessel there is no motion to measure")
-    if compensation not in MODES:
-        raise InvalidParameterError(f"--compensation '{compensation}' is not one of {', '.join(MODES)}")
-    if frame not in FRAMES:
-        raise InvalidParameterError(f"--frame '{frame}' is not one of {', '.join(FRAMES)}")
-    if sea is None and plant == "kinematic":
-        return None
-    from dhkit.sim.plant import MujocoPlant
-
-    motion, description = None, "MuJoCo plant on fixed ground"
-    if sea is not None and sea.strip().lower().startswith("fmu="):  # a vessel FMU (dhkit.fmi.seafmu)
-        from dhkit.fmi.seafmu import motion_from_spec
-
-        if robot.mount is None:
-            raise InvalidParameterError(f"--sea: robot '{robot.name}' has no <mount>; it stands on fixed ground")
-        motion = motion_from_spec(sea)
-        description = f"{motion.source}; compensation {compensation}, {frame} frame"
-    elif sea is not None:
-        from dhkit.sea.spectrum import SeaState, wave_components
-        from dhkit.sea.vessel import VesselMotion
-
-        if robot.mount is None:
-            raise InvalidParameterError(f"--sea: robot '{robot.name}' has no <mount>; it stands on fixed ground")
-        parts = [p for p in sea.split(",") if not p.strip().lower().startswith("seed=")]
-        seeds = [p.split("=", 1)[1] for p in sea.split(",") if p.strip().lower().startswith("seed=")]
-        try:
-            seed = int(seeds[-1]) if seeds else 1
-        except ValueError:
-            raise InvalidParameterError(f"--sea: seed '{seeds[-1]}' is not an integer") from None
-        if seed < 0:  # numpy's seeds are non-negative
-            raise InvalidParameterError(f"--sea: seed '{seeds[-1]}' must be an integer >= 0")
-        state = SeaState.parse(",".join(parts))
-        motion = VesselMotion(wave_components(state, seed))
-        description = (f"Hs {state.hs:g} m, Tp {state.tp:g} s, seed {seed}; compensation {compensation}, "
-                       f"{frame} frame")
-    comp = Compensator(robot, compensation if frame == "earth" else "off", frame) if motion is not None else None
-    spec = None
-    if mru is not None:
-        from dhkit.sea.mru import MRUSpec
-
-        spec = MRUSpec.parse(mru)
-        if motion is None:
-            raise InvalidParameterError("--mru needs --sea: without a vessel there is no motion to measure")
-        description += f"; MRU {spec.name}"
-    return {"plant": MujocoPlant(robot, vessel=motion, mru=spec), "compensator": comp, "description": description}

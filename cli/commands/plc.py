@@ -121,7 +121,7 @@ def register(app: typer.Typer) -> None:
         from dhkit.control.actuators import SimulatedActuators
         from dhkit.plc.nodes import check_endpoint, check_insecure
         from dhkit.plc.sim import PlcSimulator
-        from dhkit_cli.commands.live import _at_sea_options
+        from dhkit.sim.at_sea import at_sea_setup
 
         check_options(rate=rate, duration=duration)
         check_endpoint(endpoint)
@@ -132,8 +132,8 @@ def register(app: typer.Typer) -> None:
         sec = _security(security, "SignAndEncrypt", cert, key, None, user, password, "the simulator")
         warning = check_insecure(endpoint, sec, insecure)
         r = load(robot)
-        at_sea = _at_sea_options(r, plant, sea, "off", "earth")
-        the_plant = at_sea["plant"] if at_sea else SimulatedActuators(r)
+        at_sea = at_sea_setup(r, plant, sea, "off", "earth")
+        the_plant = at_sea.plant if at_sea else SimulatedActuators(r)
         sim = PlcSimulator(r, the_plant, endpoint, security=sec, allow_none=sec.policy == "None", trust=trust,
                            rate=rate, watchdog=watchdog, log_path=log)
         if warning:

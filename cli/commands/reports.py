@@ -364,8 +364,8 @@ def register(app: typer.Typer) -> None:
         ] = "off",
     ) -> None:
         """Track a scripted input through the live control loop; desired vs actual X, Y, Z (the paper's Fig. 4b)."""
+        from dhkit.control.shaping import anti_sway_for
         from dhkit.reports.tracking import plan_tracking, run_tracking, write_report
-        from dhkit_cli.commands.serve import anti_sway_option
 
         if seed < 0:
             fail(f"--seed must be an integer >= 0; got {seed}")
@@ -373,7 +373,7 @@ def register(app: typer.Typer) -> None:
         if anti_sway == "feedback":
             fail("--anti-sway feedback needs a measured hook swing; track-report's simulated joints have none "
                  "(dhkit sway-report runs it on the plant)")
-        anti_sway_option(r, anti_sway, swing_measured=False)  # a clear error for a bad name or a robot without hook
+        anti_sway_for(r, anti_sway)  # a clear error for a bad name or a robot without hook
         name, solver_params = _solver_params(solver, params, time_limit, tolerance, weights)
         _check_out(out)
         plan = plan_tracking(

@@ -137,40 +137,6 @@ def weights_option(text: str | None, option: str = "--weights") -> dict:
     return {"weights": ";".join(f"{w:g}" for w in parse_weights(text, option))}
 
 
-def anti_sway_option(robot, method: str, *, swing_measured: bool):
-    """``--anti-sway`` checked and turned into an :class:`~dhkit.control.shaping.AntiSway` (None for off).
-
-    ``feedback`` needs the hook's measured swing: an in-process plant (``run``) or, over the network, ``swing``
-    messages from the plant's view (``dhkit view --plant mujoco``) or a rope-angle sensor client (``serve``)."""
-    from dhkit.control.shaping import AntiSway, check_method
-    from dhkit.errors import InvalidParameterError
-
-    check_method(method)
-    if method == "off":
-        return None
-    sub = robot.end_effector
-    if sub is None or sub.orientation != "world":
-        raise InvalidParameterError(f"--anti-sway {method}: robot '{robot.name}' has no hanging hook")
-    if method == "feedback" and not swing_measured:
-        raise InvalidParameterError("--anti-sway feedback needs the hook's measured swing: use dhkit run --plant "
-                                    "mujoco, or dhkit serve with a view that sends 'swing' messages")
-    return AntiSway(method, default_length=float(sub.home[0]))
-
-
-def _compensator(robot, compensation: str, frame: str):
-    """``--compensation``/``--frame`` checked; a Compensator for a robot on a vessel, else None."""
-    from dhkit.control.compensation import FRAMES, MODES, Compensator
-    from dhkit.errors import InvalidParameterError
-
-    if compensation not in MODES:
-        raise InvalidParameterError(f"--compensation '{compensation}' is not one of {', '.join(MODES)}")
-    if frame not in FRAMES:
-        raise InvalidParameterError(f"--frame '{frame}' is not one of {', '.join(FRAMES)}")
-    if robot.mount is None:
-        return None  # fixed ground: nothing to compensate
-    return Compensator(robot, compensation if frame == "earth" else "off", frame)
-
-
 def server_closed(reason: str | None = None) -> None:
     """The server went away under a client (it stopped, was killed, or dropped this one): say why, exit 1."""
     err_console.print(f"[bold red]error:[/] {reason or 'server closed the connection'}", highlight=False)
@@ -216,7 +182,9 @@ def register(app: typer.Typer) -> None:
         ] = "earth",
     ) -> None:
         """Run the control server for one robot (newline-delimited JSON over TCP; see docs/protocol.md)."""
+        from dhkit.control.shaping import anti_sway_for
         from dhkit.net.server import ControlServer, ServerConfig, token_from_env
+        from dhkit.sim.at_sea import compensator_for
 
         _logging(verbose)
         check_options(rate=rate, port=port, port_zero=True)
@@ -237,8 +205,8 @@ def register(app: typer.Typer) -> None:
         config.ssl_context()  # a bad certificate is refused before the robot loads
         r = load(robot)
         the_solver = solver_from_spec(solver, r, **weight_params)  # NAME[:KEY=VALUE,...], as ik and bench take it
-        sway = anti_sway_option(r, anti_sway, swing_measured=True)  # feedback: from the views' 'swing' messages
-        compensator = _compensator(r, compensation, frame)
+        sway = anti_sway_for(r, anti_sway)  # feedback: from the views' 'swing' messages
+        compensator = compensator_for(r, compensation, frame)
 
         async def main():
             server = ControlServer(r, solver=the_solver, mode=mode, config=config)
@@ -390,23 +358,16 @@ def register(app: typer.Typer) -> None:
             replay = ReplaySource.from_file(recording)
             finish(_run(main(lambda welcome: replay)))
         elif device == "script":
-            from dhkit.devices.script import PATHS, default_period, make_path
+            from dhkit.devices.script import make_path
+            from dhkit.devices.sources import scripted_source
 
             make_path(
                 path, mode=mode, radius=radius, period=period if period is not None else 8.0
             )  # a bad path fails before connecting
 
-            def scripted(welcome):
-                m = welcome["mapping"]
-                kind = path if path in PATHS else "circle"
-                p = period if period is not None else default_period(radius, m["k_p"], m["k_v"], mode, kind)
-                src = make_path(path, mode=mode, radius=radius, period=p, duration=duration)
-                return _Described(
-                    src,
-                    f"a scripted {path} ({mode} mode, radius {radius:g}, period {p:.1f} s)"
-                    if path in PATHS
-                    else f"the CSV path {path} ({mode} mode)",
-                )
+            def scripted(welcome):  # sized from the server's mapping; the hook does not swing (--device script)
+                return scripted_source(welcome, path=path, mode=mode, radius=radius, period=period, duration=duration,
+                                       swing_hook=False)
 
             finish(_run(main(scripted)))
         elif device in ("joystick", "keyboard"):
@@ -463,13 +424,13 @@ def register(app: typer.Typer) -> None:
         the_plant = None
         if plant != "kinematic" or sea is not None:
             from dhkit.errors import InvalidParameterError
-            from dhkit_cli.commands.live import _at_sea_options
+            from dhkit.sim.at_sea import at_sea_setup
 
             if r is None:
                 raise InvalidParameterError(f"--plant {'mujoco' if sea else plant} needs --robot: the plant is "
                                             "built from the robot file")
-            at_sea = _at_sea_options(r, plant, sea, "off", "earth", mru)
-            the_plant = at_sea["plant"] if at_sea else None
+            at_sea = at_sea_setup(r, plant, sea, "off", "earth", mru)
+            the_plant = at_sea.plant if at_sea else None
         publish = the_plant is not None and getattr(the_plant, "vessel_motion", None) is not None
         publish_swing = the_plant is not None and the_plant.state().swing is not None  # a hanging hook: 'swing'
         if not headless:
@@ -542,19 +503,6 @@ def register(app: typer.Typer) -> None:
         closed = _run(main())
         if closed:
             server_closed(closed)
-
-
-class _Described:
-    """A source with a description for the banner."""
-
-    def __init__(self, source, description: str):
-        self._source, self.description = source, description
-
-    def __call__(self, t):
-        return self._source(t)
-
-    def finished(self, t) -> bool:
-        return self._source.finished(t)
 
 
 WARNING_EVENTS = ("out_of_reach", "falling_behind")  # the operator's warnings: on stderr, in yellow

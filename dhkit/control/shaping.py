@@ -320,5 +320,23 @@ def check_method(method: str, what: str = "--anti-sway") -> str:
     return method
 
 
-__all__ = ["METHODS", "SHAPERS", "AntiSway", "check_method", "InputShaper", "SwayStatus", "SwingMeasurement",
-           "pendulum_frequency", "residual_vibration", "shaper_impulses"]
+def has_hanging_hook(robot) -> bool:
+    """Whether ``robot`` carries a hook on a rope: a sub-chain kept vertical (``orientation="world"``),
+    the only load that sways and so the only one anti-sway acts on."""
+    sub = robot.end_effector
+    return sub is not None and sub.orientation == "world"
+
+
+def anti_sway_for(robot, method: str, what: str = "--anti-sway") -> AntiSway | None:
+    """``method`` checked and turned into ``robot``'s :class:`AntiSway` (None for ``off``), tuned for the
+    hook's home rope length until the winch is measured; a robot without a hanging hook is refused."""
+    check_method(method, what)
+    if method == "off":
+        return None
+    if not has_hanging_hook(robot):
+        raise InvalidParameterError(f"{what} {method}: robot '{robot.name}' has no hanging hook")
+    return AntiSway(method, default_length=float(robot.end_effector.home[0]))
+
+
+__all__ = ["METHODS", "SHAPERS", "AntiSway", "anti_sway_for", "check_method", "has_hanging_hook", "InputShaper",
+           "SwayStatus", "SwingMeasurement", "pendulum_frequency", "residual_vibration", "shaper_impulses"]

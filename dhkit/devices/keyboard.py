@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dhkit.control.mapping import ControlInput
-from dhkit.devices.joystick import DeviceError
+from dhkit.devices.profiles import DeviceError
 
 KEY_HELP = (
     ("←/→", "tool -x / +x"),

@@ -32,7 +32,7 @@ import numpy as np
 
 from dhkit.control.controller import Controller
 from dhkit.control.mapping import ControlInput, Mapping
-from dhkit.control.shaping import METHODS, SHAPERS, AntiSway, SwingMeasurement, pendulum_frequency
+from dhkit.control.shaping import METHODS, SHAPERS, AntiSway, SwingMeasurement, has_hanging_hook, pendulum_frequency
 from dhkit.errors import InvalidParameterError
 from dhkit.jsonable import jsonable
 from dhkit.sim.plant import MujocoPlant
@@ -149,7 +149,7 @@ def run_manoeuvre(robot, method: str, manoeuvre: str, *, rope: str = "short", ro
     scripted client); ``"velocity"``: its velocity (see docs/reports.md for why position is the default)."""
     if method not in METHODS:
         raise InvalidParameterError(f"anti-sway '{method}' is not one of {', '.join(METHODS)}")
-    if robot.end_effector is None or robot.end_effector.orientation != "world":
+    if not has_hanging_hook(robot):
         raise InvalidParameterError(f"robot '{robot.name}' has no hanging hook: nothing sways")
     if rope not in ROPES:
         raise InvalidParameterError(f"rope '{rope}' is not one of {', '.join(ROPES)}")

@@ -158,3 +158,24 @@ def serve_pose(solver, target, rotation, *, time_limit: float | None = None):
                          or float(np.linalg.norm(e_w)) <= solver.orientation_tolerance)),
                      orientation_error=float(np.linalg.norm(e_w)))
     return result, served_rotations(robot, best_q)
+
+
+def best_pose_answer(solver, target, rotation, result):
+    """``(result, served, position_first)``: the better of the solver's pose answer ``result`` and
+    :func:`serve_pose`'s (position first, then the servable orientation), for an arm that cannot serve
+    every rotation while holding a position; a full arm keeps ``result``.
+
+    Better means the position within the tolerance first, then the smaller orientation error.
+    """
+    served = served_rotations(solver.robot, result.q)
+    if served.full:
+        return result, served, False
+    alt, served_alt = serve_pose(solver, target, rotation)
+
+    def key(res):
+        missed = res.error > res.tolerance
+        return (missed, res.error if missed else res.orientation_error)
+
+    if key(alt) < key(result):
+        return alt, served_alt, True
+    return result, served, False
