@@ -179,6 +179,7 @@ class Compensator:
         self.reset()
 
     def reset(self) -> None:
+        """Forget everything: the vessel pose stream and what the ticks left (:meth:`reset_control`)."""
         self._pose: np.ndarray | None = None
         self._velocity = np.zeros(6)
         self._received: float | None = None  # controller time the last pose arrived
@@ -186,12 +187,18 @@ class Compensator:
         self._lever = np.zeros(3)  # [m] the vessel-frame point the MRU's translations are of
         if self.estimator is not None:
             self.estimator.reset()
+        self.reset_control()
+
+    def reset_control(self) -> None:
+        """Forget what the controller's ticks left (the earth goal, the gains, the shapers, the counters, the
+        winch offset); the vessel pose stream (an input, not a tick's) stays."""
         self._goal: np.ndarray | None = None  # the operator's earth-frame tip goal (earth coordinates)
-        self.winch_offset = 0.0  # [m] rope added by compensation on the last tick (the controller books it)
+        self.winch_offset = 0.0  # [m] rope added by compensation on the last tick (the controller's commit books it)
         self.ticks = 0
         self.saturated_ticks = 0
         self.stale_ticks = 0
         self._limited = False  # a shaper's bound changed this tick's command
+        self._last_qdot: np.ndarray | None = None  # the last counted command's arm velocity
         self.arm_shaper.reset()
         self.authority.reset()
         if self.winch_shaper is not None:
@@ -310,7 +317,6 @@ class Compensator:
         operator's earth tip goal less the operator's rope, for the commanded arm joints ``q_arm``.
         Outside ``tip+winch`` (or before a goal is known) the operator's own length."""
         if self.mode != "tip+winch" or not self.active(now) or self._goal is None:
-            self.winch_offset = 0.0
             return float(rope_operator)
         tip = np.append(self.robot.fk_batch(np.asarray(q_arm, float)[None])[0], 1.0)
         at_sea = (self._base_in_earth(now, lead) @ tip)[2]
@@ -318,13 +324,16 @@ class Compensator:
         return float(rope_operator) + self.authority.winch(offset, now) * offset
 
     # ---- shaping: what is commanded is what the joints can do ---------------------------------------
-    def shape_arm(self, arm: dict, q_last, theta_a, mode: str, dt: float, *, fresh: bool = True) -> dict:
-        """The arm's command of one tick (the controller's ``q``, ``qdot``; in position mode also ``wanted``,
-        the joints to reach, and ``speed_limit`` ``(n,)``) within the joints' speed and acceleration limits.
+    def shape_arm(self, q, qdot, q_last, theta_a, mode: str, dt: float, *, wanted=None, speed_limit=None,
+                  fresh: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, qdot)`` ``(n,)``: the arm's command of one tick (``q``, ``qdot``) within the joints' speed and
+        acceleration limits. In position mode ``wanted`` ``(n,)`` is the joints to reach (default ``q``) and
+        ``speed_limit`` ``(n,)`` [rad/s] the speed allowed for it (default the joints' limits).
 
         Position mode tracks ``wanted`` from ``q_last`` (the last command); velocity mode takes ``qdot`` from
-        the measured ``theta_a``. ``fresh`` false (a hold): start again from rest, which is what was last
-        commanded; a later stage (keep-out) that changed the last command: go on from what it commanded."""
+        the measured ``theta_a``. ``fresh`` false (a hold came between): start again from rest, which is what
+        was last commanded; a later stage (keep-out) that changed the last command: go on from what it
+        commanded."""
         shaper = self.arm_shaper
         if not fresh or (mode == "position" and shaper.q is None):
             shaper.reset()
@@ -334,11 +343,11 @@ class Compensator:
             else:
                 shaper.reset()
         if mode == "position":
-            q, qdot = shaper.track(q_last, arm.get("wanted", arm["q"]), dt, vmax=arm.get("speed_limit"))
+            q, qdot = shaper.track(q_last, q if wanted is None else wanted, dt, vmax=speed_limit)
         else:
-            q, qdot = shaper.follow(theta_a, arm["qdot"], dt)
+            q, qdot = shaper.follow(theta_a, qdot, dt)
         self._limited = shaper.limited
-        return {**arm, "q": q, "qdot": qdot}
+        return q, qdot
 
     def shape_winch(self, rope_now: float, wanted: float, dt: float, *, fresh: bool = True) -> tuple[float, float]:
         """``(rope, rate)``: the winch towards the ``wanted`` rope length within its speed and acceleration
@@ -360,7 +369,7 @@ class Compensator:
         sat |= bool(np.any(np.abs(command.qdot) >= SATURATION * limit))
         if sub_limit is not None and command.qdot_sub is not None:
             sat |= bool(np.any(np.abs(command.qdot_sub) >= SATURATION * sub_limit))
-        previous = getattr(self, "_last_qdot", None)
+        previous = self._last_qdot
         if acceleration is not None and previous is not None and previous.shape == command.qdot.shape:
             sat |= bool(np.any(np.abs(command.qdot - previous) > acceleration * command.dt))
         self._last_qdot = np.array(command.qdot, dtype=float)

@@ -160,6 +160,7 @@ class InputShaper:
     def reset(self) -> None:
         self._history.clear()
         self._before = None
+        self.delay = 0.0
 
     def _value_at(self, t: float) -> np.ndarray:
         value = self._before
@@ -233,8 +234,10 @@ class AntiSway:
     def reset(self) -> None:
         if self._shaper is not None:
             self._shaper.reset()
+            self._shaper.before = "zero"  # as built; the next command's mode sets it (_mode_switch)
         self._offset = np.zeros(3)
         self._shaped_mode = None
+        self._message = ""
 
     @property
     def omega(self) -> float:

@@ -426,7 +426,8 @@ def run_tracking(
     show that work goes on; every phase after the loop is linear in the ticks or bounded.
     """
     from dhkit.control.actuators import SimulatedActuators
-    from dhkit.control.controller import DEFAULT_BUDGET_FRACTION, Controller
+    from dhkit.control.controller import Controller
+    from dhkit.control.stages.solve import DEFAULT_BUDGET_FRACTION
     from dhkit.solvers.base import make_solver
 
     if plan is None:
