@@ -65,6 +65,7 @@ GUARD_RISE = 0.25
 SWING_WINDOW = 30.0  # [s] the shadow pendulums' rms swing is over about this long
 SWING_SHARE = 0.9  # the compensated shadow swings at most this share of the uncompensated one
 SWING_CUT = 0.1  # [1/s] the fastest the swing check lowers a cap
+SWING_START = 20.0  # [s] the swing check judges from this long after the first tick
 SWING_DAMPING = 0.02  # the shadows' damping ratio (a hook in air: a little)
 GRAVITY = 9.81  # [m/s^2]
 DAMPING = 1e-3  # [m] the pseudo-inverse's damping (near singular postures: no huge joint speeds)
@@ -241,7 +242,7 @@ class Authority:
         last, self._hook_last = getattr(self, "_hook_last", None), float(now)
         if self._first is None:
             self._first = float(now)
-        if last is None or now <= last or now - self._first < GUARD_START:
+        if last is None or now <= last or now - self._first < SWING_START:
             return comp / off if off > 0 else 0.0
         elapsed = float(now) - last
         caps = self.swing_cap
