@@ -24,16 +24,21 @@ def two_link(shoulder: tuple[float, float] = (0.0, 90.0)):
 
 
 @contextmanager
-def busy_processes(seconds: float, count: int = 2):
+def busy_processes(count: int = 2):
     """``count`` busy processes (one per core: a laptop compiling something) for the ``with`` block.
 
-    Each ends by itself after ``seconds`` even if the test process dies; leaving the block kills them."""
-    code = f"import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end:\n    pass\n"
-    procs = [subprocess.Popen([sys.executable, "-c", code]) for _ in range(count)]
+    Each spins until its stdin (a pipe from this process) closes: when the block ends, or when the test
+    process dies. No time limit: on a loaded machine a module's load tests may take minutes, and a load
+    that ended by the clock before them made them fail (``assert all(p.poll() is None ...)``)."""
+    code = ("import os, sys, threading\n"
+            "threading.Thread(target=lambda: (sys.stdin.read(), os._exit(0)), daemon=True).start()\n"
+            "while True:\n    pass\n")
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE) for _ in range(count)]
     try:
         yield procs
     finally:
         for p in procs:
+            p.stdin.close()
             p.kill()
         for p in procs:
             p.wait(timeout=10)

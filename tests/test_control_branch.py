@@ -22,7 +22,6 @@ from dhkit.solvers.base import Solver, available_solvers, make_solver
 DT = 0.02  # [s] the server's default tick
 TRACK = 0.05  # [m] the issue's bound: after reaching the path the commanded tool stays this close
 REACHED = 0.01  # [m] the arm has reached the path once its commanded tool is this close to its target
-LOAD_SECONDS = 240  # [s] the busy processes end by themselves after this, whatever happens to the test
 
 
 # Two links of 1 m in the plane; the shoulder may only turn from 0 to 90 deg, so the elbow-down
@@ -156,7 +155,7 @@ def test_a_hold_or_velocity_mode_stops_a_change_of_branch(twolink):
 @pytest.fixture(scope="module")
 def busy_cores():
     """Two busy processes, one per core (a laptop compiling something), for this module's load tests."""
-    with busy_processes(LOAD_SECONDS) as procs:
+    with busy_processes() as procs:
         yield procs
 
 

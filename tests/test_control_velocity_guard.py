@@ -23,7 +23,6 @@ from dhkit.errors import InvalidParameterError
 from dhkit.solvers.base import Solver, available_solvers, make_solver
 
 DT = 0.02  # [s] the server's default tick
-LOAD_SECONDS = 120  # [s] the busy processes end by themselves after this, whatever happens to the test
 
 @pytest.fixture(scope="module")
 def twolink():
@@ -218,7 +217,7 @@ def test_controller_guards_every_velocity_step_and_announces_it(twolink):
 @pytest.fixture(scope="module")
 def busy_cores():
     """Two busy processes, one per core, for this module's load test."""
-    with busy_processes(LOAD_SECONDS) as procs:
+    with busy_processes() as procs:
         yield procs
 
 
