@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.py"))
-HANG_GUARD = 120  # [s] a hung example fails instead of blocking the suite; not a speed test
+HANG_GUARD = 600  # [s] a hung example fails instead of blocking the suite; not a speed test (the quickstart
+# study took 296 s on a 2-core machine with a load of 30, its whole budget was 120 s)
 
 
 def test_examples_exist():
