@@ -32,8 +32,13 @@ def walled():
     return robot_from_string(xml.replace("</robot>", WALL + "</robot>"), path="knuckle-wall.xml")
 
 
-def _drive(robot, seconds: float = 40.0, speed: float = 1.0):
-    """The plant (fixed ground) and the controller in velocity mode, the stick full towards the wall."""
+def _drive(robot, seconds: float = 25.0, speed: float = 1.0):
+    """The plant (fixed ground) and the controller in velocity mode, the stick full towards the wall.
+
+    25 s: the clearance starts falling after ~5 s, the tip meets the wall at full speed at ~15 s
+    (without the envelope it is inside it then) and is held 20 mm from it from ~17 s on; 40 s only
+    repeated that held state (the same clearance).
+    """
     from dhkit.sim.plant import MujocoPlant
 
     mapping = Mapping.for_robot(robot)
