@@ -86,7 +86,8 @@ def test_anti_sway_option_on_the_other_commands(tmp_path):
     nohook = runner.invoke(app, ["serve", "--robot", "youbot", "--port", "0", "--anti-sway", "zv"])
     assert nohook.exit_code == 1 and "no hanging hook" in nohook.output
     fb = runner.invoke(app, ["serve", "--robot", "youbot", "--port", "0", "--anti-sway", "feedback"])
-    assert fb.exit_code == 1 and "no hanging hook" in fb.output  # serve takes feedback now: tests/test_net_swing.py
+    # serve takes feedback now: tests/test_net_server_swing.py
+    assert fb.exit_code == 1 and "no hanging hook" in fb.output
     fb = runner.invoke(app, ["track-report", "--robot", "knuckle", "--anti-sway", "feedback", "--out", str(tmp_path)])
     assert fb.exit_code == 1
     ok = runner.invoke(app, ["track-report", "--robot", "knuckle", "--solver", "dls", "--duration", "2",

@@ -1,7 +1,7 @@
 """Writes solver_golden_unweighted.json: every solver's answers on fixed targets, bit for bit (float.hex).
 
 Run once with the code from *before* the per-axis weights were added (the main branch), so that
-tests/test_solvers_weights.py can prove the default weights (1, 1, 1) change no answer::
+tests/test_solvers_base_weights.py can prove the default weights (1, 1, 1) change no answer::
 
     PYTHONPATH=/path/to/main /path/to/main/.venv/bin/python tests/data/make_solver_golden.py OUT.json
 """

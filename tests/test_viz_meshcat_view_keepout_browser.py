@@ -1,8 +1,8 @@
-"""The keep-out zones in a real browser (headless Chromium, as tests/test_viz_browser.py): the crane's deck and
-bridge drawn translucent, the deck lit red after the controller stopped the jib at it.
+"""The keep-out zones in a real browser (headless Chromium, as tests/test_viz_meshcat_view_browser.py): the
+crane's deck and bridge drawn translucent, the deck lit red after the controller stopped the jib at it.
 
 Run as a script to regenerate docs/screenshots/knuckle-keepout.png:
-``.venv/bin/python tests/test_viz_keepout_browser.py``.
+``.venv/bin/python tests/test_viz_meshcat_view_keepout_browser.py``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,15 @@ import numpy as np
 import pytest
 
 import dhkit
-from tests.test_viz_browser import ARGS, CHROMIUM, SCREENSHOTS, chromium_missing_reason, node, open_page, wait_for
+from tests.test_viz_meshcat_view_browser import (
+    ARGS,
+    CHROMIUM,
+    SCREENSHOTS,
+    chromium_missing_reason,
+    node,
+    open_page,
+    wait_for,
+)
 
 pytestmark = pytest.mark.browser
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from test_viz_browser import browser, node, open_page, wait_for  # noqa: F401  (browser is a fixture)
+from test_viz_meshcat_view_browser import browser, node, open_page, wait_for  # noqa: F401  (browser is a fixture)
 
 import dhkit
 from dhkit.model.dh import pose
@@ -102,7 +102,7 @@ def test_sea_surface_is_the_plant_record_and_the_hull_is_drawn(browser):  # noqa
 def main() -> None:
     """Regenerate docs/screenshots/knuckle-sea.png (the crane on its hull in the Hs 2.5 m sea)."""
     from playwright.sync_api import sync_playwright
-    from test_viz_browser import ARGS, CHROMIUM, SCREENSHOTS
+    from test_viz_meshcat_view_browser import ARGS, CHROMIUM, SCREENSHOTS
 
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)

@@ -4,7 +4,7 @@ Never ``playwright install``: the test uses ``/usr/bin/chromium`` (``scripts/ens
 installs it in ``make test``) and skips, saying why, where it is missing.
 
 Run as a script to regenerate the screenshots in docs/screenshots/:
-``.venv/bin/python tests/test_viz_browser.py``.
+``.venv/bin/python tests/test_viz_meshcat_view_browser.py``.
 """
 
 from __future__ import annotations
