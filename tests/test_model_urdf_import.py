@@ -151,6 +151,16 @@ def test_entities_and_doctypes_are_refused():
         import_urdf("<robot", "a", "b")
 
 
+def test_importing_a_dhkit_robot_file_as_urdf_says_what_it_is(tmp_path):
+    from importlib import resources
+
+    path = tmp_path / "youbot.xml"
+    path.write_bytes(resources.files("dhkit.robots").joinpath("youbot.xml").read_bytes())
+    with pytest.raises(URDFImportError) as exc:
+        import_urdf(path, base="base", tip="tip")
+    assert "not a URDF (this is a dhkit robot file" in str(exc.value) and str(path) in str(exc.value)
+
+
 def test_cli_writes_a_loadable_file_and_prints_the_check(tmp_path):
     out = tmp_path / "iiwa.xml"
     result = runner.invoke(app, ["import", str(DATA / "lbr_iiwa_14_r820.urdf"), "--base", "base_link",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from typer.testing import CliRunner
 
@@ -44,6 +46,12 @@ def test_every_size_parameter_refuses_1e12_and_says_its_bound(youbot, solver):
         with pytest.raises(InvalidParameterError, match=rf"^{solver}: {name} must be .*\[\d+, [^\]]*\d+\]") as info:
             make_solver(solver, youbot, **{name: 1e12})
         assert "1e+12" in str(info.value) or "1000000000000" in str(info.value)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, 0.0, -1e-3])
+def test_a_tolerance_must_be_finite_and_positive(bad):
+    with pytest.raises(InvalidParameterError, match="tolerance must be a finite number > 0 m"):
+        make_solver("dls", dhkit.load_robot("youbot"), tolerance=bad)
 
 
 def test_the_largest_allowed_population_still_builds(youbot):
