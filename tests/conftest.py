@@ -50,3 +50,18 @@ def _archives_built_once():
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(archive, "build", build_once)
         yield
+
+
+# ---- the browser (headless Chromium), one per test module -------------------------------------------------
+@pytest.fixture(scope="module")
+def browser():
+    """Debian's Chromium through playwright; skips, saying why, where it is missing."""
+    from tests.browserutil import ARGS, CHROMIUM, skip_without_chromium
+
+    skip_without_chromium()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+        yield b
+        b.close()

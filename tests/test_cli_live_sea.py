@@ -6,8 +6,8 @@ import json
 import numpy as np
 from typer.testing import CliRunner
 
+from dhkit.live.at_sea import at_sea_setup
 from dhkit.model.robot import load_robot
-from dhkit.sim.at_sea import at_sea_setup
 from dhkit_cli.commands.live import live_session
 from dhkit_cli.main import app
 

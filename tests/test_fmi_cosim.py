@@ -132,7 +132,7 @@ def test_bad_vessel_fmus_are_one_line_errors(tmp_path):
 
 def test_run_and_view_take_a_vessel_fmu():
     """``dhkit run/view --plant mujoco --sea fmu=...`` build their plant on the FMU's motion."""
-    from dhkit.sim.at_sea import at_sea_setup
+    from dhkit.live.at_sea import at_sea_setup
 
     robot = load_robot("knuckle")
     at_sea = at_sea_setup(robot, "mujoco", f"fmu={ship_fmu()},map={ship_map()}", "tip+winch", "earth")

@@ -2,13 +2,13 @@
 
 import numpy as np
 import pytest
-from test_viz_meshcat_view_browser import browser, node, open_page, wait_for  # noqa: F401  (browser is a fixture)
 
 import dhkit
 from dhkit.model.dh import pose
 from dhkit.sea.spectrum import SeaState, wave_components
 from dhkit.sea.vessel import VesselMotion
 from dhkit.sim.plant import MujocoPlant
+from tests.browserutil import node, open_page, wait_for
 
 pytestmark = pytest.mark.browser
 
@@ -17,7 +17,7 @@ def _translation(found) -> np.ndarray:
     return np.array(found["matrix"]).reshape(4, 4).T[:3, 3]
 
 
-def test_deck_and_robot_ride_with_the_vessel_and_the_hook_swings(browser):  # noqa: F811
+def test_deck_and_robot_ride_with_the_vessel_and_the_hook_swings(browser):
     from dhkit.viz.view_client import open_view
 
     robot = dhkit.load_robot("knuckle")
@@ -57,7 +57,7 @@ JS_SEA = """() => {
 }"""
 
 
-def sea_scene(browser, t: float = 12.0, path=None):  # noqa: F811
+def sea_scene(browser, t: float = 12.0, path=None):
     """The knuckle at sea (Hs 2.5 m, Tp 9 s, heading 150 deg, seed 1) at plant time ``t``: the hull, the
     wave surface from the plant's record and the hook; a screenshot to ``path`` if given. Returns the
     page's sea-surface heights and the record's."""
@@ -92,7 +92,7 @@ def sea_scene(browser, t: float = 12.0, path=None):  # noqa: F811
     return np.array(found["z"]), expected, found["normals"]
 
 
-def test_sea_surface_is_the_plant_record_and_the_hull_is_drawn(browser):  # noqa: F811
+def test_sea_surface_is_the_plant_record_and_the_hull_is_drawn(browser):
     z, expected, normals = sea_scene(browser)
     # the grid draws the record's components longer than four cells: within a few cm of the full record
     assert np.abs(z - expected).max() < 0.15 * np.ptp(expected)
@@ -102,7 +102,8 @@ def test_sea_surface_is_the_plant_record_and_the_hull_is_drawn(browser):  # noqa
 def main() -> None:
     """Regenerate docs/screenshots/knuckle-sea.png (the crane on its hull in the Hs 2.5 m sea)."""
     from playwright.sync_api import sync_playwright
-    from test_viz_meshcat_view_browser import ARGS, CHROMIUM, SCREENSHOTS
+
+    from tests.browserutil import ARGS, CHROMIUM, SCREENSHOTS
 
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)

@@ -183,9 +183,9 @@ async def live_session(
     ``out`` is the console for the banners (stderr when stdout carries JSON)."""
     import asyncio
 
+    from dhkit.live.at_sea import with_swing
     from dhkit.net.clients import InputClient, ViewClient
     from dhkit.net.server import ControlServer, ServerConfig
-    from dhkit.sim.at_sea import with_swing
     from dhkit.viz.view_client import run_view_async
 
     out = out or console
@@ -424,8 +424,8 @@ def register(app: typer.Typer) -> None:
         from dhkit.control.shaping import anti_sway_for
         from dhkit.devices.script import make_path
         from dhkit.errors import InvalidParameterError
+        from dhkit.live.at_sea import at_sea_setup
         from dhkit.net.config import token_from_env
-        from dhkit.sim.at_sea import at_sea_setup
         from dhkit_cli.common import load
 
         # Every option is checked before anything starts (no server, no view, no banner first).

@@ -119,9 +119,9 @@ def register(app: typer.Typer) -> None:
         from pathlib import Path
 
         from dhkit.control.actuators import SimulatedActuators
+        from dhkit.live.at_sea import at_sea_setup
         from dhkit.plc.nodes import check_endpoint, check_insecure
         from dhkit.plc.sim import PlcSimulator
-        from dhkit.sim.at_sea import at_sea_setup
 
         check_options(rate=rate, duration=duration)
         check_endpoint(endpoint)

@@ -183,9 +183,9 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Run the control server for one robot (newline-delimited JSON over TCP; see docs/protocol.md)."""
         from dhkit.control.shaping import anti_sway_for
+        from dhkit.live.at_sea import compensator_for
         from dhkit.net.config import ServerConfig, token_from_env
         from dhkit.net.server import ControlServer
-        from dhkit.sim.at_sea import compensator_for
 
         _logging(verbose)
         check_options(rate=rate, port=port, port_zero=True)
@@ -425,7 +425,7 @@ def register(app: typer.Typer) -> None:
         the_plant = None
         if plant != "kinematic" or sea is not None:
             from dhkit.errors import InvalidParameterError
-            from dhkit.sim.at_sea import at_sea_setup
+            from dhkit.live.at_sea import at_sea_setup
 
             if r is None:
                 raise InvalidParameterError(f"--plant {'mujoco' if sea else plant} needs --robot: the plant is "

@@ -1,20 +1,24 @@
-"""The keep-out zones in a real browser (headless Chromium, as tests/test_viz_meshcat_view_browser.py): the
+"""The keep-out zones in a real browser (headless Chromium, as tests/test_viz_view_client_browser.py): the
 crane's deck and bridge drawn translucent, the deck lit red after the controller stopped the jib at it.
 
 Run as a script to regenerate docs/screenshots/knuckle-keepout.png:
-``.venv/bin/python tests/test_viz_meshcat_view_keepout_browser.py``.
+``.venv/bin/python tests/test_viz_scene_zones_browser.py``.
 """
 
 from __future__ import annotations
 
 import io
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+if __name__ == "__main__":  # run as a script (the screenshots): the checkout on the path for tests.*
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
 import dhkit
-from tests.test_viz_meshcat_view_browser import (
+from tests.browserutil import (
     ARGS,
     CHROMIUM,
     SCREENSHOTS,

@@ -1,7 +1,7 @@
 """The anti-sway status in the Meshcat view: a label with the method, rope length and tuned frequency.
 
 Run as a script to regenerate docs/screenshots/knuckle-anti-sway.png:
-``.venv/bin/python tests/test_viz_meshcat_view_sway_label.py``.
+``.venv/bin/python tests/test_viz_scene_label.py``.
 """
 
 from __future__ import annotations
@@ -14,6 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+if __name__ == "__main__":  # run as a script (the screenshots): the checkout on the path for tests.*
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import dhkit
 from dhkit.control.shaping import AntiSway
@@ -116,7 +119,7 @@ def _serve_and_view(robot, meshcat_port: int, ready: list, stop: threading.Event
 
 
 def capture(browser, path: Path | None = None) -> tuple[bytes, dict]:
-    from tests.test_viz_meshcat_view_browser import node, open_page, wait_for
+    from tests.browserutil import node, open_page, wait_for
 
     robot = dhkit.load_robot("knuckle")
     ready, done, stop = [], [], threading.Event()
@@ -160,7 +163,7 @@ def test_the_view_shows_the_servers_anti_sway_status(browser):
 
 @pytest.fixture(scope="module")
 def browser():
-    from tests.test_viz_meshcat_view_browser import ARGS, CHROMIUM, skip_without_chromium
+    from tests.browserutil import ARGS, CHROMIUM, skip_without_chromium
 
     skip_without_chromium()
     from playwright.sync_api import sync_playwright
@@ -174,7 +177,7 @@ def browser():
 if __name__ == "__main__":
     from playwright.sync_api import sync_playwright
 
-    from tests.test_viz_meshcat_view_browser import ARGS, CHROMIUM
+    from tests.browserutil import ARGS, CHROMIUM
 
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)

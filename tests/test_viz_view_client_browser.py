@@ -4,7 +4,7 @@ Never ``playwright install``: the test uses ``/usr/bin/chromium`` (``scripts/ens
 installs it in ``make test``) and skips, saying why, where it is missing.
 
 Run as a script to regenerate the screenshots in docs/screenshots/:
-``.venv/bin/python tests/test_viz_meshcat_view_browser.py``.
+``.venv/bin/python tests/test_viz_view_client_browser.py``.
 """
 
 from __future__ import annotations
@@ -17,22 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import dhkit
+if __name__ == "__main__":  # run as a script (the screenshots): the checkout on the path for tests.*
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-CHROMIUM = os.environ.get("DHKIT_CHROMIUM", "/usr/bin/chromium")
-ARGS = [
-    "--headless=new",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-dev-shm-usage",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--no-first-run",
-    "--disable-default-apps",
-    "--disable-extensions",
-    "--mute-audio",
-]
-SCREENSHOTS = Path(__file__).resolve().parent.parent / "docs" / "screenshots"
+import dhkit
+from tests.browserutil import ARGS, CHROMIUM, SCREENSHOTS, chromium_missing_reason, node, open_page, wait_for
+
 # Postures that show each robot's joints bent (SI: rad, m); the crane's hook on 12 m of rope.
 POSES = {
     "knuckle": (np.radians([30.0, 35.0, -70.0, 0.0]) + np.array([0, 0, 0, 4.0]), np.array([12.0])),
@@ -50,75 +40,6 @@ POSES = {
 }
 
 pytestmark = pytest.mark.browser
-
-# A node of Meshcat's scene tree, without creating it (SceneNode.find would). Its placement is given in
-# the z-up frame of /meshcat (three.js's own world is y-up), column-major like three.js.
-JS_NODE = """(path) => {
-    const root = window.viewer.scene_tree.children["meshcat"];
-    if (root === undefined) return null;
-    let node = root;
-    for (const name of path) { node = node.children[name]; if (node === undefined) return null; }
-    root.object.updateMatrixWorld(true);
-    const inv = root.object.matrixWorld.clone().invert();
-    const m = inv.multiply(node.object.matrixWorld);
-    return {matrix: Array.from(m.elements), children: Object.keys(node.children)};
-}"""
-
-
-def chromium_missing_reason() -> str | None:
-    """Why the browser tests cannot run here, or None when they can."""
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        return "the playwright Python package is not installed (pip install 'dhkit[browser]')"
-    if not os.access(CHROMIUM, os.X_OK):
-        return (
-            f"{CHROMIUM} is missing: install Debian's chromium (scripts/ensure-chromium.sh, run by "
-            "`make test`); never `playwright install`"
-        )
-    return None
-
-
-def skip_without_chromium() -> None:
-    reason = chromium_missing_reason()
-    if reason:
-        print(f"browser test skipped: {reason}", file=sys.stderr)
-        pytest.skip(reason)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    skip_without_chromium()
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
-        yield b
-        b.close()
-
-
-def open_page(browser, url: str, viewport=(1200, 800)):
-    page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
-    page.goto(url)
-    page.wait_for_function(
-        "window.viewer !== undefined && window.viewer.scene_tree !== undefined", timeout=30_000
-    )
-    return page
-
-
-def node(page, path: list[str]):
-    return page.evaluate(JS_NODE, path)
-
-
-def wait_for(predicate, timeout: float = 20.0, what: str = "condition"):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}")
-
 
 def robot_pixels(png: bytes) -> tuple[float, tuple[int, int, int, int]]:
     """Fraction of the image in the links' yellow, and the bounding box of those pixels (x0, y0, x1, y1)."""

@@ -1,11 +1,11 @@
-"""A live run's plant (dhkit.sim.at_sea): the choices checked before anything is built, the swing feed."""
+"""A live run's plant (dhkit.live.at_sea): the choices checked before anything is built, the swing feed."""
 
 from __future__ import annotations
 
 import pytest
 
 from dhkit.errors import DHKitError
-from dhkit.sim.at_sea import at_sea_setup, compensator_for, with_swing
+from dhkit.live.at_sea import at_sea_setup, compensator_for, with_swing
 
 
 def test_the_kinematic_plant_on_fixed_ground_is_none(youbot, knuckle):
