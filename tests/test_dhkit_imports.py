@@ -104,3 +104,40 @@ def test_model_and_viz_modules_import_first_in_a_fresh_interpreter():
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split().count("ok") == len(names)
+
+
+# The layers of DESIGN.md, lowest first: a package imports only from layers below its own (the top-level
+# modules errors, jsonable, tables, parallel, signals are the floor; the package facade dhkit/__init__.py
+# may reach anything). Same-layer packages do not import each other.
+LAYERS = (
+    ("model", "sea"),
+    ("solvers",),
+    ("control",),
+    ("sim", "devices"),
+    ("net", "reports"),
+    ("viz", "plc", "sweeps", "fmi"),
+    ("live",),
+)
+
+
+def _layer(module: str) -> int:
+    parts = module.split(".")
+    if len(parts) == 2 and parts[1] not in {p for layer in LAYERS for p in layer}:
+        return -1  # a top-level module (the floor)
+    return next(i for i, layer in enumerate(LAYERS) if parts[1] in layer)
+
+
+def test_layers_import_downwards_only():
+    modules = _modules()
+    packages = {name.split(".")[1] for name, (_, package) in modules.items() if package and name.count(".") == 1}
+    assert packages == {p for layer in LAYERS for p in layer}, "a new package: give it its layer here"
+    upward = []
+    for name, (path, package) in modules.items():
+        if name == "dhkit":
+            continue
+        for target in _imports(name, path, package, modules):
+            if target == "dhkit" or target.split(".")[1] == name.split(".")[1]:
+                continue
+            if _layer(target) >= _layer(name) and not _layer(target) == _layer(name) == -1:
+                upward.append(f"{name} -> {target}")
+    assert upward == []
