@@ -285,3 +285,29 @@ def test_the_sub_chain_stage_moves_within_its_limits_and_a_hold_keeps_the_last_c
         last = out.q_sub_operator
     held = stage.run(_tick(knuckle, knuckle.home, source="hold", q_sub_last=last))
     assert np.array_equal(held.q_sub, last) and not held.qdot_sub.any()
+
+
+def test_at_sea_a_hold_keeps_the_winch_where_its_last_compensated_command_left_it(knuckle):
+    """tip+winch on a heaving vessel, then the dead man: the hold is the last rope that left (the compensated
+    one), never a jump back to the operator's rope by the whole compensation offset (2.3 cm in one tick where
+    the winch's limit allows 2 cm, before)."""
+    ctl = Controller(knuckle, mode="position")
+    ctl.set_compensation(Compensator(knuckle, "tip+winch"))
+    plant = SimulatedActuators(knuckle)
+    sub = knuckle.end_effector
+    last = None
+    for k in range(150):
+        t = k * DT
+        heave, rate = 0.8 * np.sin(2 * np.pi * t / 8.0), 0.8 * 2 * np.pi / 8.0 * np.cos(2 * np.pi * t / 8.0)
+        ctl.receive_vessel(VesselState(t, np.array([0.0, 0.0, heave, 0.0, 0.0, 0.0]),
+                                       np.array([0.0, 0.0, rate, 0.0, 0.0, 0.0])))
+        last = ctl.step(ControlInput(np.zeros(3)), plant.theta, DT, theta_sub_a=plant.theta_sub)
+        plant.step(last, DT)
+    # the winch is compensating by more than one tick of its speed: the case at stake (a jump back would show)
+    assert abs(ctl.compensation.winch_offset) > sub.velocity_limit[0] * DT
+    held = ctl.hold(plant.theta, DT, theta_sub_a=plant.theta_sub)
+    assert held.hold
+    assert np.array_equal(held.q_sub, last.q_sub) and not held.qdot_sub.any()
+    again = ctl.hold(plant.theta, DT, theta_sub_a=plant.theta_sub)  # and it holds
+    assert np.array_equal(again.q_sub, last.q_sub)
+    assert np.all(np.abs(held.q_sub - last.q_sub) <= sub.velocity_limit * DT)

@@ -3,8 +3,9 @@
 Its joints follow their own axes (``ControlInput.sub``) and, with the chain ``end_effector``, the main
 axes (``sub_axes``): in position mode to ``sub_center + sub_span * v`` at most one tick of their speed
 limits from the last command, in velocity mode at ``sub_speed * v`` from the operator's measured joints
-(at sea: the rope less the heave compensation), within the position limits. A hold keeps the last command,
-at rest. No state (the last command is the controller's memory).
+(at sea: the rope less the heave compensation), within the position limits. A hold keeps the last command
+that left, at rest: at sea the compensated winch's (holding the operator's rope instead would jump the winch
+by the whole compensation offset in one tick), while the operator's rope stays the operator's. No state (the last command is the controller's memory).
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ class SubChainStage(SetupStage):
         sub = self.setup.robot.end_effector
         if sub is None:
             return tick
-        if tick.source == "hold":
-            q = tick.q_sub_last.copy()
-            return tick.replace(q_sub=q, qdot_sub=np.zeros(sub.n), q_sub_operator=q)
+        if tick.source == "hold":  # the last command that left: at sea, the compensated winch's, else the operator's
+            at_sea = self.setup.compensation is not None and tick.winch_q_sub is not None
+            q = (tick.winch_q_sub if at_sea else tick.q_sub_last).copy()
+            return tick.replace(q_sub=q, qdot_sub=np.zeros(sub.n), q_sub_operator=tick.q_sub_last.copy())
         s, dt = tick.s, tick.dt
         driven = s.sub is not None or tick.chain == "end_effector"
         v = np.zeros(sub.n)
