@@ -51,8 +51,8 @@ class WinchStage(CompensatorStage):
     the joints can follow) plus the tracking error measured now, so it also takes up the vertical motion the
     arm's own limits leave over. It starts from the last compensated winch command (the controller's memory,
     ``tick.winch_q_sub``; velocity mode and the first tick: the measured rope). A stale or missing MRU is
-    said in the tick's reason. A hold is not compensated (the sub-chain stage holds the last compensated winch command). State:
-    the compensator's winch shaper, its gains and counters."""
+    said in the tick's reason. A hold is not compensated (the sub-chain stage holds the last compensated winch
+    command). State: the compensator's winch shaper, its gains and counters."""
 
     name = "winch"
 

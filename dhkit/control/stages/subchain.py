@@ -5,7 +5,8 @@ axes (``sub_axes``): in position mode to ``sub_center + sub_span * v`` at most o
 limits from the last command, in velocity mode at ``sub_speed * v`` from the operator's measured joints
 (at sea: the rope less the heave compensation), within the position limits. A hold keeps the last command
 that left, at rest: at sea the compensated winch's (holding the operator's rope instead would jump the winch
-by the whole compensation offset in one tick), while the operator's rope stays the operator's. No state (the last command is the controller's memory).
+by the whole compensation offset in one tick), while the operator's rope stays the operator's. No state (the
+last command is the controller's memory).
 """
 
 from __future__ import annotations
