@@ -56,6 +56,7 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
 
     from dhkit.net import protocol as proto
     from dhkit.net import server as srv
+    from dhkit.net.connection import Connection
 
     clock = time.thread_time
     ticks: list[tuple] = []  # (start monotonic, solver, controller, encode, send) CPU [s] per tick
@@ -73,7 +74,7 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
 
     proto.encode = timed(proto.encode, "encode")
     proto.command_message = timed(proto.command_message, "encode")
-    send = srv._Client.send
+    send = Connection.send
 
     def timed_send(self, message, *, droppable=True):
         t, e = clock(), acc["encode"]
@@ -82,7 +83,7 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
         finally:  # an encode inside (a dict message) is serialisation, not the socket's
             acc["send"] += clock() - t - (acc["encode"] - e)
 
-    srv._Client.send = timed_send
+    Connection.send = timed_send
     control = srv.ControlServer._control
 
     def timed_control(self, call):  # in the solver thread: its own CPU clock
@@ -100,12 +101,12 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
     srv.ControlServer._control = timed_control
     tick = srv.ControlServer._tick
 
-    async def timed_tick(self, loop, dt):
+    async def timed_tick(self, dt):
         if cpu0[0] is None:
             cpu0[0] = (time.monotonic(), time.process_time())
         start = time.monotonic()
         before = dict(acc)
-        await tick(self, loop, dt)
+        await tick(self, dt)
         spent = (acc[k] - before[k] for k in ("solver", "control", "encode", "send"))
         ticks.append((start, time.process_time(), *spent))
 

@@ -9,7 +9,7 @@ from dhkit.control.mapping import Mapping
 from dhkit.devices.script import default_period
 from dhkit.devices.sources import scripted_source
 from dhkit.jsonable import jsonable
-from dhkit.net.protocol import robot_info
+from dhkit.net.robot_wire import robot_info
 
 
 def _welcome(robot):

@@ -44,17 +44,17 @@ def test_500hz_memetic_ur5e_drives_the_view_and_the_table_builds(ur5e, loop_benc
 
     async def main():
         server = ControlServer(ur5e, solver="memetic", config=ServerConfig(port=0, rate=500.0))
+        ticks = []
+        tick = server._tick
+
+        async def timed_tick(dt):  # the tick times the table's interval columns need (before start: the loop
+            ticks.append((time.monotonic(), 0.0, 0.0, 0.0, 0.0, 0.0))  # takes the method when it starts)
+            await tick(dt)
+
+        server._tick = timed_tick
         await server.start()
         try:
             port = server.address[1]
-            ticks = []
-            tick = server._tick
-
-            async def timed_tick(loop, dt):  # the tick times the table's interval columns need
-                ticks.append((time.monotonic(), 0.0, 0.0, 0.0, 0.0, 0.0))
-                await tick(loop, dt)
-
-            server._tick = timed_tick
             out = await loop_bench.drive_rows(ur5e, port, 500.0, rows, 1.0)
             return out, np.array(ticks), dict(server.stats)
         finally:

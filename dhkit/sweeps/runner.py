@@ -157,10 +157,19 @@ def write_cell(out: Path, rows: dict[str, list]) -> Path:
 
     key = rows["key"][0]
     path = cell_path(out, key)
-    tmp = path.with_name(f".{key}.{os.getpid()}.tmp")
-    pq.write_table(pa.table(rows, schema=_schema()), tmp)
-    os.replace(tmp, path)
+    _write_atomically(pq, pa.table(rows, schema=_schema()), path, path.with_name(f".{key}.{os.getpid()}.tmp"))
     return path
+
+
+def _write_atomically(pq, table, path: Path, tmp: Path) -> None:
+    """``table`` to ``tmp``, then renamed to ``path``; interrupted (Ctrl-C, an error), the half-written
+    temporary goes, so a folder holds whole cells only."""
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def finished_keys(out: Path) -> set[str]:
@@ -225,9 +234,7 @@ def write_results(out: Path, study: Study, cells: list[Cell]) -> Path:
             values = [None if v is None else str(v) for v in values]
         table = table.append_column(f"param_{name}", pa.array(values))
     path = out / "results.parquet"
-    tmp = out / f".results.{os.getpid()}.tmp"
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    _write_atomically(pq, table, path, out / f".results.{os.getpid()}.tmp")
     return path
 
 
