@@ -42,3 +42,27 @@ def test_a_solve_that_overruns_is_reported_once_per_period_and_its_answer_still_
             thread.shutdown()
 
     assert asyncio.run(main()) == "answer" and len(overruns) >= 3
+
+
+def test_the_slot_loop_stops_when_cancelled_as_an_input_wakes_it():
+    """The server's stop cancels the loop; an input setting the wake event in the same moment must not swallow
+    that cancel (Python 3.11's asyncio.wait_for did: the loop ran on and stop waited for it, 60 s in tests)."""
+    import asyncio
+
+    from dhkit.net.ticker import run_slots
+
+    async def main():
+        wake, ticks = asyncio.Event(), []
+
+        async def tick(dt):
+            ticks.append(dt)
+
+        task = asyncio.create_task(run_slots(10.0, wake, tick))  # long slots: it waits on the event
+        await asyncio.sleep(0.05)
+        assert len(ticks) == 1  # the first slot, then waiting
+        wake.set()
+        task.cancel()
+        done, _ = await asyncio.wait({task}, timeout=5.0)  # a hang guard, not a timing
+        return task in done and task.cancelled()
+
+    assert asyncio.run(main())

@@ -33,9 +33,11 @@ async def run_slots(period: float, wake: asyncio.Event, tick: Callable[[float], 
             if now < slot - period:  # an early tick already took the slot before this one
                 await asyncio.sleep(slot - period - now)
             if not wake.is_set():
-                try:
-                    await asyncio.wait_for(wake.wait(), max(0.0, slot - time.monotonic()))
-                except asyncio.TimeoutError:
+                try:  # asyncio.timeout, not wait_for: Python 3.11's wait_for may swallow the loop's cancel when
+                    # the event is set at the same moment, and the server's stop then waits for ever
+                    async with asyncio.timeout(max(0.0, slot - time.monotonic())):
+                        await wake.wait()
+                except TimeoutError:
                     pass
         now = time.monotonic()
         slot_index = int((now - t0) / period) + 1 if now >= slot else slot_index + 1
