@@ -54,6 +54,7 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
     """``dhkit serve`` with a clock around each stage; the per-tick figures to ``stats_path`` at exit."""
     import atexit
 
+    from dhkit.net import codec
     from dhkit.net import protocol as proto
     from dhkit.net import server as srv
     from dhkit.net.connection import Connection
@@ -72,7 +73,7 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
                 acc[key] += clock() - t
         return wrapper
 
-    proto.encode = timed(proto.encode, "encode")
+    codec.encode = timed(codec.encode, "encode")
     proto.command_message = timed(proto.command_message, "encode")
     send = Connection.send
 

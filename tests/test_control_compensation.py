@@ -123,11 +123,12 @@ def test_cli_sea_report_writes_the_documented_keys(tmp_path):
 
 def test_vessel_message_round_trip_and_bad_fields():
     from dhkit.errors import ProtocolError
+    from dhkit.net import codec
     from dhkit.net import protocol as proto
 
     dims = proto.Dimensions(n=4, m=1)
     state = VesselState(1.5, np.array([0.1, 0.2, 1.0, 0.05, -0.02, 3.0]), np.arange(6) * 0.1)
-    line = proto.encode(proto.vessel_message(state)).rstrip(b"\n")
+    line = codec.encode(proto.vessel_message(state)).rstrip(b"\n")
     msg = proto.parse_line(line, dims)
     assert isinstance(msg, proto.VesselMsg) and np.allclose(msg.pose, state.pose) and msg.t == 1.5
     assert np.allclose(msg.velocity, state.velocity)

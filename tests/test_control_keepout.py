@@ -181,12 +181,13 @@ def test_at_sea_the_vessel_zones_stay_fixed_in_the_base_frame():
 
 
 def test_the_zone_travels_in_the_command_message(walled):
+    from dhkit.net import codec
     from dhkit.net import protocol as proto
 
     q0 = np.radians([0.0, 60.0, -90.0])
     _, _, cmds, _ = _drive(walled, [1.0, 0.0, -0.3], 150, q0=q0)
     cut = next(c for c in cmds if c.keepout)
-    msg = proto.decode_line(proto.encode(proto.command_message(cut, seq=1, input_seq=None, state_seq=None)))
+    msg = codec.decode_line(codec.encode(proto.command_message(cut, seq=1, input_seq=None, state_seq=None)))
     assert msg["keepout"] == "wall" and proto.command_from_message(msg).keepout == "wall"
     free = proto.command_message(cmds[0], seq=2, input_seq=None, state_seq=None)
     assert "keepout" not in free and proto.command_from_message(free).keepout is None

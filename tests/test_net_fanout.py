@@ -14,7 +14,7 @@ import pytest
 from netutil import make_certificate, run, server_for
 
 from dhkit.errors import InvalidParameterError
-from dhkit.net import auth, fanout
+from dhkit.net import auth, codec, fanout
 from dhkit.net import protocol as proto
 from dhkit.net.clients import ConnectionRefused, InputClient, ViewClient
 from dhkit.net.server import ServerConfig
@@ -36,7 +36,7 @@ async def raw_view(server, *, feedback=False, name="watcher", small_buffer=False
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     sock.connect(server.address)
     reader, writer = await asyncio.open_connection(sock=sock)
-    writer.write(proto.encode({"type": "hello", "version": 1, "role": "view", "feedback": feedback, "name": name}))
+    writer.write(codec.encode({"type": "hello", "version": 1, "role": "view", "feedback": feedback, "name": name}))
     await writer.drain()
     return reader, writer
 
@@ -53,8 +53,8 @@ async def count_commands(reader, seqs: list):
 
 def test_the_driving_view_gets_every_tick_and_each_tick_is_serialised_once(youbot, monkeypatch):
     encoded = []
-    real_encode = proto.encode
-    monkeypatch.setattr(proto, "encode", lambda m: encoded.append(m.get("type")) or real_encode(m))
+    real_encode = codec.encode
+    monkeypatch.setattr(codec, "encode", lambda m: encoded.append(m.get("type")) or real_encode(m))
 
     async def main():
         async with server_for(youbot, rate=100.0, watch_rate=10.0) as server:

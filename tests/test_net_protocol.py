@@ -9,6 +9,7 @@ import pytest
 
 from dhkit.control import ControlInput
 from dhkit.errors import ProtocolError
+from dhkit.net import codec
 from dhkit.net import protocol as proto
 
 DIMS = proto.Dimensions(n=4, m=1)  # the knuckle crane: 4 arm joints, a 1-joint winch
@@ -109,15 +110,15 @@ def test_sub_chain_fields_on_a_robot_without_one():
 
 def test_line_limit_and_nesting():
     with pytest.raises(ProtocolError, match="over the limit"):
-        proto.decode_line(b" " * (proto.MAX_LINE + 1))
+        codec.decode_line(b" " * (codec.MAX_LINE + 1))
     with pytest.raises(ProtocolError):
-        proto.decode_line(b"[" * 100000 + b"]" * 100000)
+        codec.decode_line(b"[" * 100000 + b"]" * 100000)
 
 
 def test_encode_round_trip_is_strict_json():
     s = ControlInput(axes=[0.1, -0.2, 0.3], buttons=(True,), sub=[0.5], mode="velocity")
-    line = proto.encode(proto.input_message(s, seq=9))
+    line = codec.encode(proto.input_message(s, seq=9))
     assert line.endswith(b"\n") and b"\n" not in line[:-1]
     back = proto.parse_line(line[:-1], DIMS)
     assert back.seq == 9 and back.input.sub.tolist() == [0.5] and back.input.buttons == (True,)
-    assert json.loads(proto.encode({"x": float("nan"), "y": np.float32(1.5)})) == {"x": None, "y": 1.5}
+    assert json.loads(codec.encode({"x": float("nan"), "y": np.float32(1.5)})) == {"x": None, "y": 1.5}

@@ -15,6 +15,7 @@ from netutil import run, server_for
 import dhkit
 from dhkit.control import ControlInput
 from dhkit.errors import InvalidParameterError
+from dhkit.net import codec
 from dhkit.net import protocol as proto
 from dhkit.net.clients import InputClient, RobotMismatch, ViewClient
 from dhkit.net.connection import MAX_ERRORS
@@ -35,7 +36,7 @@ async def until(predicate, timeout: float = WAIT):
 
 async def open_raw(server, hello):
     reader, writer = await asyncio.open_connection(*server.address)
-    writer.write(proto.encode(hello))
+    writer.write(codec.encode(hello))
     await writer.drain()
     while (await read(reader))["type"] != "welcome":
         pass
@@ -65,7 +66,7 @@ def test_a_burst_of_bad_lines_gets_one_error_each_even_with_a_small_queue(youbot
             await writer.drain()
             errors = await read_errors(reader, 150)
             assert all(not e["fatal"] and "malformed JSON" in e["message"] for e in errors)
-            writer.write(proto.encode({"type": "ping", "id": 1}))  # still connected and answering
+            writer.write(codec.encode({"type": "ping", "id": 1}))  # still connected and answering
             await writer.drain()
             while (await read(reader))["type"] != "pong":
                 pass
@@ -83,7 +84,7 @@ def test_too_many_errors_in_a_row_disconnect_with_a_final_fatal_error(youbot):
                 writer.write(b"[]\n" * (MAX_ERRORS - 56))
                 await writer.drain()
                 await read_errors(reader, MAX_ERRORS - 56)
-                writer.write(proto.encode({"type": "ping", "id": 7}))
+                writer.write(codec.encode({"type": "ping", "id": 7}))
                 await writer.drain()
                 while (await read(reader))["type"] != "pong":
                     pass
@@ -113,8 +114,8 @@ def test_over_long_lines_say_what_the_protocol_doc_says(youbot):
             return first, second
 
     first, second = run(main())
-    assert first == second == proto.line_limit_message(1024)
-    assert f"`{proto.line_limit_message(proto.MAX_LINE)}`" in DOC.read_text()
+    assert first == second == codec.line_limit_message(1024)
+    assert f"`{codec.line_limit_message(codec.MAX_LINE)}`" in DOC.read_text()
 
 
 def test_no_resumed_status_at_startup_only_after_a_dead_man_hold(youbot):
@@ -139,13 +140,13 @@ def test_a_state_outside_the_joint_limits_is_refused_and_not_taken(knuckle):
     async def main():
         async with server_for(knuckle) as server:
             reader, writer = await open_raw(server, VIEW_HELLO)
-            writer.write(proto.encode({"type": "state", "theta_a": [0, 0, 0, 100]}))
+            writer.write(codec.encode({"type": "state", "theta_a": [0, 0, 0, 100]}))
             await writer.drain()
             err = (await read_errors(reader, 1))[0]
             assert err["field"] == "theta_a[3]" and "telescope" in err["message"] and "[0, 8]" in err["message"]
             assert server.session.state is None  # not the robot's state
             inside = knuckle.clamp(knuckle.home)
-            writer.write(proto.encode({"type": "state", "theta_a": inside.tolist()}))
+            writer.write(codec.encode({"type": "state", "theta_a": inside.tolist()}))
             await writer.drain()
             await until(lambda: server.session.state is not None)
             np.testing.assert_allclose(server.session.state.theta_a, inside)

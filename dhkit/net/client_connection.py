@@ -11,6 +11,7 @@ import os
 import ssl
 
 from dhkit.errors import DHKitError, InvalidParameterError
+from dhkit.net import codec
 from dhkit.net import protocol as proto
 from dhkit.net.config import check_port
 
@@ -98,7 +99,7 @@ class ClientConnection:
             }
         try:
             self.reader, self.writer = await asyncio.wait_for(
-                asyncio.open_connection(self.host, self.port, limit=proto.MAX_LINE * 4, **tls), timeout
+                asyncio.open_connection(self.host, self.port, limit=codec.MAX_LINE * 4, **tls), timeout
             )
         except ssl.SSLCertVerificationError as exc:
             raise ConnectionRefused(
@@ -142,7 +143,7 @@ class ClientConnection:
         if self.writer is None or self.writer.is_closing():
             raise ServerClosed(f"{self.host}:{self.port} closed the connection")
         try:
-            self.writer.write(proto.encode(message))
+            self.writer.write(codec.encode(message))
             await self.writer.drain()
         except (ConnectionError, OSError) as exc:
             raise ServerClosed(f"{self.host}:{self.port} closed the connection ({exc})") from None
@@ -156,7 +157,7 @@ class ClientConnection:
         if not line:
             return None
         try:
-            return proto.decode_line(line.rstrip(b"\r\n"))
+            return codec.decode_line(line.rstrip(b"\r\n"))
         except DHKitError as exc:
             log.warning("unreadable message from the server: %s", exc)
             return {"type": "error", "field": None, "message": f"unreadable server message: {exc}"}
@@ -165,7 +166,7 @@ class ClientConnection:
         if self.writer is None:
             return
         try:
-            self.writer.write(proto.encode({"type": "bye"}))
+            self.writer.write(codec.encode({"type": "bye"}))
             await self.writer.drain()
         except (ConnectionError, OSError, RuntimeError):
             pass

@@ -20,6 +20,7 @@ from dhkit.control.actuators import SimulatedActuators
 from dhkit.control.mapping import ControlInput
 from dhkit.errors import DHKitError, InvalidParameterError
 from dhkit.jsonable import jsonable
+from dhkit.net import codec
 from dhkit.net import protocol as proto
 from dhkit.net.client_connection import ClientConnection, ConnectionRefused, ServerClosed, closed_reason
 from dhkit.net.config import DEFAULT_HOST, DEFAULT_PORT, check_duration, check_rate
@@ -106,7 +107,7 @@ class InputClient:
 
     async def send_raw(self, message: dict | bytes) -> None:
         """Send any message or raw bytes (tests of the server's validation)."""
-        data = message if isinstance(message, bytes) else proto.encode(message)
+        data = message if isinstance(message, bytes) else codec.encode(message)
         self._conn.writer.write(data)
         await self._conn.writer.drain()
 

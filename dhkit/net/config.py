@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dhkit.errors import InvalidParameterError
-from dhkit.net import protocol as proto
+from dhkit.net import codec
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
@@ -48,7 +48,7 @@ class ServerConfig:
     record: str | None = None
     time_budget: float | None = None
     view_queue: int = VIEW_QUEUE
-    max_line: int = proto.MAX_LINE
+    max_line: int = codec.MAX_LINE
     watch_rate: float = DEFAULT_WATCH_RATE
     max_clients: int = DEFAULT_MAX_CLIENTS
     tls_cert: str | None = None

@@ -14,6 +14,7 @@ import ssl
 from collections.abc import Callable
 
 from dhkit.errors import ProtocolError
+from dhkit.net import codec
 from dhkit.net import protocol as proto
 from dhkit.net.session_core import Peer
 
@@ -66,7 +67,7 @@ class Connection(Peer):
         waiting drops the oldest droppable one."""
         if self.closing:
             return
-        data = message if isinstance(message, bytes) else proto.encode(message)
+        data = message if isinstance(message, bytes) else codec.encode(message)
         transport = getattr(self.writer, "transport", None)
         if (
             not self._items
@@ -232,7 +233,7 @@ class Connection(Peer):
                 nl = buffer.find(b"\n")
                 if nl < 0:
                     if len(buffer) > limit and not skipping:
-                        on_error(self, ProtocolError(proto.line_limit_message(limit)))
+                        on_error(self, ProtocolError(codec.line_limit_message(limit)))
                         skipping = True
                     if skipping:
                         buffer = b""
@@ -242,7 +243,7 @@ class Connection(Peer):
                     skipping = False
                     continue
                 if len(line) > limit:
-                    on_error(self, ProtocolError(proto.line_limit_message(limit)))
+                    on_error(self, ProtocolError(codec.line_limit_message(limit)))
                     continue
                 line = line.strip()
                 if line:
@@ -260,7 +261,7 @@ class Connection(Peer):
 async def refuse(writer, message: str) -> None:
     """Say one fatal error to a connection never served (the server is full) and close it."""
     try:
-        writer.write(proto.encode(proto.error_message(message, fatal=True)))
+        writer.write(codec.encode(proto.error_message(message, fatal=True)))
         writer.close()
         await asyncio.wait_for(writer.wait_closed(), 0.5)
     except (ConnectionError, OSError, asyncio.TimeoutError):

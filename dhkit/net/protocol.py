@@ -3,38 +3,31 @@
 Every line is one JSON object with a ``type``. :func:`parse_line` turns bytes into a validated,
 typed message or raises :class:`~dhkit.errors.ProtocolError` naming the field that was wrong; the
 server answers that with an ``error`` message and keeps serving. docs/protocol.md documents every
-message with examples; this module is its executable form (its field checks are
+message with examples; this module is its executable form (its line codec is
+:mod:`dhkit.net.codec`, its field checks
 :mod:`dhkit.net.fields`, the robot a welcome describes :mod:`dhkit.net.robot_wire`).
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import orjson
 
 from dhkit.control.mapping import CHAINS, MODES, ControlInput
 from dhkit.errors import ProtocolError
-from dhkit.jsonable import jsonable
+from dhkit.net.codec import decode_line
 from dhkit.net.fields import MAX_AXES, boolean, integer, is_number, kind_of, numbers, sender_time, string
 
 PROTOCOL_VERSION = 1
-MAX_LINE = 65536  # [bytes] a longer line is answered with an error and skipped
 MAX_BUTTONS = 32
 ROLES = ("input", "view")
 CLIENT_TYPES = ("hello", "input", "state", "mapping", "ping", "bye", "vessel", "swing")
 
 
 STATE_TOLERANCE = 0.01  # a reported joint may be this fraction of its range outside its limits (sensor noise)
-
-
-def line_limit_message(limit: int = MAX_LINE) -> str:
-    """The one text for an over-long line (the server and docs/protocol.md say exactly this)."""
-    return f"line is over the limit of {limit} bytes; skipped"
 
 
 @dataclass(frozen=True)
@@ -117,34 +110,6 @@ class Bye:
 
 
 # ---- parsing ----------------------------------------------------------------------------------------
-def _reject_constant(name: str):
-    raise ProtocolError(f"{name} is not allowed; every number must be finite")
-
-
-_DECODER = json.JSONDecoder(parse_constant=_reject_constant)
-
-
-def decode_line(line: bytes) -> dict:
-    """One line (without its newline) as a JSON object; NaN, Infinity and non-objects are refused."""
-    if len(line) > MAX_LINE:
-        raise ProtocolError(line_limit_message(MAX_LINE))
-    try:
-        text = line.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ProtocolError(f"line is not UTF-8 (byte {exc.start})") from None
-    try:
-        obj = _DECODER.decode(text)  # one decoder: json.loads(text, parse_constant=...) builds one per call
-    except json.JSONDecodeError as exc:
-        raise ProtocolError(f"malformed JSON at column {exc.colno}: {exc.msg}") from None
-    except RecursionError:
-        raise ProtocolError("JSON nested too deeply") from None
-    except ValueError as exc:  # an integer literal of more than 4300 digits (Python's int limit)
-        raise ProtocolError(f"a number is too long ({exc})") from None
-    if not isinstance(obj, dict):
-        raise ProtocolError(f"a message is a JSON object with a 'type', got a {type(obj).__name__}")
-    return obj
-
-
 def parse_line(line: bytes, dims: Dimensions):
     """Bytes of one line to a typed message (:class:`Hello`, :class:`InputMsg`, ...)."""
     return parse_message(decode_line(line), dims)
@@ -372,24 +337,6 @@ _PARSERS = {
 
 
 # ---- server messages ----------------------------------------------------------------------------------
-def _plain(value):
-    """orjson's fallback for numpy values: what :func:`jsonable` makes of them (arrays via ``tolist``)."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError
-
-
-def encode(message: dict) -> bytes:
-    """One message as a line: compact JSON, finite numbers only (NaN would break strict readers)."""
-    try:  # orjson writes NaN/inf as null like jsonable, 20x faster; what it cannot take goes the long way
-        return orjson.dumps(message, default=_plain, option=orjson.OPT_APPEND_NEWLINE)
-    except TypeError:
-        pass
-    return json.dumps(jsonable(message), separators=(",", ":"), allow_nan=False).encode("utf-8") + b"\n"
-
-
 def error_message(exc: ProtocolError | str, *, fatal: bool = False) -> dict:
     if isinstance(exc, ProtocolError):
         return {"type": "error", "field": exc.field, "message": exc.reason, "fatal": fatal}

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dhkit.net.protocol import MAX_LINE, robot_fingerprint
+from dhkit.net.codec import MAX_LINE
+from dhkit.net.protocol import robot_fingerprint
 
 ROBOT_FILE_MAX = 3 * MAX_LINE  # [bytes] the largest robot file a welcome carries (a client reads 4 x MAX_LINE a line)
 

@@ -42,6 +42,7 @@ import time
 from dhkit.control.controller import Command, Controller
 from dhkit.control.mapping import Mapping
 from dhkit.errors import DHKitError, InvalidParameterError, ProtocolError
+from dhkit.net import codec
 from dhkit.net import protocol as proto
 from dhkit.net import session_core as core
 from dhkit.net.auth import TokenGate
@@ -419,7 +420,7 @@ class ControlServer:
         """Serialise the tick once; the driving view first and every tick, then the watchers due."""
         seq = self.session.next_seq()
         msg = proto.command_message(cmd, seq=seq, input_seq=call.input_seq, state_seq=call.state_seq, stale=stale)
-        self._fanout.send(proto.encode(msg), seq, self.session.state_from, self.session.views, time.monotonic(),
+        self._fanout.send(codec.encode(msg), seq, self.session.state_from, self.session.views, time.monotonic(),
                           self._drop_watcher)
         if self._recorder:
             self._recorder.write("command", command=msg, call=None if stale else call.record())
