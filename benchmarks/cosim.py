@@ -44,7 +44,6 @@ def main() -> None:
     ap.add_argument("--zones-only", action="store_true", help="only the knuckle as shipped (with its zones)")
     args = ap.parse_args()
     console = Console()
-    sea_module.SETTLE = 0.0  # the in-process loop from t = 0, as the co-simulation records it
     knuckle = load_robot("knuckle")
     robots = [("knuckle", knuckle)]
     if not args.zones_only:
@@ -65,7 +64,7 @@ def table(console, label, robot, args) -> None:
 
     def in_process(d):
         return lambda: sea_module.run_at_sea(robot, SeaState(HS, TP), compensation="tip+winch", duration=d,
-                                             seed=args.seed, dt=STEP)
+                                             seed=args.seed, dt=STEP, settle=0.0)  # from t = 0, as cosim records
 
     def cosim(engine, d):
         return lambda: run_case(robot, case, duration=d, engine=engine, compensation="tip+winch")
