@@ -5,6 +5,7 @@ Run: ``.venv/bin/python benchmarks/fk.py`` (or ``make bench``). Prints µs per c
 
 from __future__ import annotations
 
+import argparse
 import timeit
 
 import numpy as np
@@ -38,13 +39,16 @@ def time_robot(robot, rng) -> tuple[float, ...]:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", default="", help="comma-separated robot names (default: every shipped robot)")
+    args = ap.parse_args()
     table = Table(title="Forward kinematics, µs per call (best of 7 repeats)")
     # pin fk: Robot.fk (checks q, returns 4x4); pin raw: forwardKinematics + updateFramePlacement alone;
     # np: the vectorised numpy chain (Robot.fk_batch), for 1 and for 125 configurations (a GA population).
     for col in ("robot", "joints", "pin fk", "pin raw", "np 1", "np 125", "np 125 / cfg", "np jac 125"):
         table.add_column(col, justify="right")
     rng = np.random.default_rng(0)
-    for name in dhkit.shipped_robots():
+    for name in [r for r in args.robots.split(",") if r] or dhkit.shipped_robots():
         robot = dhkit.load_robot(name)
         table.add_row(name, str(robot.n), *(f"{t:.2f}" if i == 4 else f"{t:.1f}"
                                             for i, t in enumerate(time_robot(robot, rng))))
