@@ -6,22 +6,25 @@ import json
 import numpy as np
 from typer.testing import CliRunner
 
+from dhkit.devices.sources import scripted_source
 from dhkit.live.at_sea import at_sea_setup
+from dhkit.live.session import run_session
 from dhkit.model.robot import load_robot
-from dhkit_cli.commands.live import live_session
+from dhkit.net.config import ServerConfig
 from dhkit_cli.main import app
 
 
 def test_run_at_sea_headless_compensates_with_the_plants_mru():
     robot = load_robot("knuckle")
     at_sea = at_sea_setup(robot, "kinematic", "hs=2.5,tp=9,seed=4", "tip+winch", "earth")
-    summary = asyncio.run(live_session(
-        robot, device="script", why="test", solver="dls", mode="position", rate=50.0, host="127.0.0.1", port=0,
-        token=None, duration=3.0, lag=None, meshcat_host="127.0.0.1", meshcat_port=None, path="circle",
-        radius=0.1, period=None, joystick_index=0, profile=None, profiles_file=None, headless=True, quiet=True,
-        at_sea=at_sea))
+
+    def demo(welcome):
+        return scripted_source(welcome, path="circle", mode="position", radius=0.1, period=None, duration=3.0)
+
+    run = asyncio.run(run_session(robot, demo, solver="dls", mode="position", duration=3.0, at_sea=at_sea,
+                                  config=ServerConfig(host="127.0.0.1", port=0, rate=50.0)))
     plant, comp = at_sea.plant, at_sea.compensator
-    assert summary["stats"]["errors"] == 0 and summary["at_sea"].startswith("Hs 2.5 m")
+    assert run.stats["errors"] == 0 and at_sea.description.startswith("Hs 2.5 m")
     assert plant.t > 2.0 and np.any(np.abs(plant.mru().pose) > 1e-3)  # the vessel moved the base
     assert comp.ticks > 50 and comp.stale_ticks < comp.ticks  # the controller compensated, fed by the MRU
     assert comp.status(comp._received).state == "active"

@@ -354,7 +354,7 @@ def test_mapping_changes_at_run_time(youbot):
 
 def test_recording_replays_the_same_commands(knuckle, tmp_path):
     """Commands re-run offline from the recording equal the served ones (1e-9 rad or m)."""
-    from dhkit.net.session import run_local_async
+    from dhkit.live.session import run_local_async
 
     record = tmp_path / "rec.jsonl"
 

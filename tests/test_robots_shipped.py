@@ -220,7 +220,7 @@ def test_every_new_robot_in_a_grid_report(tmp_path):
 @pytest.mark.parametrize("name", NEW)
 def test_every_new_robot_is_served_and_viewed(name):
     from dhkit.devices.script import make_path
-    from dhkit.net.session import run_local
+    from dhkit.live.session import run_local
 
     r = dhkit.load_robot(name)
     res = run_local(r, make_path("circle", radius=0.05, period=2.0), duration=1.0, rate=50.0)

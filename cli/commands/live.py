@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 import time
-from contextlib import ExitStack, contextmanager
+from contextlib import contextmanager
 from typing import Annotated
 
 import typer
@@ -27,10 +27,6 @@ from dhkit_cli.commands.serve import (
     weights_option,
 )
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, print_json, solver_from_spec
-
-RUN_DRAW_RATE = 20.0  # [Hz] dhkit run: the view draws in the control loop's process (`dhkit view`: 30 Hz)
-SWITCH_INTERVAL = 0.001  # [s] dhkit run: how long a thread waits for the GIL before asking the holder for it
-
 
 # ---- input devices -----------------------------------------------------------------------------------------
 
@@ -149,182 +145,68 @@ def open_device(
         raise InvalidParameterError(f"device '{device}' is not one of joystick, keyboard")
 
 
-async def live_session(
-    robot,
-    *,
-    device: str,
-    why: str,
-    solver,
-    mode: str,
-    rate: float,
-    host: str,
-    port: int,
-    token: str | None,
-    duration: float | None,
-    lag: float | None,
-    meshcat_host: str,
-    meshcat_port: int | None,
-    path: str,
-    radius: float,
-    period: float | None,
-    joystick_index: int,
-    profile: str | None,
-    profiles_file: str | None,
-    headless: bool,
-    quiet: bool,
-    out=None,
-    at_sea=None,
-    tls_cert: str | None = None,
-    tls_key: str | None = None,
-    anti_sway=None,
-) -> dict:
-    """Server, view (Meshcat, or headless) and input in one event loop; returns a summary.
-
-    ``out`` is the console for the banners (stderr when stdout carries JSON)."""
-    import asyncio
-
-    from dhkit.live.at_sea import with_swing
-    from dhkit.net.clients import InputClient, ViewClient
-    from dhkit.net.server import ControlServer, ServerConfig
-    from dhkit.viz.view_client import run_view_async
+def run_live(robot, *, device: str, why: str, solver, mode: str, rate: float, host: str, port: int, token: str | None,
+             duration: float | None, lag: float | None, meshcat_host: str, meshcat_port: int | None, path: str,
+             radius: float, period: float | None, joystick_index: int, profile: str | None, profiles_file: str | None,
+             headless: bool, quiet: bool, out=None, at_sea=None, tls_cert: str | None = None,
+             tls_key: str | None = None, anti_sway=None) -> dict | None:
+    """``dhkit run``'s session (:func:`dhkit.live.session.run_session`) with its banners; returns the summary
+    (None after Ctrl-C). ``out`` is the console for the banners (stderr when stdout carries JSON)."""
+    from dhkit.live.session import SWITCH_INTERVAL, MeshcatOptions, run_session
+    from dhkit.net.config import ServerConfig
 
     out = out or console
+    summary: dict = {"robot": robot.name, "input": device, "why": why}
+    if at_sea is not None:
+        summary["at_sea"] = at_sea.description
+    if anti_sway is not None:
+        summary["anti_sway"] = anti_sway.method
+        if at_sea is None and not quiet:  # with a plant, the server's 'anti_sway' status events print the tuning
+            out.print(f"[cyan]{anti_sway.describe()}[/] (retuned from the winch each tick)", highlight=False)
 
     def status(msg: dict) -> None:
         if not quiet and msg.get("type") == "status" and msg.get("event") != "stopping":
             out.print(f"[cyan]server[/]: {msg.get('message')}", highlight=False)
 
-    import sys
+    def listening(server) -> None:
+        h, p = server.address
+        summary["server"] = f"{h}:{p}"
+        out.print(
+            f"[bold]dhkit run[/]: {robot.name} ({robot.n} joints) with {server.controller.solver.name} "
+            f"at {rate:g} Hz; server on {h}:{p}" + (" (token required)" if token else "")
+        )
 
-    # Server, view (its Meshcat drawer thread, the plant) and input share this process and its GIL: the
-    # solver's worker thread gets it back within 1 ms, not Python's default 5 ms (a tick is 20 ms at 50 Hz).
-    sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
-    import logging
+    def ready(url: str) -> None:
+        out.print(f"[bold green]Meshcat view: {url}[/]", highlight=False)
 
-    # the server logs its notices (out of reach, falling behind) for `dhkit serve`; here status() prints them
-    logging.getLogger("dhkit.net.server").addFilter(lambda record: not hasattr(record, "notice"))
-    config = ServerConfig(host=host, port=port, rate=rate, token=token, tls_cert=tls_cert, tls_key=tls_key)
-    if tls_cert:  # this process's own view and input trust the server's certificate (self-signed)
-        import os
+    def started(source) -> None:
+        out.print(f"input: {source.description}, {why}. Ctrl-C stops.", highlight=False)
 
-        from dhkit.net.client_connection import TLS_CA_ENV
+    def session(make_source):
+        config = ServerConfig(host=host, port=port, rate=rate, token=token, tls_cert=tls_cert, tls_key=tls_key)
+        return run_session(
+            robot, make_source, solver=solver, mode=mode, config=config, duration=duration, lag=lag, at_sea=at_sea,
+            anti_sway=anti_sway, meshcat=None if headless else MeshcatOptions(meshcat_host, meshcat_port),
+            input_name=f"dhkit run ({device})", switch_interval=SWITCH_INTERVAL, on_server=listening,
+            on_ready=ready, on_input=started, on_status=status)
 
-        os.environ.setdefault(TLS_CA_ENV, tls_cert)
-    server = ControlServer(robot, solver=solver, mode=mode, config=config)
-    summary: dict = {"robot": robot.name, "input": device, "why": why}
-    plant = on_vessel = None
-    if at_sea is not None:  # the MuJoCo plant as the view's joints; its MRU feeds the controller in-process
-        plant = at_sea.plant
-        if at_sea.compensator is not None:
-            server.controller.set_compensation(at_sea.compensator)
-            on_vessel = server.controller.receive_vessel
-        summary["at_sea"] = at_sea.description
-    if anti_sway is not None:  # shaping retunes from the winch; feedback reads the plant's hook swing in-process
-        server.controller.set_anti_sway(anti_sway)
-        summary["anti_sway"] = anti_sway.method
-        if plant is not None:
-            # the tuning is printed from the server's 'anti_sway' status events (status() above)
-            on_vessel = with_swing(server.controller, plant, on_vessel)
-        elif not quiet:
-            out.print(f"[cyan]{anti_sway.describe()}[/] (retuned from the winch each tick)", highlight=False)
-    view_task = waiter = None
-    with ExitStack() as stack:
-        device_cm = None
-        if device in ("joystick", "keyboard"):  # first: a missing device fails before anything starts
-            device_cm = stack.enter_context(
-                open_device(
-                    device,
-                    robot=robot,
-                    joystick_index=joystick_index,
-                    profile=profile,
-                    profiles_file=profiles_file,
-                )
-            )
-        bound_host, bound_port = await server.start()
-        try:
-            # Clients on this machine reach a server bound to every interface through the loopback.
-            local = "127.0.0.1" if bound_host in ("0.0.0.0", "::", "") else bound_host
-            summary["server"] = f"{bound_host}:{bound_port}"
-            out.print(
-                f"[bold]dhkit run[/]: {robot.name} ({robot.n} joints) with {server.controller.solver.name} "
-                f"at {rate:g} Hz; server on {bound_host}:{bound_port}" + (" (token required)" if token else "")
-            )
-            ready = asyncio.Event()
-
-            def on_ready(url: str) -> None:
-                summary["url"] = url
-                out.print(f"[bold green]Meshcat view: {url}[/]", highlight=False)
-                ready.set()
-
-            if headless:
-                def feed(theta, command, view) -> None:
-                    if on_vessel is not None:
-                        for sample in plant.mru_samples():  # every MRU output since the last tick
-                            on_vessel(sample)
-
-                view = ViewClient(robot, local, bound_port, token=token, lag=lag, on_status=status,
-                                  on_state=feed if plant is not None else None)
-                if plant is not None:
-                    view.actuators = plant
-                await view.connect()
-                view_task = asyncio.create_task(view.run())
-                ready.set()
-            else:
-                view_task = asyncio.create_task(
-                    run_view_async(
-                        robot,
-                        local,
-                        bound_port,
-                        token=token,
-                        lag=lag,
-                        meshcat_host=meshcat_host,
-                        meshcat_port=meshcat_port,
-                        on_ready=on_ready,
-                        on_status=status,
-                        plant=plant,
-                        on_vessel=on_vessel,
-                        draw_rate=RUN_DRAW_RATE,
-                    )
-                )
-            waiter = asyncio.create_task(ready.wait())
-            await asyncio.wait({view_task, waiter}, return_when=asyncio.FIRST_COMPLETED)
-            if view_task.done():
-                view_task.result()  # the view failed to start: its error, not a hang
-            async with InputClient(local, bound_port, token=token, name=f"dhkit run ({device})") as client:
-                welcome = client.welcome
-                if device_cm is None:
-                    source = scripted_source(
-                        welcome, path=path, mode=mode, radius=radius, period=period, duration=duration
-                    )
-                else:
-                    source = device_cm.for_robot(welcome["robot"])
-                out.print(f"input: {source.description}, {why}. Ctrl-C stops.", highlight=False)
-                # the input runs while the view (the plant) does: a view that fails (a diverging plant) stops it
-                driving = asyncio.create_task(client.run(source, rate=rate, duration=duration))
-                await asyncio.wait({driving, view_task}, return_when=asyncio.FIRST_COMPLETED)
-                if view_task.done() and not view_task.cancelled() and view_task.exception() is not None:
-                    driving.cancel()
-                    raise view_task.exception()
-                summary["inputs"] = await driving
-                for err in client.errors:
-                    err_console.print(
-                        f"[red]server error[/]: {err.get('field') or ''} {err.get('message')}", highlight=False
-                    )
-        finally:
-            # Every part stops here, whatever stopped the session (the end, Ctrl-C, SIGTERM, an error).
-            if waiter is not None:
-                waiter.cancel()
-            if view_task is not None:
-                view_task.cancel()
-                try:
-                    result = await view_task
-                    if result is not None and hasattr(result, "commands"):
-                        summary["commands"] = result.commands
-                except (asyncio.CancelledError, Exception):  # stopping: the view's own errors were reported
-                    pass
-            summary["stats"] = dict(server.stats)
-            summary["cpu_s"] = time.process_time()  # this process's CPU time [s] (all its threads)
-            await server.stop()
+    if device in ("joystick", "keyboard"):  # opened first: a missing device fails before anything starts
+        with open_device(device, robot=robot, joystick_index=joystick_index, profile=profile,
+                         profiles_file=profiles_file) as opened:
+            run = _run(session(lambda welcome: opened.for_robot(welcome["robot"])))
+    else:
+        run = _run(session(lambda welcome: scripted_source(welcome, path=path, mode=mode, radius=radius,
+                                                           period=period, duration=duration)))
+    if run is None:  # Ctrl-C: _run said "stopped"
+        return None
+    for err in run.errors:
+        err_console.print(f"[red]server error[/]: {err.get('field') or ''} {err.get('message')}", highlight=False)
+    if run.url is not None:
+        summary["url"] = run.url
+    summary["inputs"] = run.inputs
+    if run.commands is not None:
+        summary["commands"] = run.commands
+    summary.update(stats=run.stats, cpu_s=run.cpu_s)
     return summary
 
 
@@ -454,35 +336,12 @@ def register(app: typer.Typer) -> None:
         if device == "script":  # a bad path, radius or period fails here, not after the server started
             make_path(path, mode=mode, radius=radius, period=period if period is not None else 8.0)
         out = err_console if as_json else console  # with --json, stdout carries only the JSON
-        summary = _run(
-            live_session(
-                r,
-                device=device,
-                why=why,
-                solver=the_solver,
-                mode=mode,
-                rate=rate,
-                host=host,
-                port=port,
-                token=token_from_env(token),
-                duration=duration,
-                lag=lag,
-                meshcat_host=meshcat_host,
-                meshcat_port=meshcat_port,
-                path=path,
-                radius=radius,
-                period=period,
-                joystick_index=joystick,
-                profile=profile,
-                profiles_file=profiles,
-                headless=headless,
-                quiet=quiet,
-                out=out,
-                at_sea=at_sea,
-                tls_cert=tls_cert,
-                tls_key=tls_key,
-                anti_sway=sway,
-            )
+        summary = run_live(
+            r, device=device, why=why, solver=the_solver, mode=mode, rate=rate, host=host, port=port,
+            token=token_from_env(token), duration=duration, lag=lag, meshcat_host=meshcat_host,
+            meshcat_port=meshcat_port, path=path, radius=radius, period=period, joystick_index=joystick,
+            profile=profile, profiles_file=profiles, headless=headless, quiet=quiet, out=out, at_sea=at_sea,
+            tls_cert=tls_cert, tls_key=tls_key, anti_sway=sway,
         )
         if summary is None:  # Ctrl-C: _run said "stopped"
             return

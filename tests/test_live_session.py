@@ -1,6 +1,6 @@
 """End to end over real sockets on 127.0.0.1: scripted input -> server -> headless view, every robot.
 
-Each run is a couple of seconds of real time through :func:`dhkit.net.session.run_local_async`
+Each run is a couple of seconds of real time through :func:`dhkit.live.session.run_local_async`
 (ephemeral port, dls, 50 Hz). Tolerances are stated per test; none is on wall-clock time.
 """
 
@@ -15,7 +15,7 @@ import dhkit
 from dhkit.control import ControlInput, Mapping
 from dhkit.control.mapping import dexterous_configuration
 from dhkit.devices.script import make_path, suggested_period
-from dhkit.net.session import run_local_async
+from dhkit.live.session import run_local_async
 from dhkit.solvers.base import make_solver
 
 ROBOTS = ["knuckle", "scara", "youbot"]
