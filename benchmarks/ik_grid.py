@@ -16,8 +16,8 @@ import json
 from pathlib import Path
 
 import dhkit
-from dhkit.reports.bench import PEERS, run_benchmark
-from dhkit_cli.commands.ik import bench_table, default_bench_solvers
+from dhkit.reports.bench import PEERS, default_bench_solvers, run_benchmark
+from dhkit_cli.commands.ik import bench_table
 from dhkit_cli.common import console
 
 

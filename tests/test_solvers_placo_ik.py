@@ -120,9 +120,9 @@ def test_bad_parameters():
 
 
 def test_placo_best_is_placo_with_its_documented_set_up():
+    from dhkit.reports.bench import default_bench_solvers
     from dhkit.solvers.base import solver_parameters
     from dhkit.solvers.placo_ik import PlacoBestSolver, PlacoSolver
-    from dhkit_cli.commands.ik import default_bench_solvers
 
     robot = dhkit.load_robot("youbot")
     best = make_solver("placo-best", robot, seed=0)

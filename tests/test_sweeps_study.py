@@ -129,7 +129,7 @@ def test_a_cold_target_gets_the_same_answer_in_any_batch():
 
 def test_a_study_reads_a_targets_file_as_dhkit_ik_does(tmp_path: Path):
     # one reader (dhkit.tables): a byte-order mark, a comment line and an upper-case header work in both
-    from dhkit_cli.commands.ik import read_targets_csv as ik_reader
+    from dhkit.reports.ik import read_targets_csv as ik_reader
 
     (tmp_path / "pts.csv").write_bytes("\ufeff# two targets\nX,Y,Z\n0.2,0.0,0.3\n0.1,0.1,0.3\n".encode())
     (tmp_path / "s.toml").write_text('robots = ["youbot"]\n[targets]\ncsv = "pts.csv"\n[[solvers]]\nname = "dls"\n')

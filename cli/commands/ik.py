@@ -11,9 +11,10 @@ import numpy as np
 import typer
 from rich.table import Table
 
+from dhkit.reports.ik import achieved, stop_text, zones_containing
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
-from dhkit.tables import POSE_COLUMNS  # the columns of a targets file
-from dhkit_cli.commands.serve import WeightsOpt, weights_option
+from dhkit.solvers.spec import weights_params
+from dhkit_cli.commands.serve import WeightsOpt
 from dhkit_cli.common import SOLVER_HELP, console, errors_to_exit, fail, fmt, load, print_json
 
 RobotArg = Annotated[
@@ -30,33 +31,8 @@ SolverOpt = Annotated[
 SeedOpt = Annotated[
     int, typer.Option("--seed", help="Seed of the solver's random numbers, >= 0 (same seed, same answer).")
 ]
-SERVED_DEG = 1.0  # [deg] an orientation reached within this counts as served (the note says so)
 EXIT_MISSED = 3  # ik: the answer is further than the tolerance from the best achievable (docs/cli-json.md)
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON (SI units: m, rad, s); keys in docs/cli-json.md.")]
-
-
-def read_targets_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Targets ``(N, 3)`` [m], roll-pitch-yaw ``(N, 3)`` [rad] or None, quaternions ``(N, 4)`` ``(x, y, z, w)``
-    or None, from a CSV whose header is ``x,y,z``, ``x,y,z,roll,pitch,yaw`` or ``x,y,z,qx,qy,qz,qw``;
-    read by :mod:`dhkit.tables`, errors name ``file:line``."""
-    from dhkit.tables import QUATERNION_COLUMNS, read_targets
-
-    table = read_targets(path)  # its columns, bounds and quaternions checked there
-    rpy = table.data[:, 3:6] if table.columns == POSE_COLUMNS else None
-    quaternions = table.data[:, 3:7] if table.columns == QUATERNION_COLUMNS else None
-    return table.data[:, :3], rpy, quaternions
-
-
-def check_target_value(value: float, *, where: str) -> None:
-    """A target coordinate [m] must be finite and within the robot file's length bound (10 km)."""
-    from dhkit.errors import InvalidParameterError
-    from dhkit.model.robotfile import MAX_LENGTH
-
-    if not (np.isfinite(value) and abs(value) <= MAX_LENGTH):
-        raise InvalidParameterError(
-            f"{where}: {value:g} m is not a target dhkit solves for; coordinates are finite and within "
-            f"+-{MAX_LENGTH:g} m (10 km, the bound on every length in a robot file)"
-        )
 
 
 def parse_xyz(values: list[str]) -> list[float]:
@@ -70,31 +46,6 @@ def parse_xyz(values: list[str]) -> list[float]:
             if raw.startswith("-"):
                 fail(f"No such option: {raw.split('=')[0]} (see 'dhkit ik --help')", code=2)
             fail(f"Invalid value for 'X Y Z': '{raw}' is not a number (see 'dhkit ik --help')", code=2)
-    return out
-
-
-def _best(robot, targets: np.ndarray):
-    """Best achievable errors ``(N,)`` [m] from the reference, or ``None`` if it is not available."""
-    try:
-        from dhkit.reports.reference import best_achievable
-    except ImportError:
-        return None
-    return best_achievable(robot, targets)
-
-
-def achieved(result, best) -> bool:
-    """The exit-code rule: the answer is within the tolerance of the best achievable (0 if unknown)."""
-    return result.error <= (0.0 if best is None else best) + result.tolerance
-
-
-def _record(result, best) -> dict:
-    out = result.to_json()
-    if best is not None:
-        from dhkit.reports.reference import REACHABLE_TOLERANCE
-
-        out["best_error"] = float(best)
-        out["reachable"] = bool(best < REACHABLE_TOLERANCE)
-    out["achieved"] = achieved(result, best)
     return out
 
 
@@ -130,21 +81,6 @@ def _columns_console():
     if console.is_terminal or not width.isdigit():
         return console
     return Console(file=console.file, width=int(width), no_color=console.no_color, color_system=None)
-
-
-def solver_from_options(spec: str, extra: list[str] | None = None) -> tuple[str, dict]:
-    """``--solver NAME:K=V,...`` (plus ``--param K=V`` items) -> ``(name, params)`` typed by the defaults."""
-    from dhkit.solvers.spec import coerce_params, parse_solver_spec, parse_value
-
-    name, params = parse_solver_spec(spec)
-    for item in extra or []:
-        key, sep, raw = item.partition("=")
-        if not sep or not key.strip():
-            from dhkit.errors import InvalidParameterError
-
-            raise InvalidParameterError(f"--param '{item}' is not KEY=VALUE (or write --solver {name}:KEY=VALUE)")
-        params[key.strip()] = parse_value(raw)
-    return name, coerce_params(name, params)
 
 
 def check_seed(seed: int) -> None:
@@ -200,14 +136,6 @@ def bench_table(rows, title: str = "IK grid benchmark") -> Table:
     return table
 
 
-def default_bench_solvers() -> list[str]:
-    """Every registered solver, plus the paper's bare GA carry-over (no immigrants) to show its effect."""
-    from dhkit.solvers import available_solvers
-
-    names = available_solvers()
-    return names + (["ga:refresh=False"] if "ga" in names else [])
-
-
 def register(app: typer.Typer) -> None:
     @app.command("ik", context_settings={"ignore_unknown_options": True})
     @errors_to_exit
@@ -260,8 +188,9 @@ def register(app: typer.Typer) -> None:
         stopped further away than that (the answer is still printed). Exit code 1: a bad value or
         file; exit code 2: a usage mistake such as an unknown option (either: one red line).
         """
-        from dhkit.errors import DHKitError
+        from dhkit.reports.ik import check_target_value, read_targets_csv, solve_targets
         from dhkit.solvers import make_solver
+        from dhkit.solvers.spec import spec_with_params
 
         check_seed(seed)
         xyz = parse_xyz(xyz or [])
@@ -274,7 +203,7 @@ def register(app: typer.Typer) -> None:
             check_target_value(value, where=f"target {axis}")
         if rpy is not None and not np.all(np.isfinite(rpy)):
             fail(f"--rpy must be three finite angles [deg]; got {list(rpy)}")
-        name, params = solver_from_options(solver)
+        name, params = spec_with_params(solver)
         params.update(seed=seed, tolerance=tolerance)
         if time_limit is not None:
             params["time_limit"] = time_limit
@@ -289,34 +218,10 @@ def register(app: typer.Typer) -> None:
             rpy_rad = np.tile(np.radians(rpy), (len(points), 1))
         _ = r.workspace  # computed (and cached) here, not inside the first timed solve
         s = make_solver(name, r, **params)
-        # each warm-starts from the previous
-        results = [s.position(p, rpy=None if rpy_rad is None else rpy_rad[i],
-                              rotation=None if rows_quat is None else rows_quat[i]) for i, p in enumerate(points)]
-        notes = [None] * len(results)  # an orientation the arm cannot serve: what it serves, and how it solved
-        if rpy_rad is not None:
-            for i, p in enumerate(points):
-                results[i], notes[i] = _serve_orientation(s, p, rpy_rad[i], results[i])
-        ref = None
-        if reference:
-            try:
-                ref = _best(r, points)
-            except DHKitError as exc:
-                console.print(f"[yellow]warning:[/] no best-achievable reference: {exc}")
-        # the reference is an estimate: a solver's own verified answer may beat it, and then that is the best
-        best = None if ref is None else np.minimum(ref, [res.error for res in results])
-        records = [_record(res, None if best is None else best[i]) for i, res in enumerate(results)]
-        for rec, p in zip(records, points):  # a target inside a keep-out zone: which one
-            inside = zones_containing(r, p)
-            if inside:
-                rec["target_in_zones"] = inside
-        if rpy_rad is not None:  # the asked orientation beside its orientation_error [rad]
-            for rec, angles, note in zip(records, rpy_rad, notes):
-                rec["target_rpy"] = [float(a) for a in angles]
-                if note is not None:
-                    rec["orientation"] = note
-        if rows_quat is not None:  # the asked orientation (normalised) beside its orientation_error [rad]
-            for rec, quat in zip(records, rows_quat):
-                rec["target_quaternion"] = [float(v) for v in quat / np.linalg.norm(quat)]
+        answers = solve_targets(r, s, points, rpy=rpy_rad, quaternions=rows_quat, reference=reference)
+        if answers.warning is not None:
+            console.print(f"[yellow]warning:[/] {answers.warning}")
+        results, notes, best, ref, records = answers.results, answers.notes, answers.best, answers.ref, answers.records
         if json_out:
             print_json(records if targets is not None else records[0])
         else:
@@ -331,7 +236,7 @@ def register(app: typer.Typer) -> None:
                     shown.add(note["message"])
                     where = "" if targets is None else f"target {i + 1}: "
                     console.print(f"[yellow]note:[/] {where}{escape(note['message'])}", highlight=False)
-        if not all(rec["achieved"] for rec in records):
+        if not answers.achieved:
             raise typer.Exit(EXIT_MISSED)
 
     @app.command("bench")
@@ -377,7 +282,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """The IK grid benchmark: every solver (and peer) on every robot, cold and warm, vs the best achievable."""
         import dhkit
-        from dhkit.reports.bench import PEERS, run_benchmark
+        from dhkit.reports.bench import PEERS, default_bench_solvers, run_benchmark
         from dhkit.reports.units import duration_text
         from dhkit.solvers.spec import solver_spec
 
@@ -401,7 +306,7 @@ def register(app: typer.Typer) -> None:
         if bad:
             fail(f"--mode must be cold or warm; got {', '.join(bad)}")
         specs = solver or default_bench_solvers()
-        weight_params = weights_option(weights)
+        weight_params = weights_params(weights)
         if weight_params:  # every solver's label then records them ("dls:weights=1;1;4")
             from dhkit.solvers.spec import spec_with_weights
 
@@ -444,53 +349,6 @@ def check_out_file(path: Path, option: str) -> None:
         fail(f"{option} {path}: the folder {folder} is not writable")
     if path.exists() and not os.access(path, os.W_OK):
         fail(f"{option} {path}: the file is not writable")
-
-
-def stop_text(solver, res) -> str:
-    """Why the solver stopped, in words that do not claim more than the solver checked."""
-    reason = res.reason
-    if reason == "converged" and hasattr(solver, "target_cost"):  # the GA's stop is on its own cost
-        from dhkit.reports.units import length_text
-
-        cost = float(solver.target_cost)
-        size = length_text(cost * float(solver.robot.workspace.scale))
-        return (
-            f"stopped: cost < {cost:g} (the paper's stop: {cost * 100:g} % of the workspace size, {size}; "
-            f"reason '{reason}')"
-        )
-    if reason.startswith(("time_limit", "time limit")):
-        return f"stopped: time limit {solver.time_limit * 1e3:g} ms (reason '{reason}')"
-    return f"stopped: {reason}"
-
-
-def zones_containing(robot, point) -> list[str]:
-    """The keep-out zones (of the arm: not those for the hook alone) that contain the point ``(3,)`` [m]."""
-    zones = robot.keepout.zones if robot.keepout else ()
-    p = np.asarray(point, dtype=float)[None]
-    return [z.name for z in zones if z.applies != "hook" and z.signed_distance(p)[0] < 0.0]
-
-
-def _serve_orientation(solver, point, rpy, result):
-    """``(result, note)``: an arm that cannot serve every rotation while holding a position (fewer than six
-    joints, :mod:`dhkit.solvers.orientation`) gets its position solved first and the servable part of the
-    orientation in the position's null space, when that is the better answer (position within the
-    tolerance first, then the smaller orientation error); ``note`` (None for a full arm) says what it serves."""
-    from dhkit.model.dh import rpy_matrix
-    from dhkit.solvers.orientation import best_pose_answer
-
-    result, served, position_first = best_pose_answer(solver, point, rpy_matrix(*rpy), result)
-    if served.full:
-        return result, None
-    how = ("solved the position first and turned the tool towards the orientation as far as holding the "
-           "position allows" if position_first else "the solver's answer weighs both and is the better one")
-    left = np.degrees(result.orientation_error)
-    if left <= SERVED_DEG:  # the arm cannot serve every orientation, but this one it can
-        message = (f"this {solver.robot.n}-joint arm cannot serve every orientation ({served.describe()}); this one "
-                   f"it reaches within {left:.2f} deg")
-    else:
-        message = (f"the asked orientation is not one this {solver.robot.n}-joint arm can control: "
-                   f"{served.describe()}; {how} (remaining orientation error {left:.2f} deg)")
-    return result, {"full": False, "position_first": bool(position_first), "message": message, **served.to_json()}
 
 
 def _print_one(r, solver, res, best, ref, unit) -> None:

@@ -15,17 +15,11 @@ from rich.live import Live
 from rich.table import Table
 
 from dhkit.devices.sources import DEVICES, choose_device, scripted_source
+from dhkit.live.options import check_input_rate, check_options
 from dhkit.sea.mru import CLI_HELP as MRU_HELP
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
-from dhkit_cli.commands.serve import (
-    WeightsOpt,
-    _run,
-    check_input_rate,
-    check_options,
-    console,
-    err_console,
-    weights_option,
-)
+from dhkit.solvers.spec import weights_params
+from dhkit_cli.commands.serve import WeightsOpt, _run, console, err_console
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, print_json, solver_from_spec
 
 # ---- input devices -----------------------------------------------------------------------------------------
@@ -325,7 +319,7 @@ def register(app: typer.Typer) -> None:
             period=period,
         )
         check_input_rate(rate)  # the input client sends at --rate too
-        weight_params = weights_option(weights)
+        weight_params = weights_params(weights)
         r = load(robot)
         the_solver = solver_from_spec(solver, r, **weight_params)  # NAME[:KEY=VALUE,...], as ik and bench take it
         at_sea = at_sea_setup(r, plant, sea, compensation, frame, mru)

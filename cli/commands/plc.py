@@ -7,7 +7,8 @@ from typing import Annotated
 
 import typer
 
-from dhkit_cli.commands.serve import HostOpt, PortOpt, TlsCaOpt, TokenOpt, _logging, _run, check_options, console
+from dhkit.live.options import check_options
+from dhkit_cli.commands.serve import HostOpt, PortOpt, TlsCaOpt, TokenOpt, _logging, _run, console
 from dhkit_cli.common import errors_to_exit, load
 
 PASSWORD_ENV = "DHKIT_PLC_PASSWORD"

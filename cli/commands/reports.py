@@ -52,11 +52,10 @@ JsonOpt = Annotated[bool, typer.Option("--json", help="Print the summary as JSON
 def _solver_params(spec: str, params, time_limit, tolerance, weights=None) -> tuple[str, dict[str, Any]]:
     """``--solver NAME:K=V,...`` plus ``--param``, ``--time-limit``, ``--tolerance``, ``--weights`` ->
     ``(name, params)``."""
-    from dhkit_cli.commands.ik import solver_from_options
-    from dhkit_cli.commands.serve import weights_option
+    from dhkit.solvers.spec import spec_with_params, weights_params
 
-    name, out = solver_from_options(spec, params)
-    out.update(weights_option(weights))
+    name, out = spec_with_params(spec, params)
+    out.update(weights_params(weights))
     if time_limit is not None:
         out["time_limit"] = time_limit
     if tolerance is not None:

@@ -9,8 +9,10 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from dhkit.live.options import check_input_rate, check_options
 from dhkit.sea.mru import CLI_HELP as MRU_HELP
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
+from dhkit.solvers.spec import weights_params
 from dhkit_cli.common import SOLVER_HELP, errors_to_exit, fmt, load, solver_from_spec
 
 # Status lines must not be hard-wrapped when stdout is a pipe or a file (a log, `make demo | tee`).
@@ -72,69 +74,10 @@ def _run(coro):
     return result
 
 
-def check_options(
-    *,
-    rate: float | None = None,
-    port: int | None = None,
-    port_zero: bool = False,
-    duration: float | None = None,
-    lag: float | None = None,
-    meshcat_port: int | None = None,
-    every: float | None = None,
-    period: float | None = None,
-) -> None:
-    """Refuse bad option values before anything starts, with one clear line naming the option."""
-    import math
-
-    from dhkit.errors import InvalidParameterError
-    from dhkit.net.config import check_duration, check_port, check_rate
-
-    if rate is not None:
-        check_rate(rate, "--rate")
-    if port is not None:
-        check_port(port, "--port", allow_zero=port_zero)
-    if meshcat_port is not None:
-        check_port(meshcat_port, "--meshcat-port")
-    check_duration(duration, "--duration")
-    if lag is not None and not (math.isfinite(lag) and lag > 0):
-        raise InvalidParameterError(f"--lag must be a time constant > 0 s (or left out: no lag), got {lag}")
-    if every is not None and not (math.isfinite(every) and every > 0):
-        raise InvalidParameterError(f"--every must be a finite number of seconds > 0, got {every}")
-    if period is not None and not (math.isfinite(period) and period > 0):
-        raise InvalidParameterError(f"--period must be a finite number of seconds > 0, got {period}")
-
-
-MAX_INPUT_RATE = 1000.0  # [Hz] an input client sends at most this often: asyncio's sleep resolution is about
-# a millisecond, a joystick's USB report rate is at most 1 kHz, and faster inputs only queue up at the server
-
-
-def check_input_rate(rate: float, option: str = "--rate") -> None:
-    """Refuse an input rate the client cannot keep, saying the limit."""
-    from dhkit.errors import InvalidParameterError
-
-    if rate > MAX_INPUT_RATE:
-        raise InvalidParameterError(
-            f"{option} {rate:g} Hz is more than an input client can send; at most {MAX_INPUT_RATE:g} Hz"
-        )
-
-
 WEIGHTS_HELP = ("Task-oriented cost: per-axis weights of the position error w_x,w_y,w_z (positive; e.g. 1,1,4: "
                 "the vertical counts 4 times, success means z within the tolerance, x and y within 4 times it). "
                 "Default 1,1,1. See docs/solvers.md.")
 WeightsOpt = Annotated[str | None, typer.Option("--weights", help=WEIGHTS_HELP, show_default=False)]
-
-
-def weights_option(text: str | None, option: str = "--weights") -> dict:
-    """``--weights W_X,W_Y,W_Z`` -> ``{"weights": "w_x;w_y;w_z"}`` for the solver (``{}`` when not given):
-    the form ``--solver NAME:weights=1;1;4`` takes, so that report labels and folders name the weights.
-
-    Raises :class:`InvalidParameterError` (one red line, exit 1) for anything but 3 positive finite numbers.
-    """
-    if text is None:
-        return {}
-    from dhkit.solvers.base import parse_weights
-
-    return {"weights": ";".join(f"{w:g}" for w in parse_weights(text, option))}
 
 
 def server_closed(reason: str | None = None) -> None:
@@ -184,12 +127,12 @@ def register(app: typer.Typer) -> None:
         """Run the control server for one robot (newline-delimited JSON over TCP; see docs/protocol.md)."""
         from dhkit.control.shaping import anti_sway_for
         from dhkit.live.at_sea import compensator_for
+        from dhkit.live.session import make_server
         from dhkit.net.config import ServerConfig, token_from_env
-        from dhkit.net.server import ControlServer
 
         _logging(verbose)
         check_options(rate=rate, port=port, port_zero=True)
-        weight_params = weights_option(weights)
+        weight_params = weights_params(weights)
         config = ServerConfig(
             host=host,
             port=port,
@@ -210,11 +153,8 @@ def register(app: typer.Typer) -> None:
         compensator = compensator_for(r, compensation, frame)
 
         async def main():
-            server = ControlServer(r, solver=the_solver, mode=mode, config=config)
-            if sway is not None:
-                server.controller.set_anti_sway(sway)
-            if compensator is not None:
-                server.controller.set_compensation(compensator)
+            server = make_server(r, solver=the_solver, mode=mode, config=config, compensator=compensator,
+                                 anti_sway=sway)
             await server.start()
             h, p = server.address
             m = server.controller.mapping
@@ -295,25 +235,17 @@ def register(app: typer.Typer) -> None:
             list_input_devices()
             return
         from dhkit.devices.replay import ReplaySource
-        from dhkit.net.clients import InputClient, ServerClosed
+        from dhkit.live.clients import play_input
         from dhkit.net.config import token_from_env
 
         async def main(make_source):
-            client = InputClient(
-                host,
-                port,
-                token=token_from_env(token),
-                takeover=takeover,
-                on_message=None if quiet else _print_status,
-            )
-            welcome = await client.connect()
-            src = make_source(welcome)  # a scripted path is sized from the server's mapping
-            if not quiet:
-                info = welcome["robot"]
-                console.print(
-                    f"[bold]dhkit input[/]: driving {info['name']} on {host}:{port} with "
-                    f"{getattr(src, 'description', device)}"
-                )
+            def connected(welcome, src) -> None:
+                if not quiet:
+                    console.print(
+                        f"[bold]dhkit input[/]: driving {welcome['robot']['name']} on {host}:{port} with "
+                        f"{getattr(src, 'description', device)}"
+                    )
+
             last = [0.0]
 
             def on_tick(t, s):
@@ -321,33 +253,17 @@ def register(app: typer.Typer) -> None:
                     last[0] = t
                     console.print(f"  t {t:6.1f} s  axes {fmt(s.axes, 2)}", highlight=False)
 
-            played = [0]
-
-            async def send_once(s):
-                await client.send(s)
-                played[0] += 1
-
-            try:
-                if isinstance(src, ReplaySource):  # each recorded input once, at its recorded time
-                    src.check_robot(welcome["robot"])
-                    sent = await src.play(
-                        send_once, duration=duration, stop=lambda: client.closed_by_server, on_sent=on_tick
-                    )
-                else:
-                    sent = await client.run(src, rate=rate, duration=duration, on_tick=on_tick)
-            except ServerClosed:  # the server went away mid-replay: what was sent, then "closed"
-                client.closed_by_server = True
-                sent = played[0]
-            finally:
-                await client.close()
+            run = await play_input(host, port, make_source, token=token_from_env(token), takeover=takeover,
+                                   rate=rate, duration=duration, on_message=None if quiet else _print_status,
+                                   on_connect=connected, on_tick=on_tick)
             if quiet:  # otherwise _print_status showed each as it came
-                for err in client.errors:
+                for err in run.errors:
                     err_console.print(
                         f"[red]server error[/]: {err.get('field') or ''} {err.get('message')}", highlight=False
                     )
             if not quiet:
-                console.print(f"sent {sent} inputs")
-            return client.closed_reason if client.closed_by_server else None
+                console.print(f"sent {run.count} inputs")
+            return run.closed_reason
 
         def finish(closed):
             if closed:
@@ -421,19 +337,11 @@ def register(app: typer.Typer) -> None:
         check_options(port=port, duration=duration, lag=lag, meshcat_port=meshcat_port, every=every)
         use_tls_ca(tls_ca)
 
-        r = load(robot) if robot else None
-        the_plant = None
-        if plant != "kinematic" or sea is not None:
-            from dhkit.errors import InvalidParameterError
-            from dhkit.live.at_sea import at_sea_setup
+        from dhkit.live.clients import plant_publishes, view_plant
 
-            if r is None:
-                raise InvalidParameterError(f"--plant {'mujoco' if sea else plant} needs --robot: the plant is "
-                                            "built from the robot file")
-            at_sea = at_sea_setup(r, plant, sea, "off", "earth", mru)
-            the_plant = at_sea.plant if at_sea else None
-        publish = the_plant is not None and getattr(the_plant, "vessel_motion", None) is not None
-        publish_swing = the_plant is not None and the_plant.state().swing is not None  # a hanging hook: 'swing'
+        r = load(robot) if robot else None
+        the_plant = view_plant(r, plant, sea, mru)
+        publish, publish_swing = plant_publishes(the_plant)  # 'vessel' at sea, 'swing' for a hanging hook
         if not headless:
             from dhkit.viz.view_client import run_view
 
@@ -458,7 +366,7 @@ def register(app: typer.Typer) -> None:
                 if result.closed_by_server:
                     server_closed()
             return
-        from dhkit.net.clients import ViewClient
+        from dhkit.live.clients import run_headless_view
 
         last = [-float("inf")]
 
@@ -474,32 +382,18 @@ def register(app: typer.Typer) -> None:
                     highlight=False,
                 )
 
-        async def main():
-            view = ViewClient(
-                r,
-                host,
-                port,
-                token=token_from_env(token),
-                lag=lag,
-                feedback=not watch,
-                on_state=on_state,
-                on_status=_print_status,
-                publish_vessel=publish,
-                publish_swing=publish_swing,
-            )
-            if the_plant is not None:
-                view.actuators = the_plant  # the MuJoCo plant steps instead of the simulated joints
-            welcome = await view.connect()
+        def welcomed(welcome) -> None:
             console.print(
                 f"[bold]dhkit view --headless[/]: {welcome['robot']['name']} from {host}:{port} "
                 f"({welcome['solver']}, {welcome['rate']:g} Hz)"
             )
-            try:
-                count = await view.run(duration=duration)
-            finally:
-                await view.close()
-            console.print(f"received {count} commands")
-            return view.closed_reason if view.closed_by_server else None
+
+        async def main():
+            run = await run_headless_view(r, host, port, plant=the_plant, token=token_from_env(token), lag=lag,
+                                          duration=duration, feedback=not watch, on_state=on_state,
+                                          on_status=_print_status, on_welcome=welcomed)
+            console.print(f"received {run.count} commands")
+            return run.closed_reason
 
         closed = _run(main())
         if closed:

@@ -213,6 +213,14 @@ def run_peer(robot, name: str, targets, best, mode: str, tolerance: float = 1e-3
 PEER_LABELS = {"rtb": "rtb ikine_LM", "ikpy": "ikpy"}
 
 
+def default_bench_solvers() -> list[str]:
+    """Every registered solver, plus the paper's bare GA carry-over (no immigrants) to show its effect."""
+    from dhkit.solvers import available_solvers
+
+    names = available_solvers()
+    return names + (["ga:refresh=False"] if "ga" in names else [])
+
+
 def run_benchmark(robots, solvers, *, peers=PEERS, modes=("cold", "warm"), grid: int = 8, seed: int = 0,
                   time_limit: float | None = None, jobs: int = 1,
                   progress: Callable[[BenchRow], None] | None = None) -> list[BenchRow]:

@@ -133,3 +133,27 @@ def solver_spec(spec: str) -> tuple[str, dict]:
     """:func:`parse_solver_spec` then :func:`coerce_params`: ``"ga:population_size=60"`` -> ``("ga", {...})``."""
     name, params = parse_solver_spec(spec)
     return name, coerce_params(name, params)
+
+
+def weights_params(text: str | None, option: str = "--weights") -> dict:
+    """``W_X,W_Y,W_Z`` -> ``{"weights": "w_x;w_y;w_z"}`` for the solver (``{}`` for None): the form
+    ``NAME:weights=1;1;4`` takes, so that report labels and folders name the weights.
+
+    Raises :class:`InvalidParameterError` for anything but 3 positive finite numbers.
+    """
+    if text is None:
+        return {}
+    from dhkit.solvers.base import parse_weights
+
+    return {"weights": ";".join(f"{w:g}" for w in parse_weights(text, option))}
+
+
+def spec_with_params(spec: str, extra: list[str] | None = None, option: str = "--param") -> tuple[str, dict]:
+    """``NAME:K=V,...`` plus ``K=V`` items (``--param``) -> ``(name, params)`` typed by the defaults."""
+    name, params = parse_solver_spec(spec)
+    for item in extra or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise InvalidParameterError(f"{option} '{item}' is not KEY=VALUE (or write --solver {name}:KEY=VALUE)")
+        params[key.strip()] = parse_value(raw)
+    return name, coerce_params(name, params)
