@@ -1,4 +1,5 @@
-"""Test helpers for the control guards: a planar two-link arm, and busy processes loading the CPU."""
+"""Test helpers for the control guards: a planar two-link arm, a three-joint arm with keep-out zones, and busy
+processes loading the CPU."""
 
 from __future__ import annotations
 
@@ -21,6 +22,24 @@ TWO_LINK = """<?xml version="1.0"?>
 def two_link(shoulder: tuple[float, float] = (0.0, 90.0)):
     """Two links of 1 m in the plane, 90 deg/s each; ``shoulder`` its limits [deg], the elbow +-170 deg."""
     return robot_from_string(TWO_LINK.format(lo=shoulder[0], hi=shoulder[1]))
+
+
+THREE_JOINT = """<?xml version="1.0"?>
+<robot name="arm2">
+  <kinematics convention="standard" angle="deg" length="m">
+    <joint name="j1" type="revolute" theta="0" d="0.4" a="0" alpha="90" min="-180" max="180" velocity="90"/>
+    <joint name="j2" type="revolute" theta="0" d="0" a="0.5" alpha="0" min="-180" max="180" velocity="90"/>
+    <joint name="j3" type="revolute" theta="0" d="0" a="0.5" alpha="0" min="-180" max="180" velocity="90"/>
+  </kinematics>
+  {zones}
+</robot>
+"""
+WALL = '<keepout name="wall" type="box" xyz="0.8 0 0.4" size="0.1 2 2"/>'
+
+
+def three_joint(zones: str = WALL):
+    """A slew and two 0.5 m links (90 deg/s each) with ``zones`` (keep-out elements; default a wall at x 0.8 m)."""
+    return robot_from_string(THREE_JOINT.format(zones=zones))
 
 
 @contextmanager

@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -61,6 +62,29 @@ def skip_without_chromium() -> None:
     if reason:
         print(f"browser test skipped: {reason}", file=sys.stderr)
         pytest.skip(reason)
+
+
+@contextmanager
+def chromium():
+    """Debian's Chromium launched through playwright (headless), closed on exit."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+def screenshot_browser():
+    """:func:`chromium` for a screenshot script's ``main()``: exits saying why where it is missing; the
+    screenshots' folder exists."""
+    reason = chromium_missing_reason()
+    if reason:
+        raise SystemExit(reason)
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    return chromium()
 
 
 def open_page(browser, url: str, viewport=(1200, 800)):

@@ -56,12 +56,8 @@ def _archives_built_once():
 @pytest.fixture(scope="module")
 def browser():
     """Debian's Chromium through playwright; skips, saying why, where it is missing."""
-    from tests.browserutil import ARGS, CHROMIUM, skip_without_chromium
+    from tests.browserutil import chromium, skip_without_chromium
 
     skip_without_chromium()
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+    with chromium() as b:
         yield b
-        b.close()

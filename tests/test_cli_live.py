@@ -13,6 +13,7 @@ import pytest
 from typer.testing import CliRunner
 
 from dhkit_cli.main import app
+from tests.procutil import children, read_after
 
 DHKIT = [sys.executable, "-m", "dhkit_cli.main"]
 
@@ -44,19 +45,6 @@ def test_run_refuses_an_unknown_input_and_a_public_address_without_token():
     assert public.exit_code == 1 and "--token" in public.output
 
 
-def _children(parent: int) -> list[int]:
-    pids = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/stat") as f:
-                    if int(f.read().rsplit(")", 1)[1].split()[1]) == parent:
-                        pids.append(int(entry))
-            except OSError:
-                continue
-    return pids
-
-
 @pytest.mark.skipif(not os.path.exists("/proc"), reason="needs Linux /proc")
 def test_run_prints_the_meshcat_url_and_sigterm_leaves_nothing_behind():
     env = dict(os.environ, COLUMNS="200")
@@ -68,18 +56,9 @@ def test_run_prints_the_meshcat_url_and_sigterm_leaves_nothing_behind():
         env=env,
     )
     try:
-        url = None
-        deadline = time.monotonic() + 60
-        lines = []
-        while url is None and time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if "Meshcat view:" in line:
-                url = line.split("Meshcat view:")[1].strip()
+        url, lines = read_after(proc, "Meshcat view:")
         assert url and url.startswith("http://127.0.0.1:"), "".join(lines)
-        servers = _children(proc.pid)
+        servers = children(proc.pid)
         assert servers, "no Meshcat server process"
         time.sleep(1.0)
         proc.send_signal(signal.SIGTERM)

@@ -5,32 +5,21 @@ from __future__ import annotations
 import csv
 import json
 
-import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from dhkit.solvers import base
 from dhkit_cli.main import app
+from tests.solverutil import TINY
 
 runner = CliRunner()
-
-
-class TinySolver(base.Solver):
-    """Best of 16 draws from the solver's RNG: fast, good enough to exercise the report."""
-
-    name = "tiny"
-
-    def _solve(self, request):
-        qs = self.rng.uniform(self.robot.lower, self.robot.upper, size=(16, self.robot.n))
-        err = np.linalg.norm(self.robot.fk_batch(qs) - request.target, axis=1)
-        return qs[int(np.argmin(err))], 16, "sampled"
 
 
 @pytest.fixture(autouse=True)
 def cache(monkeypatch, tmp_path_factory):
     monkeypatch.setenv("DHKIT_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
     # a fast solver for the runs where the solver's quality does not matter (CliRunner is in-process)
-    monkeypatch.setitem(base._BUILTIN, "tiny", f"{__name__}:TinySolver")
+    monkeypatch.setitem(base._BUILTIN, "tiny", TINY)
 
 
 def run(*args, ok=True):

@@ -12,25 +12,15 @@ from dhkit.control import ControlInput, Controller, SimulatedActuators
 from dhkit.control.keepout import KeepOutGuard
 from dhkit.model.robot import robot_from_string
 from dhkit.solvers.base import make_solver
+from tests.armutil import three_joint
 
 DT = 0.02
 
-ARM = """<?xml version="1.0"?>
-<robot name="arm2">
-  <kinematics convention="standard" angle="deg" length="m">
-    <joint name="j1" type="revolute" theta="0" d="0.4" a="0" alpha="90" min="-180" max="180" velocity="90"/>
-    <joint name="j2" type="revolute" theta="0" d="0" a="0.5" alpha="0" min="-180" max="180" velocity="90"/>
-    <joint name="j3" type="revolute" theta="0" d="0" a="0.5" alpha="0" min="-180" max="180" velocity="90"/>
-  </kinematics>
-  {zones}
-</robot>
-"""
-WALL = '<keepout name="wall" type="box" xyz="0.8 0 0.4" size="0.1 2 2"/>'
 
 
 @pytest.fixture(scope="module")
 def walled():
-    return robot_from_string(ARM.format(zones=WALL))
+    return three_joint()
 
 
 def _solver(robot, name="dls"):
@@ -103,7 +93,7 @@ def test_limits_and_one_tick_reach_still_hold_when_stopped(walled, mode):
 
 def test_a_start_inside_may_only_get_out():
     # a deep block from x = 0.7 to 2.0: the straight arm's tip reaches 0.3 m into it
-    robot = robot_from_string(ARM.format(zones='<keepout name="block" type="box" xyz="1.35 0 0.4" size="1.3 2 2"/>'))
+    robot = three_joint('<keepout name="block" type="box" xyz="1.35 0 0.4" size="1.3 2 2"/>')
     guard = KeepOutGuard(robot)
     ko = robot.keepout
     part = np.radians([0.0, 30.0, 0.0])  # the tip at x = 0.87: 0.17 m in
@@ -130,7 +120,7 @@ def test_the_controller_drives_a_robot_out_of_a_zone_it_started_in(walled):
 
 
 def test_no_zones_no_change():
-    plain = robot_from_string(ARM.format(zones=""))
+    plain = three_joint("")
     ctl = Controller(plain, _solver(plain))
     assert not ctl.keep_out
     _, _, cmds, _ = _drive(plain, [1.0, 0.0, -0.3], 20, q0=np.radians([0.0, 60.0, -90.0]), controller=ctl)

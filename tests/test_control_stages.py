@@ -20,23 +20,13 @@ from dhkit.control.stages.sea import SeaShapingStage, WinchStage
 from dhkit.control.stages.solve import SolveStage, SpeedStage
 from dhkit.control.stages.subchain import SubChainStage
 from dhkit.control.tick import Tick
-from dhkit.model.robot import robot_from_string
 from dhkit.sea.vessel import VesselState
+from tests.armutil import three_joint
 
 DT = 0.02
 ROOT = Path(__file__).resolve().parents[1]
 ORDER = ("input", "anti_sway", "sea_target", "solve", "guard", "speed", "sub_chain", "sea_shaping", "winch",
          "keep_out")
-ARM = """<?xml version="1.0"?>
-<robot name="arm2">
-  <kinematics convention="standard" angle="deg" length="m">
-    <joint name="j1" type="revolute" theta="0" d="0.4" a="0" alpha="90" min="-180" max="180" velocity="90"/>
-    <joint name="j2" type="revolute" theta="0" d="0" a="0.5" alpha="0" min="-180" max="180" velocity="90"/>
-    <joint name="j3" type="revolute" theta="0" d="0" a="0.5" alpha="0" min="-180" max="180" velocity="90"/>
-  </kinematics>
-  <keepout name="wall" type="box" xyz="0.8 0 0.4" size="0.1 2 2"/>
-</robot>
-"""
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +36,7 @@ def knuckle():
 
 @pytest.fixture(scope="module")
 def walled():
-    return robot_from_string(ARM)
+    return three_joint()
 
 
 def _setup(robot, **kw) -> Setup:

@@ -17,6 +17,7 @@ from typer.testing import CliRunner
 from dhkit.parallel import Executor, ExecutorError, run_parallel
 from dhkit.reports.bench import run_benchmark
 from dhkit_cli.main import app
+from tests.procutil import children
 
 HANG_GUARD = 120  # [s]
 # Ctrl-C must stop a parallel grid report "within a second" (issue 15; it took ~12 s). On this shared,
@@ -67,20 +68,6 @@ def test_bench_checks_its_json_path_before_benchmarking(monkeypatch, tmp_path):
     assert result.exit_code == 1 and "is a folder" in result.output
 
 
-def _children(pid: int) -> set[int]:
-    out = set()
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.add(int(entry.name))
-    return out
-
-
-@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process table from /proc")
 def test_grid_report_jobs_2_stops_at_once_on_ctrl_c(tmp_path):
     env = {**os.environ, "MPLBACKEND": "Agg"}
@@ -92,7 +79,7 @@ def test_grid_report_jobs_2_stops_at_once_on_ctrl_c(tmp_path):
         workers: set[int] = set()
         while len(workers) < 2 and time.monotonic() < deadline:  # the two Dask workers (and a resource tracker)
             assert proc.poll() is None, proc.communicate()[1].decode()
-            workers = _children(proc.pid)
+            workers = children(proc.pid)
             time.sleep(0.1)
         time.sleep(3.0)  # the workers import dhkit and start solving
         assert proc.poll() is None

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
 import dhkit
@@ -12,23 +11,12 @@ from dhkit.reports import plots
 from dhkit.reports.grid import solve_grid
 from dhkit.reports.grid_files import write_report
 from dhkit.solvers import base
-from dhkit.solvers.base import Solver
-
-
-class TinySolver(Solver):
-    """Best of 16 draws: fast and good enough to fill a 2x2x2 grid's files."""
-
-    name = "tiny"
-
-    def _solve(self, request):
-        qs = self.rng.uniform(self.robot.lower, self.robot.upper, size=(16, self.robot.n))
-        err = np.linalg.norm(self.robot.fk_batch(qs) - request.target, axis=1)
-        return qs[int(np.argmin(err))], 16, "sampled"
+from tests.solverutil import TINY
 
 
 @pytest.fixture(autouse=True)
 def tiny_and_cache(monkeypatch, tmp_path_factory):
-    monkeypatch.setitem(base._BUILTIN, "tiny", f"{__name__}:TinySolver")
+    monkeypatch.setitem(base._BUILTIN, "tiny", TINY)
     monkeypatch.setenv("DHKIT_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
 
 

@@ -14,6 +14,7 @@ import pytest
 
 import dhkit
 from dhkit.viz.meshcat_server import MeshcatServer
+from tests.procutil import children, pid_alive
 
 ROBOTS = dhkit.shipped_robots()
 
@@ -56,39 +57,17 @@ CHILD = textwrap.dedent("""
 """)
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
-def _meshcat_children(parent: int) -> list[int]:
-    """Pids of processes whose parent is ``parent`` (from /proc)."""
-    pids = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/stat") as f:
-                    if int(f.read().rsplit(")", 1)[1].split()[1]) == parent:
-                        pids.append(int(entry))
-            except OSError:
-                continue
-    return pids
-
-
 @pytest.mark.skipif(not os.path.exists("/proc"), reason="needs Linux /proc")
 def test_sigterm_to_the_view_stops_its_meshcat_server():
     child = subprocess.Popen([sys.executable, "-c", CHILD, "view"], stdout=subprocess.PIPE, text=True)
     try:
         assert child.stdout.readline().startswith("tcp://127.0.0.1:")
-        servers = _meshcat_children(child.pid)
+        servers = sorted(children(child.pid))
         assert len(servers) == 1
         child.send_signal(signal.SIGTERM)
         assert child.wait(timeout=20) == 128 + signal.SIGTERM
         # Gone at once: the view stopped (and reaped) it, it did not wait for the server's watchdog.
-        assert not _pid_alive(servers[0]), "the Meshcat server outlived a SIGTERM to its parent"
+        assert not pid_alive(servers[0]), "the Meshcat server outlived a SIGTERM to its parent"
     finally:
         child.kill()
         child.wait()
@@ -98,13 +77,13 @@ def test_sigkill_to_the_parent_still_stops_the_server():
     child = subprocess.Popen([sys.executable, "-c", CHILD, "server"], stdout=subprocess.PIPE, text=True)
     try:
         server_pid = int(child.stdout.readline())
-        assert _pid_alive(server_pid)
+        assert pid_alive(server_pid)
         child.kill()  # no cleanup code runs: the server's watchdog must notice
         child.wait()
         deadline = time.monotonic() + 10
-        while _pid_alive(server_pid) and time.monotonic() < deadline:
+        while pid_alive(server_pid) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert not _pid_alive(server_pid), "the Meshcat server was orphaned"
+        assert not pid_alive(server_pid), "the Meshcat server was orphaned"
     finally:
         child.kill()
         child.wait()

@@ -161,28 +161,11 @@ def test_the_view_shows_the_servers_anti_sway_status(browser):
     assert (panel.sum(axis=2) < 450).mean() > 0.02  # dark (anti-aliased) text on it
 
 
-@pytest.fixture(scope="module")
-def browser():
-    from tests.browserutil import ARGS, CHROMIUM, skip_without_chromium
-
-    skip_without_chromium()
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
-        yield b
-        b.close()
-
-
 if __name__ == "__main__":
-    from playwright.sync_api import sync_playwright
+    from tests.browserutil import screenshot_browser
 
-    from tests.browserutil import ARGS, CHROMIUM
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+    with screenshot_browser() as b:
         capture(b, SCREENSHOT)
-        b.close()
     print(f"wrote {SCREENSHOT}", file=sys.stderr)
 
 

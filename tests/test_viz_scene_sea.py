@@ -101,14 +101,10 @@ def test_sea_surface_is_the_plant_record_and_the_hull_is_drawn(browser):
 
 def main() -> None:
     """Regenerate docs/screenshots/knuckle-sea.png (the crane on its hull in the Hs 2.5 m sea)."""
-    from playwright.sync_api import sync_playwright
+    from tests.browserutil import SCREENSHOTS, screenshot_browser
 
-    from tests.browserutil import ARGS, CHROMIUM, SCREENSHOTS
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+    with screenshot_browser() as b:
         sea_scene(b, path=SCREENSHOTS / "knuckle-sea.png")
-        b.close()
     print(SCREENSHOTS / "knuckle-sea.png")
 
 

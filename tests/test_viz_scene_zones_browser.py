@@ -18,15 +18,7 @@ if __name__ == "__main__":  # run as a script (the screenshots): the checkout on
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import dhkit
-from tests.browserutil import (
-    ARGS,
-    CHROMIUM,
-    SCREENSHOTS,
-    chromium_missing_reason,
-    node,
-    open_page,
-    wait_for,
-)
+from tests.browserutil import SCREENSHOTS, node, open_page, screenshot_browser, wait_for
 
 pytestmark = pytest.mark.browser
 
@@ -76,19 +68,6 @@ def capture(browser, path: Path | None = None) -> tuple[bytes, bytes]:
     return before, after
 
 
-@pytest.fixture(scope="module")
-def browser():
-    reason = chromium_missing_reason()
-    if reason:
-        pytest.skip(reason)
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
-        yield b
-        b.close()
-
-
 @pytest.mark.slow
 def test_the_zone_that_stopped_the_crane_is_lit_in_the_page(browser):
     before, after = capture(browser)
@@ -96,17 +75,9 @@ def test_the_zone_that_stopped_the_crane_is_lit_in_the_page(browser):
 
 
 def main() -> None:
-    reason = chromium_missing_reason()
-    if reason:
-        raise SystemExit(reason)
-    from playwright.sync_api import sync_playwright
-
-    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     out = SCREENSHOTS / "knuckle-keepout.png"
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+    with screenshot_browser() as b:
         before, after = capture(b, out)
-        b.close()
     print(out, f"red before {red_fraction(before):.3f}, after {red_fraction(after):.3f}")
 
 

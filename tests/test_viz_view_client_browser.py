@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +20,8 @@ if __name__ == "__main__":  # run as a script (the screenshots): the checkout on
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import dhkit
-from tests.browserutil import ARGS, CHROMIUM, SCREENSHOTS, chromium_missing_reason, node, open_page, wait_for
+from tests.browserutil import SCREENSHOTS, node, open_page, screenshot_browser, wait_for
+from tests.procutil import read_after
 
 # Postures that show each robot's joints bent (SI: rad, m); the crane's hook on 12 m of rope.
 POSES = {
@@ -159,15 +159,7 @@ def test_dhkit_run_drives_the_robot_in_the_page(browser):
         env=env,
     )
     try:
-        url, lines = None, []
-        deadline = time.monotonic() + 60
-        while url is None and time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if "Meshcat view:" in line:
-                url = line.split("Meshcat view:")[1].strip()
+        url, lines = read_after(proc, "Meshcat view:")
         assert url, "".join(lines)
         page = open_page(browser, url)
         try:
@@ -198,19 +190,11 @@ def test_dhkit_run_drives_the_robot_in_the_page(browser):
 
 def main() -> None:
     """Regenerate docs/screenshots/<robot>.png."""
-    reason = chromium_missing_reason()
-    if reason:
-        raise SystemExit(reason)
-    from playwright.sync_api import sync_playwright
-
-    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+    with screenshot_browser() as b:
         for name in dhkit.shipped_robots():
             out = SCREENSHOTS / f"{name}.png"
             capture(b, name, out)
             print(out)
-        b.close()
 
 
 if __name__ == "__main__":
