@@ -1,4 +1,4 @@
-"""What every command shares: consoles, the error boundary, robot lookup, JSON output."""
+"""What every command shares: consoles, the error boundary, robot lookup, JSON output, tables, output files."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
+from rich.table import Table
 
 from dhkit.errors import DHKitError
 from dhkit.jsonable import jsonable
@@ -106,3 +107,50 @@ def make_parent(output: Path) -> None:
                 fail(f"-o {output}: {folder} is a file, not a folder")
             break
     output.parent.mkdir(parents=True, exist_ok=True)
+
+
+def print_table(table: Table, *, fit: bool = False) -> None:
+    """A table that is never squeezed into broken cells: on a pipe it is printed as wide as it needs.
+
+    ``fit``: a table whose columns may wrap fits the terminal's width (or ``COLUMNS``) instead.
+    """
+    import os
+
+    from rich.console import Console
+    from rich.measure import Measurement
+
+    if console.is_terminal:
+        console.print(table)
+        return
+    if fit and os.environ.get("COLUMNS", "").isdigit():  # the width asked for, even on a pipe
+        _columns_console().print(table)
+        return
+    wide = console.options.update(max_width=10_000)  # measured unclamped
+    width = max(console.width, Measurement.get(console, wide, table).maximum)
+    # rich clips print(width=) to the console's own width: a console of that width for this table
+    Console(file=console.file, width=width, no_color=console.no_color, color_system=None).print(table)
+
+
+def _columns_console():
+    """The console, or one as wide as ``COLUMNS`` says when that is set (read now, not at import)."""
+    import os
+
+    from rich.console import Console
+
+    width = os.environ.get("COLUMNS", "")
+    if console.is_terminal or not width.isdigit():
+        return console
+    return Console(file=console.file, width=int(width), no_color=console.no_color, color_system=None)
+
+
+def check_out_file(path: Path, option: str) -> None:
+    """An output file's folder must exist and be writable, and the path not a folder: checked before any work."""
+    if path.is_dir():
+        fail(f"{option} {path}: is a folder; give a file name")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        fail(f"{option} {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        fail(f"{option} {path}: the folder {folder} is not writable")
+    if path.exists() and not os.access(path, os.W_OK):
+        fail(f"{option} {path}: the file is not writable")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Annotated
 
@@ -15,7 +14,18 @@ from dhkit.reports.ik import achieved, stop_text, zones_containing
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
 from dhkit.solvers.spec import weights_params
 from dhkit_cli.commands.serve import WeightsOpt
-from dhkit_cli.common import SOLVER_HELP, console, errors_to_exit, fail, fmt, load, print_json
+from dhkit_cli.common import (
+    SOLVER_HELP,
+    _columns_console,
+    check_out_file,
+    console,
+    errors_to_exit,
+    fail,
+    fmt,
+    load,
+    print_json,
+    print_table,
+)
 
 RobotArg = Annotated[
     str, typer.Argument(help="A shipped robot name (`dhkit robots` lists them) or a path to a robot XML file.")
@@ -47,40 +57,6 @@ def parse_xyz(values: list[str]) -> list[float]:
                 fail(f"No such option: {raw.split('=')[0]} (see 'dhkit ik --help')", code=2)
             fail(f"Invalid value for 'X Y Z': '{raw}' is not a number (see 'dhkit ik --help')", code=2)
     return out
-
-
-def print_table(table: Table, *, fit: bool = False) -> None:
-    """A table that is never squeezed into broken cells: on a pipe it is printed as wide as it needs.
-
-    ``fit``: a table whose columns may wrap fits the terminal's width (or ``COLUMNS``) instead.
-    """
-    import os
-
-    from rich.console import Console
-    from rich.measure import Measurement
-
-    if console.is_terminal:
-        console.print(table)
-        return
-    if fit and os.environ.get("COLUMNS", "").isdigit():  # the width asked for, even on a pipe
-        _columns_console().print(table)
-        return
-    wide = console.options.update(max_width=10_000)  # measured unclamped
-    width = max(console.width, Measurement.get(console, wide, table).maximum)
-    # rich clips print(width=) to the console's own width: a console of that width for this table
-    Console(file=console.file, width=width, no_color=console.no_color, color_system=None).print(table)
-
-
-def _columns_console():
-    """The console, or one as wide as ``COLUMNS`` says when that is set (read now, not at import)."""
-    import os
-
-    from rich.console import Console
-
-    width = os.environ.get("COLUMNS", "")
-    if console.is_terminal or not width.isdigit():
-        return console
-    return Console(file=console.file, width=int(width), no_color=console.no_color, color_system=None)
 
 
 def check_seed(seed: int) -> None:
@@ -336,19 +312,6 @@ def register(app: typer.Typer) -> None:
         if json_file is not None:
             json_file.write_text(json.dumps([row.to_json() for row in rows], indent=2) + "\n")
             console.print(f"wrote {json_file}", highlight=False)
-
-
-def check_out_file(path: Path, option: str) -> None:
-    """An output file's folder must exist and be writable, and the path not a folder: checked before any work."""
-    if path.is_dir():
-        fail(f"{option} {path}: is a folder; give a file name")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        fail(f"{option} {path}: the folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        fail(f"{option} {path}: the folder {folder} is not writable")
-    if path.exists() and not os.access(path, os.W_OK):
-        fail(f"{option} {path}: the file is not writable")
 
 
 def _print_one(r, solver, res, best, ref, unit) -> None:

@@ -1,13 +1,12 @@
 """``dhkit run``: server, Meshcat view and input on one machine; and the input devices' CLI side.
 
-``dhkit input`` (in serve.py) calls :func:`open_device` for ``--device joystick|keyboard`` and
-:func:`list_input_devices` for ``--list``, so the terminal handling of devices lives here.
+``dhkit input`` (in serve.py) calls :func:`open_device` for ``--device joystick|keyboard`` (the keyboard's keys
+shown) and :func:`list_input_devices` for ``--list``, so the terminal handling of devices lives here.
 """
 
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
 from typing import Annotated
 
 import typer
@@ -93,50 +92,11 @@ def keyboard_help() -> Table:
     return table
 
 
-@contextmanager
-def open_device(
-    device: str,
-    *,
-    robot=None,
-    joystick_index: int = 0,
-    profile: str | None = None,
-    profiles_file: str | None = None,
-    step: float = 0.1,
-    option: str = "--input",
-):
-    """A source ``t -> ControlInput`` for ``joystick`` or ``keyboard``; closed on exit (terminal restored).
+def open_device(device: str, **options):
+    """:func:`dhkit.devices.sources.open_device`, the keyboard's keys shown once it is open."""
+    from dhkit.devices.sources import open_device as open_source
 
-    Yields the source; its ``description`` says what it is. A device that cannot open says which
-    other ``option`` values to use (``--input`` for ``dhkit run``, ``--device`` for ``dhkit input``).
-    """
-    from dhkit.devices.profiles import DeviceError
-
-    if device == "joystick":
-        from dhkit.devices.joystick import JoystickSource
-
-        try:
-            source = JoystickSource.open(joystick_index, profile=profile, profiles_file=profiles_file)
-        except DeviceError as exc:
-            raise DeviceError(f"{exc}, or use {option} keyboard or {option} script") from None
-        try:
-            yield source
-        finally:
-            source.close()
-    elif device == "keyboard":
-        from dhkit.devices.keyboard import TerminalKeyboard
-
-        sub = robot.end_effector.n if robot is not None and robot.end_effector is not None else 0
-        try:
-            keyboard = TerminalKeyboard(step=step, sub_joints=sub)
-        except DeviceError as exc:
-            raise DeviceError(f"{exc}; use {option} script or {option} joystick") from None
-        with keyboard as source:
-            console.print(keyboard_help())
-            yield source
-    else:
-        from dhkit.errors import InvalidParameterError
-
-        raise InvalidParameterError(f"device '{device}' is not one of joystick, keyboard")
+    return open_source(device, on_keyboard=lambda: console.print(keyboard_help()), **options)
 
 
 def run_live(robot, *, device: str, why: str, solver, mode: str, rate: float, host: str, port: int, token: str | None,

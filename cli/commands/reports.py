@@ -14,9 +14,8 @@ from rich.table import Table
 from dhkit.reports.grid import GRID_MAX, GRID_MIN  # in the help texts (numpy only: cheap to import)
 from dhkit.reports.tracking import MAX_STEPS
 from dhkit.solvers import DEFAULT_SOLVER  # the one default of every command
-from dhkit_cli.commands.ik import print_table
 from dhkit_cli.commands.serve import WeightsOpt
-from dhkit_cli.common import console, err_console, errors_to_exit, fail, load, print_json
+from dhkit_cli.common import console, err_console, errors_to_exit, fail, load, print_json, print_table
 
 SolverOpt = Annotated[
     list[str] | None,

@@ -156,7 +156,7 @@ def _print_summary(summary_path: Path, outcome) -> None:
     import json
 
     from dhkit.reports.units import duration_text
-    from dhkit_cli.commands.ik import print_table
+    from dhkit_cli.common import print_table
 
     summary = json.loads(summary_path.read_text(encoding="utf-8"))
     table = Table(title="Settings ranked by median time to the goal (solves that miss it count as never)",

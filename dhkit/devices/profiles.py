@@ -174,14 +174,17 @@ class DeviceProfile:
         )
 
 
+def _known_keys(data, valid, where: str) -> None:
+    """A table's keys all ``valid``, else one error naming the unknown ones and the valid ones."""
+    unknown = set(data) - set(valid)
+    if unknown:
+        raise DeviceError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}; valid: {', '.join(sorted(valid))}")
+
+
 def _binding(data, where: str) -> Binding:
     if not isinstance(data, MappingABC):
         raise DeviceError(f"{where}: a binding is a table like {{ axis = 0 }}, got {data!r}")
-    unknown = set(data) - BINDING_KEYS
-    if unknown:
-        raise DeviceError(
-            f"{where}: unknown key(s) {', '.join(sorted(unknown))}; valid: {', '.join(sorted(BINDING_KEYS))}"
-        )
+    _known_keys(data, BINDING_KEYS, where)
     sources = [k for k in ("axis", "hat", "buttons") if k in data]
     if len(sources) != 1:
         raise DeviceError(f"{where}: needs exactly one of axis, hat, buttons; got {sources or 'none'}")
@@ -220,11 +223,7 @@ def parse_profile(name: str, data, where: str = "profiles") -> DeviceProfile:
     where = f"{where}: [profiles.{name}]"
     if not isinstance(data, MappingABC):
         raise DeviceError(f"{where}: must be a table")
-    unknown = set(data) - PROFILE_KEYS
-    if unknown:
-        raise DeviceError(
-            f"{where}: unknown key(s) {', '.join(sorted(unknown))}; valid: {', '.join(sorted(PROFILE_KEYS))}"
-        )
+    _known_keys(data, PROFILE_KEYS, where)
 
     def table(key: str, valid: tuple[str, ...]) -> dict[str, Binding]:
         part = data.get(key, {})

@@ -1,4 +1,5 @@
-"""Which input a live run takes (``auto``: a joystick, the keyboard or the scripted demo) and the scripted demo.
+"""Which input a live run takes (``auto``: a joystick, the keyboard or the scripted demo), the device opened, and
+the scripted demo.
 
 ``dhkit run`` and ``dhkit input --device script`` build their scripted source here, sized from the
 server's welcome (its mapping and robot), with one rule for the default period.
@@ -6,6 +7,8 @@ server's welcome (its mapping and robot), with one rule for the default period.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import replace
 
 import numpy as np
@@ -28,6 +31,47 @@ def choose_device(requested: str, *, keyboard: bool = True) -> tuple[str, str]:
     if not keyboard:
         return "script", "no joystick attached (keyboard not wanted)"
     return "script", "no joystick attached and no terminal"
+
+
+@contextmanager
+def open_device(device: str, *, robot=None, joystick_index: int = 0, profile: str | None = None,
+                profiles_file: str | None = None, step: float = 0.1, option: str = "--input",
+                on_keyboard: Callable[[], None] | None = None):
+    """A source ``t -> ControlInput`` for ``joystick`` or ``keyboard``; closed on exit (terminal restored).
+
+    Yields the source; its ``description`` says what it is. A device that cannot open says which
+    other ``option`` values to use (``--input`` for ``dhkit run``, ``--device`` for ``dhkit input``).
+    ``on_keyboard()`` is called once the keyboard is open (to show its keys).
+    """
+    from dhkit.devices.profiles import DeviceError
+
+    if device == "joystick":
+        from dhkit.devices.joystick import JoystickSource
+
+        try:
+            source = JoystickSource.open(joystick_index, profile=profile, profiles_file=profiles_file)
+        except DeviceError as exc:
+            raise DeviceError(f"{exc}, or use {option} keyboard or {option} script") from None
+        try:
+            yield source
+        finally:
+            source.close()
+    elif device == "keyboard":
+        from dhkit.devices.keyboard import TerminalKeyboard
+
+        sub = robot.end_effector.n if robot is not None and robot.end_effector is not None else 0
+        try:
+            keyboard = TerminalKeyboard(step=step, sub_joints=sub)
+        except DeviceError as exc:
+            raise DeviceError(f"{exc}; use {option} script or {option} joystick") from None
+        with keyboard as source:
+            if on_keyboard is not None:
+                on_keyboard()
+            yield source
+    else:
+        from dhkit.errors import InvalidParameterError
+
+        raise InvalidParameterError(f"device '{device}' is not one of joystick, keyboard")
 
 
 class DemoSource:

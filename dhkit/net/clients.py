@@ -32,7 +32,24 @@ class RobotMismatch(ConnectionRefused):
     """The view's robot model is not the one the server drives (name or D-H fingerprint differ)."""
 
 
-class InputClient:
+class _Peer:
+    """What both clients share: the server's welcome, and why the server closed the connection (taken over,
+    stopped, killed, dropped) in one line, from the statuses and errors it sent."""
+
+    _conn: ClientConnection
+    statuses: list[dict]
+    errors: list[dict]
+
+    @property
+    def welcome(self) -> dict:
+        return self._conn.welcome
+
+    @property
+    def closed_reason(self) -> str:
+        return closed_reason(self.statuses, self.errors, f"{self._conn.host}:{self._conn.port}")
+
+
+class InputClient(_Peer):
     """Sends input vectors to the server. ``async with InputClient(...) as client: await client.run(path)``.
 
     ``sent_at`` maps each input's ``seq`` to its ``time.monotonic()`` send time (for latency
@@ -61,15 +78,6 @@ class InputClient:
         self.closed_by_server = False
         self._seq = 0
         self._listener: asyncio.Task | None = None
-
-    @property
-    def welcome(self) -> dict:
-        return self._conn.welcome
-
-    @property
-    def closed_reason(self) -> str:
-        """Why the server closed this connection (taken over, stopped, killed), in one line."""
-        return closed_reason(self.statuses, self.errors, f"{self._conn.host}:{self._conn.port}")
 
     @property
     def mapping(self) -> dict:
@@ -161,7 +169,7 @@ class InputClient:
         await self.close()
 
 
-class ViewClient:
+class ViewClient(_Peer):
     """Receives commands, runs :class:`SimulatedActuators`, and reports ``theta_a``/``thetadot_a`` back.
 
     The hook for viewers (the Meshcat view plugs in here)::
@@ -216,15 +224,6 @@ class ViewClient:
         self.commands = 0
         self.closed_by_server = False  # run() ended because the server closed the connection
         self._last_seq: int | None = None
-
-    @property
-    def welcome(self) -> dict:
-        return self._conn.welcome
-
-    @property
-    def closed_reason(self) -> str:
-        """Why the server closed this connection (stopped, killed, dropped), in one line."""
-        return closed_reason(self.statuses, self.errors, f"{self._conn.host}:{self._conn.port}")
 
     async def connect(self) -> dict:
         welcome = await self._conn.open()
