@@ -153,13 +153,14 @@ def test_bench_table_keeps_solver_names_and_puts_notes_below(monkeypatch):
     from rich.console import Console
 
     from dhkit.reports.bench import BenchRow
+    from dhkit_cli import common
     from dhkit_cli.commands import ik as ikcmd
 
     rows = [BenchRow("scara", "ga:refresh=False", "warm", 64, 0.1, 0.1, 0.129091, 0.5, 0.6, 64, 64, 0, 0, 44),
             BenchRow("scara", "rtb ikine_LM", "cold", 64, note="not installed: No module named 'roboticstoolbox'")]
     buf = io.StringIO()
-    monkeypatch.setattr(ikcmd, "console", Console(file=buf, width=60, color_system=None))  # a narrow pipe
-    ikcmd.print_table(ikcmd.bench_table(rows))
+    monkeypatch.setattr(common, "console", Console(file=buf, width=60, color_system=None))  # a narrow pipe
+    common.print_table(ikcmd.bench_table(rows))
     out = buf.getvalue()
     assert "ga:refresh=False" in out and "within 1 mm of best" in out and "129 mm" in out
     assert "note 1: scara rtb ikine_LM cold: not installed: No module named 'roboticstoolbox'" in out

@@ -1,2 +1,3 @@
-"""A live session's composition: the parts of run, view, serve and plc-sim put together (plant at sea,
-compensator, swing feed). It sits above sim, control, fmi and net; nothing below imports it."""
+"""A live session's composition: server, view and input in one process (session), the plant at sea (at_sea), the
+client programs of input and view (clients) and the checks of their options (options). The top layer: it sits
+above net, viz, sim, control and fmi; nothing under dhkit imports it, cli/ does."""
