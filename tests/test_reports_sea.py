@@ -138,3 +138,26 @@ def test_plotting_a_still_or_nearly_still_run_warns_of_nothing(tmp_path, scale):
         warnings.simplefilter("error", RuntimeWarning)
         _plot(tmp_path / "sea.png", summary, runs)
     assert (tmp_path / "sea.png").stat().st_size > 0
+
+
+def test_a_sea_run_does_not_depend_on_how_busy_the_machine_is(monkeypatch):
+    """The solver's budget in a simulated run is its own CPU time: a wall clock that runs a second ahead at
+    every read (a machine so busy that every solve hits its deadline at once) gives the same run."""
+    import itertools
+    import time
+
+    from dhkit.model.robot import load_robot
+    from dhkit.reports.sea import run_at_sea
+    from dhkit.sea.spectrum import SeaState
+
+    def run():
+        return run_at_sea(load_robot("knuckle"), SeaState(2.5, 9.0), compensation="tip+winch", duration=3.0,
+                          seed=3, settle=0.0)
+
+    quiet = run()
+    real, reads = time.perf_counter, itertools.count()
+    monkeypatch.setattr(time, "perf_counter", lambda: real() + next(reads))
+    busy = run()
+    monkeypatch.undo()
+    np.testing.assert_array_equal(busy.theta, quiet.theta)  # the wall clock decided 0.07 rad of it before
+    np.testing.assert_array_equal(busy.hook, quiet.hook)

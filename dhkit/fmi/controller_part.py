@@ -5,6 +5,7 @@ and syncs to the measured joints on its first step."""
 
 from __future__ import annotations
 
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -104,6 +105,7 @@ class ControllerModel:
         if any(not np.array_equal(getattr(mapping, k), w) for k, w in wanted.items()):
             mapping = mapping.replace(**wanted)
         self.ctrl = Controller(robot, make_solver(name, robot, **params), mapping, mode=v["mode"])
+        self.ctrl.solver.clock = time.thread_time  # co-simulated time: the budget is CPU, as in sea-report's run
         if robot.mount is not None:
             from dhkit.reports.sea import starting_pose
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -136,6 +137,9 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
     check_duration(duration, settle)
     motion = motion if motion is not None else VesselMotion(wave_components(sea, seed), rao)
     ctrl = Controller(robot, solver, mode=mode)
+    # A simulated run: the solver's budget is its own CPU time, so a busy machine does not change the answer
+    # (on the wall clock, another process's work cut the solves short and the figures fell with the load).
+    ctrl.solver.clock = time.thread_time
     sub = robot.end_effector
     pose, velocity, _ = motion.at(0.0)
     q0, q_sub0, comp = starting_pose(robot, ctrl, compensation, VesselState(0.0, pose, velocity), rope=rope,
