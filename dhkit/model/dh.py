@@ -78,7 +78,9 @@ class DHJoint:
     ``theta`` and ``d`` are the fixed offsets: the joint variable ``q`` adds to ``theta`` (revolute)
     or to ``d`` (prismatic). ``lower``/``upper`` bound ``q`` [rad or m]; ``velocity`` bounds ``|dq/dt|``
     [rad/s or m/s]; ``acceleration`` bounds ``|d2q/dt2|`` [rad/s^2 or m/s^2], ``None`` when the file
-    gives none (the physics plant then accelerates as fast as its servo does). ``home`` [rad or m] is
+    gives none (the physics plant then accelerates as fast as its servo does); ``jerk`` bounds
+    ``|d3q/dt3|`` [rad/s^3 or m/s^3], ``None`` when the file gives none (commands are then not
+    jerk-shaped). ``home`` [rad or m] is
     where the joint rests at start-up, ``None`` when the file gives none (then zero, or mid-range where
     zero is outside the limits).
     """
@@ -94,6 +96,7 @@ class DHJoint:
     velocity: float
     acceleration: float | None = None
     home: float | None = None
+    jerk: float | None = None
 
     @property
     def revolute(self) -> bool:

@@ -1,7 +1,7 @@
 """The robot's one fingerprint, and the one cache key of everything derived from a robot.
 
 Both hash the same canonical form of a :class:`~dhkit.model.robotfile.RobotSpec`: the D-H convention
-and table (joint names, types, offsets, limits, velocities and accelerations), base and tool, the
+and table (joint names, types, offsets, limits, velocities, accelerations and jerks), base and tool, the
 sub-chain's (attachment, orientation, joints, base, tool), the ``<mount>``, the ``<keepout>`` zones, the
 link radii and the joints' ``home``: everything that can change an answer. Not the name, the
 description or the file's units (the values are in SI). Numbers are rounded to 1e-9 (m, rad), so a
@@ -54,6 +54,8 @@ def canonical(spec) -> dict:
     every = spec.joints + (sub.joints if sub is not None else ())
     if any(j.acceleration is not None for j in every):
         canon["acceleration"] = [None if j.acceleration is None else _number(j.acceleration) for j in every]
+    if any(j.jerk is not None for j in every):
+        canon["jerk"] = [None if j.jerk is None else _number(j.jerk) for j in every]
     if spec.mount is not None:
         m = spec.mount
         canon["mount"] = {"placement": _matrix(m.placement), "length": _number(m.length),

@@ -56,9 +56,16 @@ class Chain:
         self.velocity_limit = np.array([j.velocity for j in joints])
         # [rad/s^2 or m/s^2]; inf where the file gives no acceleration limit
         self.acceleration_limit = np.array([np.inf if j.acceleration is None else j.acceleration for j in joints])
+        # [rad/s^3 or m/s^3]; inf where the file gives no jerk limit (then every joint has none)
+        self.jerk_limit = np.array([np.inf if j.jerk is None else j.jerk for j in joints])
         for arr in (self.consts, self.frame_after, self.revolute, self.lower, self.upper, self.velocity_limit,
-                    self.acceleration_limit):
+                    self.acceleration_limit, self.jerk_limit):
             arr.setflags(write=False)
+
+    @property
+    def jerk_limited(self) -> bool:
+        """Whether the file gives this chain's joints jerk limits (all of them or none, the file says)."""
+        return bool(np.isfinite(self.jerk_limit).any())
 
     @property
     def joint_names(self) -> tuple[str, ...]:

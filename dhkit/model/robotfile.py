@@ -114,8 +114,8 @@ def _placement(node: XMLNode, path: str, units: _Units) -> np.ndarray:
     return pose(xyz, rpy)
 
 
-_JOINT_ATTRS = {"name", "type", "theta", "d", "a", "alpha", "min", "max", "velocity", "acceleration", "radius",
-                "home"}
+_JOINT_ATTRS = {"name", "type", "theta", "d", "a", "alpha", "min", "max", "velocity", "acceleration", "jerk",
+                "radius", "home"}
 
 
 def _joint(node: XMLNode, path: str, units: _Units) -> DHJoint:
@@ -152,6 +152,14 @@ def _joint(node: XMLNode, path: str, units: _Units) -> DHJoint:
         acceleration = r.number("acceleration") * var_scale
         if acceleration <= 0:
             r.fail("acceleration limit must be positive", "acceleration")
+    jerk = None
+    if "jerk" in node.attrs:
+        jerk = r.number("jerk") * var_scale
+        if jerk <= 0:
+            r.fail("jerk limit must be positive", "jerk")
+        if acceleration is None:
+            r.fail(f"joint '{name}' gives a jerk limit but no acceleration limit: a jerk limit shapes how the "
+                   "acceleration ramps up to its limit, so give 'acceleration' too", "jerk")
     home = None
     if "home" in node.attrs:
         home = r.number("home") * var_scale
@@ -162,7 +170,7 @@ def _joint(node: XMLNode, path: str, units: _Units) -> DHJoint:
                    d=_check_length(r, "d", r.number("d") * units.length),
                    a=_check_length(r, "a", r.number("a") * units.length),
                    alpha=r.number("alpha") * units.angle, lower=lower, upper=upper, velocity=velocity,
-                   acceleration=acceleration, home=home)
+                   acceleration=acceleration, jerk=jerk, home=home)
 
 
 def _mount(node: XMLNode, path: str, units: _Units) -> MountSpec:
@@ -224,6 +232,17 @@ def _chain(node: XMLNode, path: str, units: _Units, names: dict[str, int], radii
     if not joints:
         raise RobotFileError(f"<{node.tag}> has no <joint>", path=path, line=node.line, field=node.tag)
     return tuple(joints), base, tool
+
+
+def _check_jerk(joints: tuple[DHJoint, ...], lines: dict[str, int], path: str) -> None:
+    """Jerk limits are all or none: the commands of a robot with any are shaped on every joint (arm and
+    sub-chain), so a joint without one is refused where it stands."""
+    limited = [j.name for j in joints if j.jerk is not None]
+    for j in joints:
+        if limited and j.jerk is None:
+            raise RobotFileError(f"joint '{j.name}' gives no jerk limit while '{limited[0]}' does: give every "
+                                 "joint (arm and sub-chain) a 'jerk', or none (docs/robot-format.md)",
+                                 path=path, line=lines[j.name], field="joint.jerk")
 
 
 def parse_robot(data: bytes | str, path: str = "<string>") -> RobotSpec:
@@ -298,6 +317,7 @@ def _parse(data: bytes, path: str) -> RobotSpec:
         sj, sb, st = _chain(ee, path, units, names, radii)
         sub = SubChainSpec(name=er.text("name"), attach=attach, orientation=orientation, joints=sj,
                            base=sb, tool=st)
+    _check_jerk(joints + (sub.joints if sub is not None else ()), names, path)
     mount = _mount(mount_node, path, units) if mount_node is not None else None
     zones = _zones(zone_nodes, path, units, mount, base, has_sub=sub is not None)
     return RobotSpec(name=name, description=texts["description"], source=texts["source"],

@@ -1,0 +1,204 @@
+"""Jerk-limited shaping: joint commands within the speed, acceleration AND jerk limits, planned with ruckig.
+
+:class:`JerkShaper` is a :class:`~dhkit.control.compensation.LimitShaper` (the same ``track``, ``follow``,
+``resync``, ``reset``, ``q``, ``wanted``, ``limited``) whose every tick is the first ``dt`` of a time-optimal,
+jerk-limited trajectory (ruckig, Berscheid and Kroeger 2021) from the last command's state (position,
+velocity, acceleration) to what is wanted:
+
+- :meth:`~JerkShaper.track` (position mode, the winch): to the wanted position, arriving at the wanted
+  position's own velocity and acceleration (differences of the wanted stream), in no less than one tick.
+  Where that is possible within the tick the command is the wanted position (a target the joints can
+  follow is followed exactly); else the joints close in as fast as the limits allow, braking in time so
+  that a step stops on its target (the v^2/2a overshoot of a command that stops at once is gone). A step
+  to rest is phase-synchronised: every joint arrives together, the joints on one straight line.
+- :meth:`~JerkShaper.follow` (velocity mode, and a hold: velocity zero): to the wanted velocity, braking
+  in time for the position limits.
+
+The trajectory is continuous in position, velocity and acceleration across ticks and its jerk is within
+``JERK_SHARE`` of the limit, so the sampled command stream keeps the limits too: its speed
+``(q_k - q_k-1) / dt``, the change of that speed over a tick and the change of that change are averages of
+the trajectory's speed, acceleration and jerk. What breaks the stream is a later stage's cut (keep-out),
+a mode switch or a reset: the shaper then goes on from what was really commanded.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dhkit.control.compensation import ACCEL_SHARE, LimitShaper
+from dhkit.errors import MissingDependencyError
+
+JERK_SHARE = 0.9  # commands use at most this share of a joint's jerk limit (as ACCEL_SHARE for acceleration)
+TRACKING_TIME = 0.25  # [s] a moving target's error is closed with this time constant (at most: braking in time)
+
+
+def _ruckig():
+    try:
+        import ruckig
+    except ImportError:  # pragma: no cover - a dependency of dhkit, but say so clearly
+        raise MissingDependencyError("jerk-limited shaping needs ruckig: pip install ruckig") from None
+    return ruckig
+
+
+def stop_distance(v: np.ndarray, a: np.ndarray, amax: np.ndarray, jmax: np.ndarray) -> np.ndarray:
+    """An upper bound ``(k,)`` on how far a joint at speed ``v`` and acceleration ``a`` runs on before it stops
+    (jerk ``jmax`` ramps the acceleration to ``-amax``, then it brakes), in the direction of ``v``."""
+    s = np.sign(v)
+    a_on = np.maximum(s * a, 0.0)  # acceleration that still speeds the joint up
+    v_peak = np.abs(v) + a_on ** 2 / (2.0 * jmax)
+    ramp = (a_on + amax) / jmax  # until the acceleration has turned to full braking
+    return v_peak * ramp + v_peak ** 2 / (2.0 * amax)
+
+
+def braking_speed(distance: np.ndarray, amax: np.ndarray, jmax: np.ndarray) -> np.ndarray:
+    """The speed ``(k,)`` from which a joint stops within ``distance`` (from zero acceleration: the jerk ramps it
+    to ``-amax``, then it brakes): ``d = v amax / jmax + v^2 / (2 amax)`` solved for ``v``."""
+    lag = amax * amax / jmax
+    return -lag + np.sqrt(lag * lag + 2.0 * amax * distance)
+
+
+class JerkShaper(LimitShaper):
+    """Joint commands ``(k,)`` within the position, velocity, acceleration AND jerk limits (ruckig).
+
+    ``jerk`` ``(k,)`` [rad/s^3 or m/s^3] is finite on every joint (the robot file gives all or none);
+    commands use ``share`` of the acceleration limit and ``jerk_share`` of the jerk limit. State beyond the
+    :class:`LimitShaper`'s: the last command's acceleration ``a`` and the wanted stream's last velocity.
+    """
+
+    def __init__(self, lower, upper, velocity, acceleration, jerk, *, share: float = ACCEL_SHARE,
+                 jerk_share: float = JERK_SHARE, tracking_time: float = TRACKING_TIME):
+        super().__init__(lower, upper, velocity, acceleration, share=share)
+        self.tracking_time = float(tracking_time)
+        self.jmax = jerk_share * np.asarray(jerk, float)
+        if not (np.all(np.isfinite(self.amax)) and np.all(np.isfinite(self.jmax)) and np.all(self.jmax > 0)):
+            raise ValueError("a JerkShaper needs finite acceleration and jerk limits on every joint")
+        rk = _ruckig()
+        k = self.vmax.size
+        self._rk = rk
+        self._otg, self._dt = None, None
+        self._inp, self._out = rk.InputParameter(k), rk.OutputParameter(k)
+        self._inp.max_acceleration, self._inp.max_jerk = self.amax.tolist(), self.jmax.tolist()
+        self.calculations = 0  # trajectories planned (a benchmark's count)
+
+    def reset(self) -> None:
+        super().reset()
+        self.a = np.zeros_like(self.vmax)  # the last command's acceleration
+        self._feed: np.ndarray | None = None  # the wanted stream's last velocity (track)
+
+    def resync(self, q, v) -> None:
+        v_new = np.clip(np.asarray(v, dtype=float), -self.vmax, self.vmax)
+        if self._dt:  # the speed change the cut made, as far as the joints can (their acceleration)
+            self.a = np.clip((v_new - self.v) / self._dt, -self.amax, self.amax)
+        super().resync(q, v_new)
+
+    def _plan(self, dt: float):
+        if self._otg is None or self._dt != dt:
+            self._otg, self._dt = self._rk.Ruckig(self.vmax.size, dt), dt
+        return self._otg, self._inp, self._out
+
+    def _start(self, q_now) -> None:
+        inp = self._inp
+        inp.current_position = np.asarray(q_now, float).tolist()
+        inp.current_velocity, inp.current_acceleration = self.v.tolist(), self.a.tolist()
+
+    def track(self, q_now, wanted, dt: float, *, vmax=None) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, qdot)`` one tick on from ``q_now`` (where the last command put the joints) towards ``wanted``
+        (where they should be at the end of this tick); ``vmax`` ``(k,)`` lowers the speed limit."""
+        rk = self._rk
+        q_now, wanted = np.asarray(q_now, float), np.clip(np.asarray(wanted, float), self.lower, self.upper)
+        known = self._wanted is not None and self._wanted.shape == wanted.shape
+        previous = self._wanted if known else wanted
+        vlim = self.vmax if vmax is None else np.minimum(self.vmax, np.abs(vmax))
+        feed = np.clip((wanted - previous) / dt, -vlim, vlim)  # the wanted position's own velocity
+        # never arrive moving on at a position limit
+        feed = np.where(((wanted >= self.upper) & (feed > 0)) | ((wanted <= self.lower) & (feed < 0)), 0.0, feed)
+        # the feed before (none on the first two wanted values: the first one's velocity is unknown)
+        last = self._feed if known and self._feed is not None and self._feed.shape == feed.shape else feed
+        accel = np.clip((feed - last) / dt, -self.amax, self.amax)  # and its acceleration
+        # a target state the jerk can reach at all: not so fast that its acceleration carries it past vlim
+        room = np.maximum(vlim - np.abs(feed), 0.0)
+        cap = np.sqrt(2.0 * self.jmax * room)
+        accel = np.where(accel * feed > 0, np.clip(accel, -cap, cap), accel)
+        self._wanted, self._feed = wanted, feed if known else None
+        otg, inp, out = self._plan(dt)
+        moving = bool(feed.any() or accel.any())
+        inp.synchronization = rk.Synchronization.No if moving else rk.Synchronization.Phase
+        inp.max_velocity = vlim.tolist()
+        self._start(q_now)
+        if moving:
+            # a moving target: its velocity (at the tick's end: the difference is half a tick old) and acceleration
+            # followed, plus a correction of the error (closed in TRACKING_TIME, braking in time under the jerk
+            # limit). A target state planned for from
+            # afar is left behind, and one met within the tick needs the state exact to far below a micrometre.
+            e = previous - q_now
+            speed = np.minimum(np.abs(e) / self.tracking_time,
+                               braking_speed(np.abs(e), self.catch_up * self.amax, self.jmax))
+            inp.control_interface = rk.ControlInterface.Velocity
+            inp.target_velocity = np.clip(feed + accel * (0.5 * dt) + np.sign(e) * speed, -vlim, vlim).tolist()
+            inp.target_acceleration = accel.tolist()
+            inp.minimum_duration = None
+        else:  # a step: time-optimal to rest on the target, every joint arriving together
+            inp.control_interface = rk.ControlInterface.Position
+            inp.target_position, inp.target_velocity = wanted.tolist(), feed.tolist()
+            inp.target_acceleration = accel.tolist()
+            inp.minimum_duration = None
+        result = otg.update(inp, out)
+        self.calculations += 1
+        return self._step(result, q_now, wanted, (wanted - q_now) / dt, dt, vlim)
+
+    def follow(self, q_now, qdot, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, qdot)`` one tick on from ``q_now`` towards the wanted velocity ``qdot`` (zero: a brake), as near
+        as the limits allow, braking in time for the position limits."""
+        rk = self._rk
+        self._wanted = self._feed = None
+        q_now, qdot = np.asarray(q_now, float), np.clip(np.asarray(qdot, float), -self.vmax, self.vmax)
+        # a joint that could not stop before its limit after this tick brakes now
+        ahead = q_now + self.v * dt + 0.5 * self.a * dt * dt
+        run_on = stop_distance(self.v, self.a, self.amax, self.jmax) + np.abs(self.v) * dt
+        brake = ((self.v > 0) & (qdot >= 0) & (ahead + run_on >= self.upper)) | \
+                ((self.v < 0) & (qdot <= 0) & (ahead - run_on <= self.lower))
+        target = np.where(brake, 0.0, qdot)
+        otg, inp, out = self._plan(dt)
+        self._start(q_now)
+        inp.control_interface = rk.ControlInterface.Velocity
+        inp.synchronization = rk.Synchronization.No
+        inp.target_velocity, inp.target_acceleration = target.tolist(), [0.0] * target.size
+        inp.max_velocity = self.vmax.tolist()
+        inp.minimum_duration = None
+        result = otg.update(inp, out)
+        self.calculations += 1
+        return self._step(result, q_now, None, qdot, dt, self.vmax)
+
+    def _step(self, result, q_now, wanted, wanted_v, dt, vlim):
+        otg, inp, out = self._otg, self._inp, self._out
+        if result not in (self._rk.Result.Working, self._rk.Result.Finished):  # never expected: stop safely
+            inp.control_interface = self._rk.ControlInterface.Velocity
+            inp.target_velocity = [0.0] * vlim.size
+            inp.target_acceleration = [0.0] * vlim.size
+            inp.minimum_duration = None
+            otg.update(inp, out)
+        self.q_from = np.array(q_now, dtype=float)
+        q = np.clip(np.asarray(out.new_position, float), self.lower, self.upper)
+        qdot = (q - q_now) / dt
+        v_new, a_new = np.asarray(out.new_velocity, float), np.asarray(out.new_acceleration, float)
+        clipped = (q != np.asarray(out.new_position))
+        self.v, self.a = np.where(clipped, 0.0, v_new), np.where(clipped, 0.0, a_new)
+        if wanted is not None:
+            self.limited = bool(np.any(np.abs(q - wanted) > (1e-9 + 1e-6 * vlim) * dt))
+        else:
+            self.limited = bool(np.any(np.abs(qdot - wanted_v) > 1e-9 + 1e-6 * vlim))
+        self.q = q
+        return q, qdot
+
+
+def jerk_shapers(robot) -> tuple[JerkShaper | None, JerkShaper | None]:
+    """``(arm, sub)``: the jerk shapers of ``robot``'s arm and sub-chain, ``(None, None)`` without jerk limits."""
+    if not robot.jerk_limited:
+        return None, None
+    arm = JerkShaper(robot.lower, robot.upper, robot.velocity_limit, robot.acceleration_limit, robot.jerk_limit)
+    sub = robot.end_effector
+    return arm, None if sub is None else JerkShaper(sub.lower, sub.upper, sub.velocity_limit,
+                                                     sub.acceleration_limit, sub.jerk_limit)
+
+
+__all__ = ["JERK_SHARE", "JerkShaper", "braking_speed", "jerk_shapers", "stop_distance"]
