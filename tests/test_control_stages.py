@@ -25,8 +25,8 @@ from dhkit.sea.vessel import VesselState
 
 DT = 0.02
 ROOT = Path(__file__).resolve().parents[1]
-ORDER = ("input", "anti_sway", "sea_target", "solve", "guard", "speed", "sub_chain", "sea_shaping", "winch",
-         "keep_out")
+ORDER = ("input", "anti_sway", "sea_target", "solve", "guard", "speed", "sub_chain", "shaping", "sea_shaping",
+         "winch", "keep_out")
 ARM = """<?xml version="1.0"?>
 <robot name="arm2">
   <kinematics convention="standard" angle="deg" length="m">

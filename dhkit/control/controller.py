@@ -17,7 +17,10 @@ A tick is a pipeline. ``Controller.step(s, theta_a, dt)`` (an input) and ``Contr
                 commanded step + 1 mm, never more than 90 deg off it, else a damped step, a slide or a hold)
 ``speed``       position mode: the step scaled as a whole into the joints' speed limits (keeps its direction)
 ``sub_chain``   the end-effector sub-chain's joints (the winch) from their axes
-``sea_shaping`` at sea: the arm within its speed AND acceleration limits (a hold is not shaped)
+``shaping``     fixed ground, a robot with jerk limits: arm and sub-chain within speed, acceleration AND jerk
+                (:mod:`dhkit.control.jerk`, ruckig; a hold brakes within them); else nothing
+``sea_shaping`` at sea: the arm within its speed AND acceleration (and jerk) limits (a hold is not shaped
+                without jerk limits; with them it brakes)
 ``winch``       at sea: heave compensation on the winch, against where the arm will be; the MRU's status
 ``keep_out``    no command inside a keep-out zone, no step through one (:mod:`dhkit.control.keepout`)
 ==============  ==============================================================================================
@@ -31,6 +34,9 @@ Guarantees of every :class:`Command` (the property the tests check over every so
 - ``lower <= q <= upper`` and ``|qdot| <= velocity_limit`` (the same for the sub-chain);
 - ``|q - q_ref| <= velocity_limit * dt``, where ``q_ref`` is the previous command (both modes) and, in
   velocity mode, also ``theta_a``, so a command is always reachable within one tick.
+- a robot with jerk limits (``jerk`` in the robot file): the command stream's speed, its change per tick
+  and that change's change stay within the speed, acceleration and jerk limits (on fixed ground and at sea,
+  holds included: a hold brakes), except where the keep-out stage cuts a step.
 - with ``<keepout>`` zones in the robot file: no command inside a zone, no step through one from a clear
   start (the last stage cuts it and names the zone in ``Command.keepout``).
 """
@@ -44,15 +50,16 @@ from dhkit.control.stages import Setup
 from dhkit.control.stages.command import AntiSwayStage, InputStage, SeaTargetStage
 from dhkit.control.stages.keepout import KeepOutStage
 from dhkit.control.stages.sea import SeaShapingStage, WinchStage
+from dhkit.control.stages.shaping import ShapingStage
 from dhkit.control.stages.solve import GuardStage, SolveStage, SpeedStage
 from dhkit.control.stages.subchain import SubChainStage
 from dhkit.control.tick import Command, Tick, readonly
 from dhkit.errors import InvalidConfigurationError, InvalidParameterError
 
-STAGES = ("input", "anti_sway", "sea_target", "solve", "guard", "speed", "sub_chain", "sea_shaping", "winch",
-          "keep_out")  # the order of a tick's stages; then the commit
+STAGES = ("input", "anti_sway", "sea_target", "solve", "guard", "speed", "sub_chain", "shaping", "sea_shaping",
+          "winch", "keep_out")  # the order of a tick's stages; then the commit
 _STAGE_TYPES = (InputStage, AntiSwayStage, SeaTargetStage, SolveStage, GuardStage, SpeedStage, SubChainStage,
-                SeaShapingStage, WinchStage, KeepOutStage)
+                ShapingStage, SeaShapingStage, WinchStage, KeepOutStage)
 
 
 class Controller:
@@ -211,7 +218,7 @@ class Controller:
         again (from the measured rope and from rest)."""
         self.setup.compensation = compensator
         self._winch_q_sub = None
-        self.stage("sea_shaping").last_seq = -1
+        self.stage("sea_shaping").attach(compensator)
 
     def receive_vessel(self, vessel) -> None:
         """A vessel pose (``VesselState``: pose (6,), velocity (6,)) from the MRU, received now."""

@@ -191,14 +191,35 @@ class JerkShaper(LimitShaper):
         return q, qdot
 
 
+def continue_from(shaper: LimitShaper, q_last, dt: float) -> None:
+    """Go on from the last command ``q_last`` ``(k,)``: where a later stage (keep-out) changed what the shaper
+    commanded, from what was really commanded (at the speed of that step), rather than from rest."""
+    q_last = np.asarray(q_last, dtype=float)
+    if shaper.q is None or shaper.q.shape != q_last.shape or np.allclose(shaper.q, q_last, rtol=0.0, atol=1e-12):
+        return
+    if shaper.q_from is not None and shaper.q_from.shape == q_last.shape:
+        shaper.resync(q_last, (q_last - shaper.q_from) / dt)
+    else:
+        shaper.reset()
+
+
+def brake(shaper: LimitShaper, q_last, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, qdot)``: a hold, one tick of braking to rest from the last command ``q_last`` within the limits."""
+    continue_from(shaper, q_last, dt)
+    return shaper.follow(q_last, np.zeros(np.shape(q_last)), dt)
+
+
+def jerk_shaper(chain, joints: slice = slice(None)) -> JerkShaper | None:
+    """A :class:`JerkShaper` of ``chain``'s ``joints`` (a robot, a sub-chain), None without jerk limits."""
+    if chain is None or not chain.jerk_limited:
+        return None
+    return JerkShaper(chain.lower[joints], chain.upper[joints], chain.velocity_limit[joints],
+                      chain.acceleration_limit[joints], chain.jerk_limit[joints])
+
+
 def jerk_shapers(robot) -> tuple[JerkShaper | None, JerkShaper | None]:
     """``(arm, sub)``: the jerk shapers of ``robot``'s arm and sub-chain, ``(None, None)`` without jerk limits."""
-    if not robot.jerk_limited:
-        return None, None
-    arm = JerkShaper(robot.lower, robot.upper, robot.velocity_limit, robot.acceleration_limit, robot.jerk_limit)
-    sub = robot.end_effector
-    return arm, None if sub is None else JerkShaper(sub.lower, sub.upper, sub.velocity_limit,
-                                                     sub.acceleration_limit, sub.jerk_limit)
+    return jerk_shaper(robot), jerk_shaper(robot.end_effector)
 
 
-__all__ = ["JERK_SHARE", "JerkShaper", "braking_speed", "jerk_shapers", "stop_distance"]
+__all__ = ["JERK_SHARE", "JerkShaper", "brake", "braking_speed", "continue_from", "jerk_shaper", "jerk_shapers", "stop_distance"]

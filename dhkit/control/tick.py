@@ -70,6 +70,7 @@ class Tick:
     qdot_sub: np.ndarray | None = None
     q_sub_operator: np.ndarray | None = None  # (m,) the sub-chain command before heave compensation:
     #                                           what the controller remembers as its last one
+    sub_wanted: np.ndarray | None = None  # (m,) position mode: where the sub-chain's axes ask it to go
     hold: bool = False
     reason: str = ""
     guard: str = ""

@@ -42,7 +42,8 @@ class SubChainStage(SetupStage):
             wanted = last if not driven else mapping.sub_center + mapping.sub_span * v
             step = np.clip(wanted - last, -limit * dt, limit * dt)
             q = np.clip(last + step, sub.lower, sub.upper)
-            return tick.replace(q_sub=q, qdot_sub=(q - last) / dt, q_sub_operator=q)
+            return tick.replace(q_sub=q, qdot_sub=(q - last) / dt, q_sub_operator=q,
+                                sub_wanted=np.clip(wanted, sub.lower, sub.upper))
         qdot = np.clip(mapping.sub_speed * v, -limit, limit)
         q = np.clip(tick.sub_operator + qdot * dt, sub.lower, sub.upper)
         return tick.replace(q_sub=q, qdot_sub=(q - tick.sub_operator) / dt, q_sub_operator=q)
