@@ -9,7 +9,10 @@
     public manufacturer datasheets; not a specific model. Frame 0 is on the deck at the slew axis,
     z up. The tool point is the jib tip sheave. Accelerations: hydraulic offshore cranes ramp to full
     speed in about 2-3 s (slew, luffing, knuckle, telescope) and an active-heave-compensated winch
-    in about 1 s; the same datasheet class, not a specific model. The mount puts the pedestal on
+    in about 1 s; the same datasheet class, not a specific model. Jerk limits (docs/robot-format.md, not
+    given here yet: see there why): derived, not cited, each joint reaching its acceleration limit in a
+    stated rise time, 0.5 s for slew, luffing, knuckle and telescope and 0.25 s for the winch:
+    jerk = 4.8, 4, 5 deg/s^3, 0.5 m/s^3 and 4 m/s^3. The mount puts the pedestal on
     the starboard side 15 m aft of midships of a ~90 m offshore vessel, deck 4 m above its centre
     of motion.</source>
   <!-- On a vessel: the base 15 m aft, 6 m to starboard, 4 m above the centre of motion (x forward,

@@ -23,12 +23,15 @@ a mode switch or a reset: the shaper then goes on from what was really commanded
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from dhkit.control.compensation import ACCEL_SHARE, LimitShaper
 from dhkit.errors import MissingDependencyError
 
 JERK_SHARE = 0.9  # commands use at most this share of a joint's jerk limit (as ACCEL_SHARE for acceleration)
+FIT_SAMPLES = 8  # the wanted stream's velocity and acceleration are fitted over this many ticks
 TRACKING_TIME = 0.25  # [s] a moving target's error is closed with this time constant (at most: braking in time)
 
 
@@ -36,8 +39,15 @@ def _ruckig():
     try:
         import ruckig
     except ImportError:  # pragma: no cover - a dependency of dhkit, but say so clearly
-        raise MissingDependencyError("jerk-limited shaping needs ruckig: pip install ruckig") from None
+        raise MissingDependencyError("jerk limits in a robot file need ruckig: pip install 'dhkit[jerk]'") from None
     return ruckig
+
+
+@lru_cache(maxsize=16)
+def _fit_weights(n: int, dt: float) -> np.ndarray:
+    """``(3, n)``: the least-squares quadratic's (value, velocity, acceleration) at the newest of ``n`` samples."""
+    t = (np.arange(n) - (n - 1)) * dt
+    return np.linalg.pinv(np.stack([np.ones(n), t, 0.5 * t * t], axis=1))
 
 
 def stop_distance(v: np.ndarray, a: np.ndarray, amax: np.ndarray, jmax: np.ndarray) -> np.ndarray:
@@ -83,7 +93,8 @@ class JerkShaper(LimitShaper):
     def reset(self) -> None:
         super().reset()
         self.a = np.zeros_like(self.vmax)  # the last command's acceleration
-        self._feed: np.ndarray | None = None  # the wanted stream's last velocity (track)
+        self._history: list[np.ndarray] = []  # the last wanted positions (track), oldest first
+        self._fit_dt: float | None = None
 
     def resync(self, q, v) -> None:
         v_new = np.clip(np.asarray(v, dtype=float), -self.vmax, self.vmax)
@@ -106,51 +117,88 @@ class JerkShaper(LimitShaper):
         (where they should be at the end of this tick); ``vmax`` ``(k,)`` lowers the speed limit."""
         rk = self._rk
         q_now, wanted = np.asarray(q_now, float), np.clip(np.asarray(wanted, float), self.lower, self.upper)
-        known = self._wanted is not None and self._wanted.shape == wanted.shape
-        previous = self._wanted if known else wanted
+        previous = self._wanted if self._wanted is not None and self._wanted.shape == wanted.shape else wanted
         vlim = self.vmax if vmax is None else np.minimum(self.vmax, np.abs(vmax))
-        feed = np.clip((wanted - previous) / dt, -vlim, vlim)  # the wanted position's own velocity
+        feed, accel = self._fit(wanted, dt)  # the wanted position's own velocity and acceleration
+        feed = np.clip(feed, -vlim, vlim)
         # never arrive moving on at a position limit
         feed = np.where(((wanted >= self.upper) & (feed > 0)) | ((wanted <= self.lower) & (feed < 0)), 0.0, feed)
-        # the feed before (none on the first two wanted values: the first one's velocity is unknown)
-        last = self._feed if known and self._feed is not None and self._feed.shape == feed.shape else feed
-        accel = np.clip((feed - last) / dt, -self.amax, self.amax)  # and its acceleration
         # a target state the jerk can reach at all: not so fast that its acceleration carries it past vlim
-        room = np.maximum(vlim - np.abs(feed), 0.0)
-        cap = np.sqrt(2.0 * self.jmax * room)
+        accel = np.clip(accel, -self.amax, self.amax)
+        cap = np.sqrt(2.0 * self.jmax * np.maximum(vlim - np.abs(feed), 0.0))
         accel = np.where(accel * feed > 0, np.clip(accel, -cap, cap), accel)
-        self._wanted, self._feed = wanted, feed if known else None
+        self._wanted = wanted
         otg, inp, out = self._plan(dt)
-        moving = bool(feed.any() or accel.any())
+        moving = bool(np.any(np.abs(feed) > 1e-12) or np.any(np.abs(accel) > 1e-12))
         inp.synchronization = rk.Synchronization.No if moving else rk.Synchronization.Phase
         inp.max_velocity = vlim.tolist()
+        inp.minimum_duration = None
         self._start(q_now)
-        if moving:
-            # a moving target: its velocity (at the tick's end: the difference is half a tick old) and acceleration
-            # followed, plus a correction of the error (closed in TRACKING_TIME, braking in time under the jerk
-            # limit). A target state planned for from
-            # afar is left behind, and one met within the tick needs the state exact to far below a micrometre.
-            e = previous - q_now
-            speed = np.minimum(np.abs(e) / self.tracking_time,
-                               braking_speed(np.abs(e), self.catch_up * self.amax, self.jmax))
-            inp.control_interface = rk.ControlInterface.Velocity
-            inp.target_velocity = np.clip(feed + accel * (0.5 * dt) + np.sign(e) * speed, -vlim, vlim).tolist()
-            inp.target_acceleration = accel.tolist()
-            inp.minimum_duration = None
+        if moving:  # a moving target: followed by a linear law (ruckig's time-optimal plans chatter on it)
+            return self._follow_moving(q_now, previous, wanted, feed, accel, dt, vlim)
         else:  # a step: time-optimal to rest on the target, every joint arriving together
             inp.control_interface = rk.ControlInterface.Position
-            inp.target_position, inp.target_velocity = wanted.tolist(), feed.tolist()
-            inp.target_acceleration = accel.tolist()
-            inp.minimum_duration = None
+            inp.target_position = wanted.tolist()
+            inp.target_velocity = inp.target_acceleration = [0.0] * wanted.size
         result = otg.update(inp, out)
         self.calculations += 1
         return self._step(result, q_now, wanted, (wanted - q_now) / dt, dt, vlim)
+
+    def _follow_moving(self, q_now, previous, wanted, feed, accel, dt, vlim):
+        """One tick of constant jerk towards a moving target: the critically damped third-order law
+        ``j = (p_t - p) / T^3 + 3 (v_t - v) / T^2 + 3 (a_t - a) / T`` (``T`` = ``TRACKING_TIME``), within the jerk
+        limit, the acceleration limit and braking in time for the speed limit, integrated exactly over the tick
+        (so the sampled stream keeps the limits). A time-optimal plan per tick (ruckig's) is bang-bang: on a
+        target that moves every tick its acceleration chatters at the jerk limit and shakes the hook."""
+        tau = self.tracking_time
+        p, v, a = np.asarray(q_now, float), self.v, self.a
+        j = (previous - p) / tau ** 3 + 3.0 * (feed - v) / tau ** 2 + 3.0 * (accel - a) / tau
+        j = np.clip(j, -self.jmax, self.jmax)
+        # the acceleration after the tick within its limit and within what still brakes in time for vlim
+        room_up = np.sqrt(2.0 * self.jmax * np.maximum(vlim - v, 0.0))
+        room_down = np.sqrt(2.0 * self.jmax * np.maximum(vlim + v, 0.0))
+        a_new = np.clip(a + j * dt, np.maximum(-self.amax, -room_down), np.minimum(self.amax, room_up))
+        j = np.clip((a_new - a) / dt, -self.jmax, self.jmax)
+        a_new = a + j * dt
+        v_new = v + a * dt + 0.5 * j * dt * dt
+        q = p + v * dt + 0.5 * a * dt * dt + j * dt ** 3 / 6.0
+        self.q_from = np.array(p, dtype=float)
+        clipped = (q < self.lower) | (q > self.upper)
+        q = np.clip(q, self.lower, self.upper)
+        qdot = (q - p) / dt
+        self.v, self.a = np.where(clipped, 0.0, v_new), np.where(clipped, 0.0, a_new)
+        at = 1.0 - 1e-9  # a bound reached: the jerk, acceleration or speed limit
+        self.limited = bool(np.any(np.abs(j) >= self.jmax * at) or np.any(np.abs(a_new) >= self.amax * at)
+                            or np.any(np.abs(qdot) >= vlim * at))
+        self.q = q
+        return q, qdot
+
+    def _fit(self, wanted: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity and acceleration ``(k,)`` of the wanted stream at its newest sample: a quadratic fitted by
+        least squares to the last ``FIT_SAMPLES`` (Savitzky-Golay; differences would hand the joints the IK's
+        answer-to-answer noise, divided by dt twice). A constant stream gives exactly zero."""
+        history = self._history
+        if history and (history[-1].shape != wanted.shape or self._fit_dt != dt):
+            history.clear()
+        self._fit_dt = dt
+        history.append(wanted)
+        while len(history) > FIT_SAMPLES:
+            history.pop(0)
+        n = len(history)
+        if n < 3:
+            if n < 2:
+                return np.zeros_like(wanted), np.zeros_like(wanted)
+            return (history[-1] - history[-2]) / dt, np.zeros_like(wanted)
+        y = np.array(history) - history[-1]  # relative to the newest: a constant stream fits exactly zero
+        weights = _fit_weights(n, dt)
+        return weights[1] @ y, weights[2] @ y
 
     def follow(self, q_now, qdot, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """``(q, qdot)`` one tick on from ``q_now`` towards the wanted velocity ``qdot`` (zero: a brake), as near
         as the limits allow, braking in time for the position limits."""
         rk = self._rk
-        self._wanted = self._feed = None
+        self._wanted = None
+        self._history.clear()
         q_now, qdot = np.asarray(q_now, float), np.clip(np.asarray(qdot, float), -self.vmax, self.vmax)
         # a joint that could not stop before its limit after this tick brakes now
         ahead = q_now + self.v * dt + 0.5 * self.a * dt * dt
@@ -222,4 +270,5 @@ def jerk_shapers(robot) -> tuple[JerkShaper | None, JerkShaper | None]:
     return jerk_shaper(robot), jerk_shaper(robot.end_effector)
 
 
-__all__ = ["JERK_SHARE", "JerkShaper", "brake", "braking_speed", "continue_from", "jerk_shaper", "jerk_shapers", "stop_distance"]
+__all__ = ["JERK_SHARE", "JerkShaper", "brake", "braking_speed", "continue_from", "jerk_shaper", "jerk_shapers",
+           "stop_distance"]

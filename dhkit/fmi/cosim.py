@@ -246,15 +246,15 @@ def run_case(robot, case: Case, *, duration: float, engine: str = "libcosim", co
     limits = robot.velocity_limit if sub is None else np.concatenate([robot.velocity_limit, sub.velocity_limit])
     rows = {k: [] for k in (*outs, "t")}
     steps = int(round(duration / case.step))
-    violations, previous, saturation = 0, None, 0.0
+    violations, previous, before, saturation = 0, None, None, 0.0
     try:
         for k in range(steps):
             sim.step()
             c = np.array(sim.read("controller", cmd_names))
             cmd = SimpleNamespace(q=c[:n], qdot=c[n:2 * n], q_sub=c[2 * n:2 * n + m] if m else None,
                                   qdot_sub=c[2 * n + m:2 * n + 2 * m] if m else None, dt=case.step)
-            violations += _violations(robot, cmd, previous)
-            previous, saturation = cmd, float(c[-1])
+            violations += _violations(robot, cmd, previous, before=before)
+            previous, before, saturation = cmd, previous, float(c[-1])
             rows["t"].append(sim.t)
             for key, names in outs.items():
                 rows[key].append(sim.read("plant", names) if names else [])

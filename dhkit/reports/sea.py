@@ -64,20 +64,26 @@ class SeaRun:
     authority_min: float = 1.0  # the lowest compensation authority (dhkit.control.authority) of the run
 
 
-def _violations(robot, cmd, previous=None, tol: float = 1e-9) -> int:
+def _violations(robot, cmd, previous=None, tol: float = 1e-9, before=None) -> int:
     """1 if ``cmd`` leaves a position or speed limit, or changes speed from the ``previous`` command faster
-    than an acceleration limit allows (what is commanded must be what the joints can do), else 0."""
+    than an acceleration limit allows, or (with the command ``before`` that) changes that change faster than a
+    jerk limit allows (what is commanded must be what the joints can do), else 0."""
     bad = int(np.any(cmd.q < robot.lower - tol) or np.any(cmd.q > robot.upper + tol)
               or np.any(np.abs(cmd.qdot) > robot.velocity_limit * (1 + 1e-9) + tol))
     sub = robot.end_effector
     if sub is not None and cmd.q_sub is not None:
         bad |= int(np.any(cmd.q_sub < sub.lower - tol) or np.any(cmd.q_sub > sub.upper + tol)
                    or np.any(np.abs(cmd.qdot_sub) > sub.velocity_limit * (1 + 1e-9) + tol))
-    if previous is not None:
-        bad |= int(np.any(np.abs(cmd.qdot - previous.qdot) > robot.acceleration_limit * cmd.dt * (1 + 1e-6) + tol))
-        if sub is not None and cmd.qdot_sub is not None and previous.qdot_sub is not None:
-            bad |= int(np.any(np.abs(cmd.qdot_sub - previous.qdot_sub)
-                              > sub.acceleration_limit * cmd.dt * (1 + 1e-6) + tol))
+    chains = ((robot, "qdot"),) if sub is None else ((robot, "qdot"), (sub, "qdot_sub"))
+    for chain, key in chains:
+        now, last = getattr(cmd, key), None if previous is None else getattr(previous, key)
+        if now is None or last is None:
+            continue
+        bad |= int(np.any(np.abs(now - last) > chain.acceleration_limit * cmd.dt * (1 + 1e-6) + tol))
+        first = None if before is None else getattr(before, key)
+        if first is not None and chain.jerk_limited:
+            change = (now - last) - (last - first)  # the speed's second difference: jerk * dt^2
+            bad |= int(np.any(np.abs(change) > chain.jerk_limit * cmd.dt ** 2 * (1 + 1e-6) + tol))
     return bad
 
 
@@ -147,7 +153,7 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
     limits = robot.velocity_limit if sub is None else np.concatenate([robot.velocity_limit, sub.velocity_limit])
     rows: dict[str, list] = {k: [] for k in ("t", "tip", "hook", "pose", "rope", "swing", "use", "theta", "est",
                                              "raw", "truth", "truth_v")}
-    violations, previous = 0, None
+    violations, previous, before = 0, None, None
     for _ in range(int(round(duration / dt))):
         st = plant.state()
         silent = mru_dropout is not None and mru_dropout[0] <= st.t < mru_dropout[1]
@@ -164,8 +170,8 @@ def run_at_sea(robot, sea: SeaState, *, compensation: str, duration: float, seed
             rows["est"].append(np.full(6, np.nan))
             rows["raw"].append(np.full(6, np.nan))
         cmd = ctrl.step(neutral, st.theta, dt, theta_sub_a=st.theta_sub)
-        violations += _violations(robot, cmd, previous)
-        previous = cmd
+        violations += _violations(robot, cmd, previous, before=before)
+        previous, before = cmd, previous
         plant.step(cmd, dt)
         st = plant.state()
         qdot = st.thetadot if sub is None else np.concatenate([st.thetadot, st.thetadot_sub])

@@ -1,4 +1,5 @@
-"""The at-sea stages after the solver: the arm shaped within its acceleration (and jerk) limits, the winch's heave compensation.
+"""The at-sea stages after the solver: the arm shaped within its acceleration (and jerk) limits, the winch's heave
+compensation.
 
 Both use the controller's :class:`~dhkit.control.compensation.Compensator` (``set_compensation``); without
 one they hand the tick on unchanged. What the joints are commanded at sea is what they can do: the arm's
