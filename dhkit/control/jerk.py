@@ -32,6 +32,7 @@ from dhkit.errors import MissingDependencyError
 
 JERK_SHARE = 0.9  # commands use at most this share of a joint's jerk limit (as ACCEL_SHARE for acceleration)
 FIT_SAMPLES = 8  # the wanted stream's velocity and acceleration are fitted over this many ticks
+SPEED_MARGIN = 0.99  # a moving target is followed at most at this share of the speed limit
 TRACKING_TIME = 0.25  # [s] a moving target's error is closed with this time constant (at most: braking in time)
 
 
@@ -152,13 +153,27 @@ class JerkShaper(LimitShaper):
         target that moves every tick its acceleration chatters at the jerk limit and shakes the hook."""
         tau = self.tracking_time
         p, v, a = np.asarray(q_now, float), self.v, self.a
+        vlim = SPEED_MARGIN * vlim  # the bounds below are one tick's: a little room for the next
         j = (previous - p) / tau ** 3 + 3.0 * (feed - v) / tau ** 2 + 3.0 * (accel - a) / tau
         j = np.clip(j, -self.jmax, self.jmax)
         # the acceleration after the tick within its limit and within what still brakes in time for vlim
-        room_up = np.sqrt(2.0 * self.jmax * np.maximum(vlim - v, 0.0))
-        room_down = np.sqrt(2.0 * self.jmax * np.maximum(vlim + v, 0.0))
+        reach = v + a * dt  # the speed at the tick's end without jerk; braking is planned with half the jerk
+        room_up = np.sqrt(self.jmax * np.maximum(vlim - reach, 0.0))
+        room_down = np.sqrt(self.jmax * np.maximum(vlim + reach, 0.0))
         a_new = np.clip(a + j * dt, np.maximum(-self.amax, -room_down), np.minimum(self.amax, room_up))
         j = np.clip((a_new - a) / dt, -self.jmax, self.jmax)
+        # and the speed within vlim at the tick's end (the speed's extreme within a tick of constant jerk is at
+        # its end or where the acceleration crosses zero, and the braking bound keeps the latter within vlim)
+        mean = v + 0.5 * a * dt  # and the tick's mean speed (the command's qdot)
+        up = np.minimum(2.0 * (vlim - reach) / dt ** 2, 6.0 * (vlim - mean) / dt ** 2)
+        down = np.maximum(-2.0 * (vlim + reach) / dt ** 2, -6.0 * (vlim + mean) / dt ** 2)
+        j = np.clip(np.clip(j, down, up), -self.jmax, self.jmax)
+        # a joint that could not stop before its position limit after this tick brakes with all its jerk now
+        q = p + v * dt + 0.5 * a * dt * dt + j * dt ** 3 / 6.0
+        v_new, a_new = v + a * dt + 0.5 * j * dt * dt, a + j * dt
+        run_on = stop_distance(v_new, a_new, self.amax, self.jmax)
+        late = ((v_new > 0) & (q + run_on >= self.upper)) | ((v_new < 0) & (q - run_on <= self.lower))
+        j = np.where(late, np.clip(-np.sign(v_new) * self.jmax, (-self.amax - a) / dt, (self.amax - a) / dt), j)
         a_new = a + j * dt
         v_new = v + a * dt + 0.5 * j * dt * dt
         q = p + v * dt + 0.5 * a * dt * dt + j * dt ** 3 / 6.0
