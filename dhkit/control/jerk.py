@@ -230,7 +230,13 @@ class JerkShaper(LimitShaper):
         inp.minimum_duration = None
         result = otg.update(inp, out)
         self.calculations += 1
-        return self._step(result, q_now, None, qdot, dt, self.vmax)
+        q, qdot_out = self._step(result, q_now, None, qdot, dt, self.vmax)
+        # a bound acted: the acceleration or speed limit, or braking for a position limit (a velocity reached over
+        # a few ticks is not one: under a jerk limit no velocity changes at once)
+        at = 1.0 - 1e-6
+        self.limited = bool(np.any(np.abs(self.a) >= self.amax * at) or np.any(np.abs(self.v) >= self.vmax * at)
+                            or np.any(brake & (qdot != 0)))
+        return q, qdot_out
 
     def _step(self, result, q_now, wanted, wanted_v, dt, vlim):
         otg, inp, out = self._otg, self._inp, self._out
