@@ -15,7 +15,7 @@ with stated stand-in limits (acceleration: full speed in 0.25 s; jerk: that acce
 tick a 500 Hz loop must fit. Sea (``--sea``): the sea report's loop (``run_at_sea``, tip+winch, Hs 2.5 m, Tp 9 s)
 on the knuckle without and with jerk limits, i.e. the LimitShaper against ruckig at sea.
 
-Run: ``.venv/bin/python benchmarks/jerk.py [--steps 20] [--sea] [--sea-duration 120]``.
+Run: ``.venv/bin/python benchmarks/jerk.py [--steps 20] [--sea] [--no-steps] [--sea-duration 120] [--seeds 101]``.
 """
 
 from __future__ import annotations
@@ -165,12 +165,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--sea", action="store_true")
+    parser.add_argument("--no-steps", action="store_true")
     parser.add_argument("--sea-duration", type=float, default=120.0)
     parser.add_argument("--seeds", type=int, nargs="+", default=[101])
     args = parser.parse_args()
     console = Console(width=170)
-    steps_table(console, knuckle(True), "knuckle (jerk limits derived)", 0.02, args.steps, 40.0)
-    steps_table(console, ur5e(), "UR5e (stand-in limits)", 0.002, args.steps, 6.0)
+    if not args.no_steps:
+        steps_table(console, knuckle(True), "knuckle (jerk limits derived)", 0.02, args.steps, 40.0)
+        steps_table(console, ur5e(), "UR5e (stand-in limits)", 0.002, args.steps, 6.0)
     if args.sea:
         sea_table(console, args.sea_duration, args.seeds)
 
