@@ -1,24 +1,25 @@
-"""Jerk-limited shaping: joint commands within the speed, acceleration AND jerk limits, planned with ruckig.
+"""Jerk-limited shaping: joint commands within the speed, acceleration AND jerk limits (ruckig, and a follower).
 
 :class:`JerkShaper` is a :class:`~dhkit.control.compensation.LimitShaper` (the same ``track``, ``follow``,
-``resync``, ``reset``, ``q``, ``wanted``, ``limited``) whose every tick is the first ``dt`` of a time-optimal,
-jerk-limited trajectory (ruckig, Berscheid and Kroeger 2021) from the last command's state (position,
-velocity, acceleration) to what is wanted:
+``resync``, ``reset``, ``q``, ``wanted``, ``limited``) whose every tick goes on from the last command's state
+(position, velocity, acceleration) within the limits:
 
-- :meth:`~JerkShaper.track` (position mode, the winch): to the wanted position, arriving at the wanted
-  position's own velocity and acceleration (differences of the wanted stream), in no less than one tick.
-  Where that is possible within the tick the command is the wanted position (a target the joints can
-  follow is followed exactly); else the joints close in as fast as the limits allow, braking in time so
-  that a step stops on its target (the v^2/2a overshoot of a command that stops at once is gone). A step
-  to rest is phase-synchronised: every joint arrives together, the joints on one straight line.
-- :meth:`~JerkShaper.follow` (velocity mode, and a hold: velocity zero): to the wanted velocity, braking
-  in time for the position limits.
+- :meth:`~JerkShaper.track` (position mode, the winch), a target at rest (a step): the first ``dt`` of
+  ruckig's time-optimal, jerk-limited trajectory (Berscheid and Kroeger 2021) to rest on it,
+  phase-synchronised (every joint arrives together, on one straight line), so a step stops on its target:
+  the v^2/2a overshoot of a command that stops at once is gone.
+- :meth:`~JerkShaper.track`, a moving target (at sea): a critically damped third-order follower of the target's
+  position, velocity and acceleration (fitted to the wanted stream), its jerk within the limit, braking in
+  time for the speed and position limits. (ruckig re-planned every tick towards a target that moves every
+  tick is bang-bang: its acceleration chatters at the jerk limit, which swung the hook at sea.)
+- :meth:`~JerkShaper.follow` (velocity mode, and a hold: velocity zero): ruckig's velocity interface to the
+  wanted velocity, braking in time for the position limits.
 
-The trajectory is continuous in position, velocity and acceleration across ticks and its jerk is within
+Each tick is one piece of a trajectory continuous in position, velocity and acceleration, with its jerk within
 ``JERK_SHARE`` of the limit, so the sampled command stream keeps the limits too: its speed
-``(q_k - q_k-1) / dt``, the change of that speed over a tick and the change of that change are averages of
-the trajectory's speed, acceleration and jerk. What breaks the stream is a later stage's cut (keep-out),
-a mode switch or a reset: the shaper then goes on from what was really commanded.
+``(q_k - q_k-1) / dt``, that speed's change over a tick and the change of that change are averages of the
+trajectory's speed, acceleration and jerk. What breaks the stream is a later stage's cut (keep-out) or a
+reset: the shaper then goes on from what was really commanded.
 """
 
 from __future__ import annotations
