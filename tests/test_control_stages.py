@@ -25,8 +25,8 @@ from tests.armutil import three_joint
 
 DT = 0.02
 ROOT = Path(__file__).resolve().parents[1]
-ORDER = ("input", "anti_sway", "sea_target", "solve", "guard", "speed", "sub_chain", "sea_shaping", "winch",
-         "keep_out")
+ORDER = ("input", "anti_sway", "sea_target", "solve", "guard", "speed", "sub_chain", "shaping", "sea_shaping",
+         "winch", "keep_out")
 
 
 @pytest.fixture(scope="module")
