@@ -84,8 +84,11 @@ def test_no_import_circle_in_dhkit():
     assert "dhkit.model.robot" in modules and "dhkit.model.geometry" in modules
     graph = {name: _imports(name, path, package, modules) for name, (path, package) in modules.items()}
     assert _cycles(graph) == []
-    # the zone value the file parser builds knows nothing of the robot or its geometry
-    assert graph["dhkit.model.zones"] == set()
+    # the zone value the file parser builds knows nothing of the robot or its geometry: its signed distance is
+    # the compiled core's, which imports nothing of dhkit (it takes arrays)
+    assert graph["dhkit.model.zones"] <= {"dhkit.model.keepout_core", "dhkit.model.keepout_arrays"}
+    assert graph["dhkit.model.keepout_core"] == set()
+    assert graph["dhkit.model.keepout_arrays"] == {"dhkit.model.keepout_core"}
     assert "dhkit.model.robot" not in graph["dhkit.model.geometry"]
 
 

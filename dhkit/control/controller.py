@@ -162,7 +162,9 @@ class Controller:
 
     def warm_up(self) -> None:
         """Solve a few targets (easy, far, unreachable) so that lazily built solver caches (sample
-        tables, a memetic archive) are built now rather than on the first ticks; then reset."""
+        tables, a memetic archive) are built now rather than on the first ticks, and the keep-out checks compiled
+        (:func:`dhkit.model.keepout_arrays.warm_up`); then reset."""
+        self.keep_out  # noqa: B018 - the guard is built (and its checks compiled) now, not on the first tick
         ws = self.robot.workspace
         for target in (self.mapping.x_w, ws.upper, ws.lower, ws.center):
             self.solver.position(target, q_seed=self.robot.home, time_limit=self.solver.time_limit)

@@ -31,6 +31,7 @@ along it, is never slowed.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -70,11 +71,19 @@ class KeepOutGuard:
 
             raise InvalidParameterError(f"keep-out margin must be a finite value >= 0 m, got {margin}")
         self.margin = float(margin)
+        if self.keepout:
+            self.keepout.warm_up()  # compile the checks now, not on the first tick
 
     def __bool__(self) -> bool:
         return bool(self.keepout)
 
     # ---- the braking envelope --------------------------------------------------------------------------
+    @cached_property
+    def _pad(self) -> float:
+        """[m] the braking lever's allowance for the capsules' own thickness."""
+        geo = self.keepout.geometry
+        return 2.0 * max(geo.arm_radii.max(initial=0.0), geo.hook_radius)
+
     def braking_distance(self, q, qdot, q_sub=None, qdot_sub=None) -> float:
         """An upper bound [m] of how far any point of the robot moves while its joints brake from ``qdot``
         (and ``qdot_sub``) to rest at ``BRAKING_SHARE`` of their acceleration limits (0 without limits)."""
@@ -88,20 +97,11 @@ class KeepOutGuard:
         d = travel(robot, np.asarray(qdot, dtype=float))
         total = 0.0
         if np.any(d > 0):
-            frames, tool = robot.joint_frames_batch(np.asarray(q, dtype=float)[None])
-            points = [frames[0, :, :3, 3], tool[0, None, :3, 3]]
-            sub = robot.end_effector
-            if sub is not None and q_sub is not None:
-                points.append(sub.pose(robot, q, q_sub).frames[:, :3, 3])
-            pts = np.concatenate(points)
-            pad = 2.0 * max(self.keepout.geometry.arm_radii.max(initial=0.0), self.keepout.geometry.hook_radius)
+            levers = self.keepout.joint_levers(q, q_sub)
             for i in np.flatnonzero(d > 0):
                 if robot.revolute[i]:
-                    o, z = frames[0, i, :3, 3], frames[0, i, :3, 2]
-                    rel = pts - o
-                    lever = float(np.linalg.norm(rel - np.outer(rel @ z, z), axis=1).max()) + pad
                     # the braking turn itself may swing the farthest point out: a chord is at most its arc
-                    total += float(d[i]) * lever
+                    total += float(d[i]) * (float(levers[i]) + self._pad)
                 else:
                     total += float(d[i])
         if q_sub is not None and qdot_sub is not None and robot.end_effector is not None:

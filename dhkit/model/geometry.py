@@ -13,13 +13,15 @@ puts them.
 The penetration of a capsule (segment ``p0 p1``, radius ``r``) into a zone is
 ``max(0, r - min_t sd(p0 + t (p1 - p0)))`` with ``sd`` the zone's signed distance (negative inside). ``sd`` of
 a convex set is convex, so the minimum along the segment is found by golden-section search (exact at the end
-points for a half-space, where ``sd`` is linear).
+points for a half-space, where ``sd`` is linear). The capsules, distances and penetrations are computed by the
+compiled core, :mod:`dhkit.model.keepout_core` (one call per batch of configurations).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -33,8 +35,6 @@ SLIDE_FRACTION = 0.65
 ROPE_FRACTION = 0.12
 SUB_LINK_FRACTION = 0.5
 HOOK_FRACTION = 1.1
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
-_GOLDEN_STEPS = 32  # the bracket shrinks to 0.618**32 = 2e-7 of the segment
 
 
 def default_link_radius(reach: float) -> float:
@@ -198,6 +198,7 @@ class KeepOut:
         self.robot = robot
         self.zones = tuple(zones)
         self._geometry: LinkGeometry | None = None
+        self._core = None  # the compiled core's packed arrays (built on first use)
 
     def __bool__(self) -> bool:
         return bool(self.zones)
@@ -218,6 +219,22 @@ class KeepOut:
             self._geometry = link_geometry(self.robot)
         return self._geometry
 
+    @property
+    def _packed(self):
+        """The capsules and zones as the compiled core takes them (:class:`~dhkit.model.keepout_arrays.Packed`),
+        built on first use, when the core is compiled (or loaded from numba's cache) too."""
+        if self._core is None:
+            from dhkit.model import keepout_arrays
+
+            keepout_arrays.warm_up()
+            self._core = keepout_arrays.Packed.of(self.robot, self.geometry, self.zones)
+        return self._core
+
+    def warm_up(self) -> None:
+        """Compile the checks now (a controller calls this before its first tick), not on first use."""
+        if self.zones:
+            self.penetration_batch(self.robot.home, None)
+
     # -- capsules
     def capsules(self, qs, q_sub=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(p0, p1, radius, arm)``: the checked capsules ``(N, C, 3), (N, C, 3), (C,)`` for ``qs (N, n)``;
@@ -226,58 +243,60 @@ class KeepOut:
         With ``q_sub`` (``(m,)`` or ``(N, m)``) the sub-chain's segments and the hook (a capsule of length
         zero, i.e. a sphere) follow the arm's.
         """
-        robot, geo = self.robot, self.geometry
-        qs = np.atleast_2d(np.asarray(qs, dtype=float))
-        pts = robot.link_plan.points(robot, qs)
-        keep = geo.arm_checked
-        p0, p1, radii = [pts[:, :-1][:, keep]], [pts[:, 1:][:, keep]], [geo.arm_radii[keep]]
-        if q_sub is not None and robot.end_effector is not None:
-            sub = robot.end_effector
-            q_sub = np.broadcast_to(np.asarray(q_sub, dtype=float), (qs.shape[0], sub.n))
-            sp = sub.link_plan.points(sub, q_sub, placement=sub.attachment_batch(robot, qs))
-            p0.append(sp[:, :-1])
-            p1.append(sp[:, 1:])
-            radii.append(geo.sub_radii)
-            # the hook hangs below the sub-chain's end (the viewer draws it there): a sphere of hook_radius
-            down = robot.base[:3, 2]
-            hook = sp[:, -1] - down * geo.hook_radius
-            p0.append(hook[:, None])
-            p1.append(hook[:, None])
-            radii.append(np.array([geo.hook_radius]))
-        arm = np.arange(sum(len(r) for r in radii)) < int(np.count_nonzero(keep))
-        return np.concatenate(p0, axis=1), np.concatenate(p1, axis=1), np.concatenate(radii), arm
+        from dhkit.model.keepout_arrays import writable
+        from dhkit.model.keepout_core import capsules
+
+        pk = self._packed
+        qs = writable(np.atleast_2d(np.asarray(qs, dtype=float)))
+        q_subs, with_sub = pk.sub_rows(qs, q_sub)
+        n_cap = len(pk.radii) if with_sub else pk.n_arm
+        p0, p1 = np.empty((qs.shape[0], n_cap, 3)), np.empty((qs.shape[0], n_cap, 3))
+        capsules(*pk.chain_args, with_sub, qs, q_subs, p0, p1)
+        return p0, p1, pk.radii[:n_cap].copy(), pk.arm[:n_cap].copy()
 
     def _distances(self, p0: np.ndarray, p1: np.ndarray, radii: np.ndarray, arm: np.ndarray,
                    cutoff: float | None = None):
         """``(N, C, Z)``: signed distance of each capsule's surface to each zone (negative = penetrating).
 
-        With ``cutoff``, pairs whose distance is certainly above it are left at a lower bound (> cutoff):
-        ``sd`` is 1-Lipschitz, so ``sd(mid) - half length`` bounds the segment from below.
-        """
-        n_cfg, n_cap = p0.shape[:2]
-        out = np.empty((n_cfg, n_cap, len(self.zones)))
-        axis = p1 - p0
-        for k, zone in enumerate(self.zones):
-            if zone.applies != "all":
-                skip = ~arm if zone.applies == "arm" else arm
-                if np.all(skip):
-                    out[..., k] = np.inf
-                    continue
-            d0, d1 = zone.signed_distance(p0), zone.signed_distance(p1)
-            best = np.minimum(d0, d1)
-            if zone.type != "halfspace":  # linear sd: the ends are exact; else search the inside
-                half = 0.5 * np.linalg.norm(axis, axis=-1)
-                mid = zone.signed_distance(p0 + 0.5 * axis)
-                best = np.minimum(best, mid)
-                todo = half > 1e-12
-                if cutoff is not None:  # the rest stay at an upper bound, itself above the cutoff
-                    todo &= mid - half - radii[None] <= cutoff
-                if np.any(todo):
-                    best[todo] = np.minimum(best[todo], _segment_min(zone, p0[todo], axis[todo]))
-            out[..., k] = best - radii[None]
-            if zone.applies != "all":
-                out[:, skip, k] = np.inf
+        With ``cutoff``, pairs whose distance is certainly above it are left at an upper bound (> cutoff):
+        ``sd`` is 1-Lipschitz, so ``sd(mid) - half length`` bounds the segment from below."""
+        from dhkit.model.keepout_arrays import writable
+        from dhkit.model.keepout_core import distances
+
+        out = np.empty(p0.shape[:2] + (len(self.zones),))
+        distances(*self._packed.zones.args, writable(p0), writable(p1), writable(radii),
+                  np.require(arm, np.bool_, ("C", "W")), cutoff is not None, 0.0 if cutoff is None else float(cutoff),
+                  out)
         return out
+
+    def _zone_penetration(self, qs, q_sub, margin: float) -> np.ndarray:
+        """``(N, Z)`` [m] >= 0: per configuration and zone, the capsules' penetration depths summed."""
+        from dhkit.model.keepout_arrays import writable
+        from dhkit.model.keepout_core import zone_penetration
+
+        pk = self._packed
+        qs = writable(np.atleast_2d(np.asarray(qs, dtype=float)))
+        q_subs, with_sub = pk.sub_rows(qs, q_sub)
+        n_cap = len(pk.radii) if with_sub else pk.n_arm
+        out = np.empty((qs.shape[0], len(self.zones)))
+        zone_penetration(*pk.chain_args, with_sub, qs, q_subs, *pk.zones.args, pk.radii[:n_cap] + float(margin),
+                         pk.arm[:n_cap].copy(), out)
+        return out
+
+    def joint_levers(self, q, q_sub=None) -> np.ndarray:
+        """``(n,)`` [m] for one configuration: each arm joint's distance from its axis to the farthest origin of
+        the robot's frames (its joints and tool; with ``q_sub`` the sub-chain's frames too, those of
+        :meth:`SubChain.pose`); 0 for a prismatic joint."""
+        from dhkit.model.keepout_arrays import writable
+        from dhkit.model.keepout_core import joint_levers
+
+        pk = self._packed
+        q = writable(np.asarray(q, dtype=float), (-1,))
+        with_sub = q_sub is not None and pk.n_sub > 0
+        sub = writable(np.asarray(q_sub, dtype=float), (-1,)) if with_sub else np.zeros(0)
+        levers = np.empty(q.shape[0])
+        joint_levers(*pk.chain_args, with_sub, pk.sub_after, q, sub, levers)
+        return levers
 
     # -- the API the solvers and the controller use
     def penetration_batch(self, qs, q_sub=None, margin: float = 0.0) -> np.ndarray:
@@ -287,9 +306,7 @@ class KeepOut:
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         if not self.zones:
             return np.zeros(qs.shape[0])
-        p0, p1, radii, arm = self.capsules(qs, q_sub)
-        d = self._distances(p0, p1, radii + margin, arm, cutoff=0.0)
-        return np.sum(np.maximum(-d, 0.0), axis=(1, 2))
+        return self._zone_penetration(qs, q_sub, margin).sum(axis=1)
 
     def clearance(self, q, q_sub=None) -> float:
         """Signed distance [m] from the robot's capsules to the nearest zone (negative: inside; inf: no zones)."""
@@ -300,22 +317,30 @@ class KeepOut:
 
     def clearances(self, q, q_sub=None, cutoff: float | None = None) -> dict[str, float]:
         """Per zone: the signed distance [m] of the robot's capsules to it. With ``cutoff`` [m], a distance
-        certainly above it may be a lower bound (still above it): the exact search runs only near the zones."""
+        certainly above it may be an upper bound (still above it): the exact search runs only near the zones."""
         if not self.zones:
             return {}
-        p0, p1, radii, arm = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
-        d = self._distances(p0, p1, radii, arm, cutoff=cutoff)[0].min(axis=0)
+        from dhkit.model.keepout_arrays import writable
+        from dhkit.model.keepout_core import zone_clearances
+
+        pk = self._packed
+        qs = writable(np.asarray(q, dtype=float), (1, -1))
+        q_subs, with_sub = pk.sub_rows(qs, q_sub)
+        n_cap = len(pk.radii) if with_sub else pk.n_arm
+        out = np.empty((1, len(self.zones)))
+        zone_clearances(*pk.chain_args, with_sub, qs, q_subs, *pk.zones.args, pk.radii[:n_cap].copy(),
+                        pk.arm[:n_cap].copy(), cutoff is not None, 0.0 if cutoff is None else float(cutoff), out)
+        d = out[0]
         return {z.name: float(v) for z, v in zip(self.zones, d)}
 
     def hits(self, q, q_sub=None, margin: float = 0.0) -> tuple[str, ...]:
         """The names of the zones the robot penetrates (in file order)."""
         if not self.zones:
             return ()
-        p0, p1, radii, arm = self.capsules(np.asarray(q, dtype=float)[None], q_sub)
-        d = self._distances(p0, p1, radii + margin, arm, cutoff=0.0)[0]
-        return tuple(z.name for z, inside in zip(self.zones, np.any(d < 0.0, axis=0)) if inside)
+        inside = self._zone_penetration(np.asarray(q, dtype=float)[None], q_sub, margin)[0] > 0.0
+        return tuple(z.name for z, hit in zip(self.zones, inside) if hit)
 
-    @property
+    @cached_property
     def max_step(self) -> float:
         """The largest Cartesian motion [m] of any point of the robot allowed between two samples of a joint
         motion: a quarter of the smaller of the thinnest zone and the thinnest capsule. Between two clear
@@ -323,7 +348,7 @@ class KeepOut:
         thin = min([z.thickness for z in self.zones] + [self.geometry.smallest_radius])
         return 0.25 * thin
 
-    @property
+    @cached_property
     def lever(self) -> float:
         """An upper bound [m] of the distance from any joint axis to any point of the robot's capsules: the
         whole chain's length at full extension, the sub-chain's, the hook and the largest radius."""
@@ -353,22 +378,16 @@ class KeepOut:
 
     def path_penetration(self, q0, q1, q_sub0=None, q_sub1=None, margin: float = 0.0):
         """``(s (K,), penetration (K,), per-zone (K, Z))`` along the straight joint motion, ``s`` from 0 to 1
-        in :meth:`samples_for` steps (at most 200 000 samples, in chunks)."""
+        in :meth:`samples_for` steps (at most 200 000 samples)."""
         q0, q1 = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
         k = min(self.samples_for(q0, q1, q_sub0, q_sub1), 200_000)
         s = np.linspace(0.0, 1.0, k + 1)
-        with_sub = q_sub0 is not None and q_sub1 is not None and self.robot.end_effector is not None
-        per_zone = np.empty((s.size, len(self.zones)))
-        for start in range(0, s.size, 4096):
-            chunk = s[start:start + 4096, None]
-            qs = q0 + chunk * (q1 - q0)
-            qsub = None
-            if with_sub:
-                a, b = np.asarray(q_sub0, dtype=float), np.asarray(q_sub1, dtype=float)
-                qsub = a + chunk * (b - a)
-            p0, p1, radii, arm = self.capsules(qs, qsub)
-            d = self._distances(p0, p1, radii + margin, arm, cutoff=0.0)
-            per_zone[start:start + chunk.shape[0]] = np.sum(np.maximum(-d, 0.0), axis=1)
+        qs = q0 + s[:, None] * (q1 - q0)
+        qsub = None
+        if q_sub0 is not None and q_sub1 is not None and self.robot.end_effector is not None:
+            a, b = np.asarray(q_sub0, dtype=float), np.asarray(q_sub1, dtype=float)
+            qsub = a + s[:, None] * (b - a)
+        per_zone = self._zone_penetration(qs, qsub, margin)
         return s, per_zone.sum(axis=1), per_zone
 
     def segment_hit(self, q0, q1, q_sub0=None, q_sub1=None, margin: float = 0.0) -> tuple[float, str] | None:
@@ -383,25 +402,6 @@ class KeepOut:
             return None
         k = int(hit[0])
         return float(s[k]), self.zones[int(np.argmax(per_zone[k]))].name
-
-
-def _segment_min(zone: Zone, p0: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    """``min_t sd(p0 + t axis)`` over ``t in [0, 1]`` for flat arrays ``(M, 3)``: golden-section search."""
-    a = np.zeros(p0.shape[0])
-    b = np.ones(p0.shape[0])
-    c = b - _GOLDEN * (b - a)
-    d = a + _GOLDEN * (b - a)
-    fc = zone.signed_distance(p0 + c[:, None] * axis)
-    fd = zone.signed_distance(p0 + d[:, None] * axis)
-    for _ in range(_GOLDEN_STEPS):
-        left = fc < fd  # the minimum is in [a, d]
-        b = np.where(left, d, b)
-        a = np.where(left, a, c)
-        new_t = np.where(left, b - _GOLDEN * (b - a), a + _GOLDEN * (b - a))
-        f_new = zone.signed_distance(p0 + new_t[:, None] * axis)
-        c, d = np.where(left, new_t, d), np.where(left, c, new_t)
-        fc, fd = np.where(left, f_new, fd), np.where(left, fc, f_new)
-    return np.minimum(fc, fd)
 
 
 __all__ = ["KeepOut", "LinkGeometry", "LinkPlan", "default_link_radius", "link_geometry"]

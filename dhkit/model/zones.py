@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -54,18 +55,24 @@ class Zone:
         return math.inf
 
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance [m] of ``points (..., 3)`` (base frame) to the zone: negative inside."""
+        """Signed distance [m] of ``points (..., 3)`` (base frame) to the zone: negative inside (the compiled
+        core's, :func:`dhkit.model.keepout_core.signed_distances`)."""
+        from dhkit.model.keepout_arrays import writable
+        from dhkit.model.keepout_core import signed_distances
+
         p = np.asarray(points, dtype=float)
-        if self.type == "halfspace":
-            return (p - self.center) @ self.normal
-        local = (p - self.center) @ self.axes  # base -> zone axes
-        if self.type == "box":
-            d = np.abs(local) - 0.5 * self.size
-        else:
-            d = np.stack([np.hypot(local[..., 0], local[..., 1]) - self.radius,
-                          np.abs(local[..., 2]) - 0.5 * self.length], axis=-1)
-        outside = np.sqrt(np.sum(np.maximum(d, 0.0) ** 2, axis=-1))
-        return outside + np.minimum(d.max(axis=-1), 0.0)
+        flat = writable(p, (-1, 3))
+        out = np.empty(flat.shape[0])
+        signed_distances(*self._packed.args[:5], 0, flat, out)
+        return out.reshape(p.shape[:-1])[()]
+
+    @cached_property
+    def _packed(self):
+        """This zone as the compiled core takes it (:class:`~dhkit.model.keepout_arrays.PackedZones`)."""
+        from dhkit.model.keepout_arrays import PackedZones, warm_up
+
+        warm_up()
+        return PackedZones.of([self])
 
     def describe(self) -> dict:
         """A JSON-able summary (base frame, SI)."""
