@@ -199,6 +199,7 @@ class KeepOut:
         self.zones = tuple(zones)
         self._geometry: LinkGeometry | None = None
         self._core = None  # the compiled core's packed arrays (built on first use)
+        self._kernels = self._writable = None
 
     def __bool__(self) -> bool:
         return bool(self.zones)
@@ -224,16 +225,26 @@ class KeepOut:
         """The capsules and zones as the compiled core takes them (:class:`~dhkit.model.keepout_arrays.Packed`),
         built on first use, when the core is compiled (or loaded from numba's cache) too."""
         if self._core is None:
-            from dhkit.model import keepout_arrays
+            from dhkit.model import keepout_arrays, keepout_core
 
             keepout_arrays.warm_up()
             self._core = keepout_arrays.Packed.of(self.robot, self.geometry, self.zones)
+            # the modules, held here: an import statement per call costs more than a small check
+            self._kernels, self._writable = keepout_core, keepout_arrays.writable
         return self._core
 
     def warm_up(self) -> None:
         """Compile the checks now (a controller calls this before its first tick), not on first use."""
         if self.zones:
             self.penetration_batch(self.robot.home, None)
+
+    def _rows(self, qs, q_sub):
+        """``(packed, qs (N, n), q_subs (N, m), with_sub, radii (C,), arm (C,))`` as the kernels take them."""
+        pk = self._packed
+        qs = self._writable(np.atleast_2d(np.asarray(qs, dtype=float)))
+        q_subs, with_sub = pk.sub_rows(qs, q_sub)
+        radii, arm = pk.capsules(with_sub)
+        return pk, qs, q_subs, with_sub, radii, arm
 
     # -- capsules
     def capsules(self, qs, q_sub=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -243,16 +254,10 @@ class KeepOut:
         With ``q_sub`` (``(m,)`` or ``(N, m)``) the sub-chain's segments and the hook (a capsule of length
         zero, i.e. a sphere) follow the arm's.
         """
-        from dhkit.model.keepout_arrays import writable
-        from dhkit.model.keepout_core import capsules
-
-        pk = self._packed
-        qs = writable(np.atleast_2d(np.asarray(qs, dtype=float)))
-        q_subs, with_sub = pk.sub_rows(qs, q_sub)
-        n_cap = len(pk.radii) if with_sub else pk.n_arm
-        p0, p1 = np.empty((qs.shape[0], n_cap, 3)), np.empty((qs.shape[0], n_cap, 3))
-        capsules(*pk.chain_args, with_sub, qs, q_subs, p0, p1)
-        return p0, p1, pk.radii[:n_cap].copy(), pk.arm[:n_cap].copy()
+        pk, qs, q_subs, with_sub, radii, arm = self._rows(qs, q_sub)
+        p0, p1 = np.empty((qs.shape[0], len(radii), 3)), np.empty((qs.shape[0], len(radii), 3))
+        self._kernels.capsules(*pk.chain_args, with_sub, qs, q_subs, p0, p1)
+        return p0, p1, radii.copy(), arm.copy()
 
     def _distances(self, p0: np.ndarray, p1: np.ndarray, radii: np.ndarray, arm: np.ndarray,
                    cutoff: float | None = None):
@@ -260,42 +265,30 @@ class KeepOut:
 
         With ``cutoff``, pairs whose distance is certainly above it are left at an upper bound (> cutoff):
         ``sd`` is 1-Lipschitz, so ``sd(mid) - half length`` bounds the segment from below."""
-        from dhkit.model.keepout_arrays import writable
-        from dhkit.model.keepout_core import distances
-
+        pk, w = self._packed, self._writable
         out = np.empty(p0.shape[:2] + (len(self.zones),))
-        distances(*self._packed.zones.args, writable(p0), writable(p1), writable(radii),
-                  np.require(arm, np.bool_, ("C", "W")), cutoff is not None, 0.0 if cutoff is None else float(cutoff),
-                  out)
+        self._kernels.distances(*pk.zones.args, w(p0), w(p1), w(radii), np.require(arm, np.bool_, ("C", "W")),
+                                cutoff is not None, 0.0 if cutoff is None else float(cutoff), out)
         return out
 
     def _zone_penetration(self, qs, q_sub, margin: float) -> np.ndarray:
         """``(N, Z)`` [m] >= 0: per configuration and zone, the capsules' penetration depths summed."""
-        from dhkit.model.keepout_arrays import writable
-        from dhkit.model.keepout_core import zone_penetration
-
-        pk = self._packed
-        qs = writable(np.atleast_2d(np.asarray(qs, dtype=float)))
-        q_subs, with_sub = pk.sub_rows(qs, q_sub)
-        n_cap = len(pk.radii) if with_sub else pk.n_arm
+        pk, qs, q_subs, with_sub, radii, arm = self._rows(qs, q_sub)
         out = np.empty((qs.shape[0], len(self.zones)))
-        zone_penetration(*pk.chain_args, with_sub, qs, q_subs, *pk.zones.args, pk.radii[:n_cap] + float(margin),
-                         pk.arm[:n_cap].copy(), out)
+        self._kernels.zone_penetration(*pk.chain_args, with_sub, qs, q_subs, *pk.zones.args,
+                                       radii + float(margin) if margin else radii, arm, out)
         return out
 
     def joint_levers(self, q, q_sub=None) -> np.ndarray:
         """``(n,)`` [m] for one configuration: each arm joint's distance from its axis to the farthest origin of
         the robot's frames (its joints and tool; with ``q_sub`` the sub-chain's frames too, those of
         :meth:`SubChain.pose`); 0 for a prismatic joint."""
-        from dhkit.model.keepout_arrays import writable
-        from dhkit.model.keepout_core import joint_levers
-
         pk = self._packed
-        q = writable(np.asarray(q, dtype=float), (-1,))
+        q = self._writable(np.asarray(q, dtype=float), (-1,))
         with_sub = q_sub is not None and pk.n_sub > 0
-        sub = writable(np.asarray(q_sub, dtype=float), (-1,)) if with_sub else np.zeros(0)
+        sub = self._writable(np.asarray(q_sub, dtype=float), (-1,)) if with_sub else np.zeros(0)
         levers = np.empty(q.shape[0])
-        joint_levers(*pk.chain_args, with_sub, pk.sub_after, q, sub, levers)
+        self._kernels.joint_levers(*pk.chain_args, with_sub, pk.sub_after, q, sub, levers)
         return levers
 
     # -- the API the solvers and the controller use
@@ -320,16 +313,10 @@ class KeepOut:
         certainly above it may be an upper bound (still above it): the exact search runs only near the zones."""
         if not self.zones:
             return {}
-        from dhkit.model.keepout_arrays import writable
-        from dhkit.model.keepout_core import zone_clearances
-
-        pk = self._packed
-        qs = writable(np.asarray(q, dtype=float), (1, -1))
-        q_subs, with_sub = pk.sub_rows(qs, q_sub)
-        n_cap = len(pk.radii) if with_sub else pk.n_arm
+        pk, qs, q_subs, with_sub, radii, arm = self._rows(np.asarray(q, dtype=float)[None], q_sub)
         out = np.empty((1, len(self.zones)))
-        zone_clearances(*pk.chain_args, with_sub, qs, q_subs, *pk.zones.args, pk.radii[:n_cap].copy(),
-                        pk.arm[:n_cap].copy(), cutoff is not None, 0.0 if cutoff is None else float(cutoff), out)
+        self._kernels.zone_clearances(*pk.chain_args, with_sub, qs, q_subs, *pk.zones.args, radii, arm,
+                                      cutoff is not None, 0.0 if cutoff is None else float(cutoff), out)
         d = out[0]
         return {z.name: float(v) for z, v in zip(self.zones, d)}
 

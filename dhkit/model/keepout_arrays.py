@@ -32,9 +32,13 @@ def _i(a) -> np.ndarray:
 
 
 def writable(a, shape=None) -> np.ndarray:
-    """``a`` as a writable C-contiguous float64 array (a copy only where needed)."""
-    out = np.require(a, np.float64, ("C", "W"))
-    return out.reshape(shape) if shape is not None else out
+    """``a`` as a writable C-contiguous float64 array (``shape``: reshaped), a copy only where needed."""
+    out = np.asarray(a, dtype=np.float64)
+    if shape is not None:
+        out = out.reshape(shape)
+    if not (out.flags.c_contiguous and out.flags.writeable):
+        out = np.array(out, order="C")
+    return out
 
 
 @dataclass(frozen=True)
@@ -111,6 +115,10 @@ class Packed:
         sub_after = _f(sub.frame_after) if sub is not None else _f(np.zeros((0, 4, 4)))
         return cls(chain_args, sub_after, 0 if sub is None else sub.n, _f(radii), flags.astype(np.bool_), len(seg),
                    PackedZones.of(zones))
+
+    def capsules(self, with_sub: bool) -> tuple[np.ndarray, np.ndarray]:
+        """``(radii, arm)`` ``(C,)`` of the capsules checked with or without the sub-chain (views: not to write)."""
+        return (self.radii, self.arm) if with_sub else (self.radii[:self.n_arm], self.arm[:self.n_arm])
 
     def sub_rows(self, qs: np.ndarray, q_sub) -> tuple[np.ndarray, bool]:
         """``(q_subs (N, m), with_sub)``: the sub-chain's joints per row (a zero-width array without them)."""
