@@ -325,8 +325,8 @@ def test_warmed_kernels_take_every_callers_arrays_without_compiling_again():
     robot = dhkit.load_robot("knuckle")
     ko = robot.keepout
     ko.warm_up()
-    kernels = (keepout_core.capsules, keepout_core.distances, keepout_core.zone_penetration,
-               keepout_core.zone_clearances, keepout_core.signed_distances, keepout_core.joint_levers)
+    kernels = (keepout_core.capsules, keepout_core.distances, keepout_core.zone_checks,
+               keepout_core.signed_distances, keepout_core.joint_levers)
     before = [len(k.signatures) for k in kernels]
     assert before == [1] * len(kernels)
     home = robot.home.copy()

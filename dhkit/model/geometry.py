@@ -275,8 +275,8 @@ class KeepOut:
         """``(N, Z)`` [m] >= 0: per configuration and zone, the capsules' penetration depths summed."""
         pk, qs, q_subs, with_sub, radii, arm = self._rows(qs, q_sub)
         out = np.empty((qs.shape[0], len(self.zones)))
-        self._kernels.zone_penetration(*pk.chain_args, with_sub, qs, q_subs, *pk.zones.args,
-                                       radii + float(margin) if margin else radii, arm, out)
+        self._kernels.zone_checks(*pk.chain_args, with_sub, qs, q_subs, *pk.zones.args,
+                                  radii + float(margin) if margin else radii, arm, True, True, 0.0, out)
         return out
 
     def joint_levers(self, q, q_sub=None) -> np.ndarray:
@@ -315,8 +315,8 @@ class KeepOut:
             return {}
         pk, qs, q_subs, with_sub, radii, arm = self._rows(np.asarray(q, dtype=float)[None], q_sub)
         out = np.empty((1, len(self.zones)))
-        self._kernels.zone_clearances(*pk.chain_args, with_sub, qs, q_subs, *pk.zones.args, radii, arm,
-                                      cutoff is not None, 0.0 if cutoff is None else float(cutoff), out)
+        self._kernels.zone_checks(*pk.chain_args, with_sub, qs, q_subs, *pk.zones.args, radii, arm, False,
+                                  cutoff is not None, 0.0 if cutoff is None else float(cutoff), out)
         d = out[0]
         return {z.name: float(v) for z, v in zip(self.zones, d)}
 

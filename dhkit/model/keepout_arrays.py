@@ -133,8 +133,8 @@ def warm_up() -> float:
 
     A cache that cannot be read or written (a half-written or foreign file, a full or read-only disk) is
     flushed where possible and left out: the kernels compile in memory for this process."""
-    entries = (core.capsules, core.distances, core.zone_penetration, core.zone_clearances, core.signed_distances,
-               core.segment_minima, core.joint_levers)
+    entries = (core.capsules, core.distances, core.zone_checks, core.signed_distances, core.segment_minima,
+               core.joint_levers)
     if all(getattr(k, "signatures", True) for k in entries):  # (NUMBA_DISABLE_JIT: plain functions)
         return 0.0
     start = time.perf_counter()
@@ -171,8 +171,8 @@ def _run_tiny() -> None:
     args = chain + chain[:6] + (-1, _f(np.eye(4)), True, _f(np.eye(3)), _f(np.array([0.0, 0.0, 1.0])), 0.1, True,
                                 np.zeros((1, 1)), np.zeros((1, 1)))
     core.capsules(*args, np.empty((1, 3, 3)), np.empty((1, 3, 3)))
-    core.zone_penetration(*args, *zones.args, np.ones(3), np.array([True, False, False]), np.empty((1, 1)))
-    core.zone_clearances(*args, *zones.args, np.ones(3), np.array([True, False, False]), True, 0.0, np.empty((1, 1)))
+    core.zone_checks(*args, *zones.args, np.ones(3), np.array([True, False, False]), True, True, 0.0,
+                     np.empty((1, 1)))
     core.joint_levers(*args[:20], _f(np.eye(4)[None]), args[20][0], args[21][0], np.empty(1))
 
 

@@ -290,12 +290,13 @@ def distances(kind, center, axes, ext, normal, applies, p0, p1, radii, arm, use_
 
 
 @_jit
-def zone_penetration(arm_consts, arm_revolute, arm_base, arm_frame, arm_local, arm_minus, arm_seg,
-                     sub_consts, sub_revolute, sub_base, sub_frame, sub_local, sub_minus,
-                     attach, attach_after, world, base_rot, down, hook_radius, with_sub, qs, q_subs,
-                     kind, center, axes, ext, normal, applies, radii, arm, out):
-    """``out (N, Z)`` [m] >= 0: per row of ``qs`` and zone, the capsules' penetration depths summed (0 = clear),
-    the capsules built and checked in one pass (no ``(N, C, 3)`` arrays)."""
+def zone_checks(arm_consts, arm_revolute, arm_base, arm_frame, arm_local, arm_minus, arm_seg,
+                sub_consts, sub_revolute, sub_base, sub_frame, sub_local, sub_minus,
+                attach, attach_after, world, base_rot, down, hook_radius, with_sub, qs, q_subs,
+                kind, center, axes, ext, normal, applies, radii, arm, penetrate, use_cutoff, cutoff, out):
+    """``out (N, Z)`` [m] per row of ``qs`` and zone, the capsules built and checked in one pass (no ``(N, C, 3)``
+    arrays): with ``penetrate`` the capsules' penetration depths summed (>= 0, 0 = clear), else their least
+    signed distance (inf where the zone applies to none); above ``cutoff`` a distance may be an upper bound."""
     n, m, n_cap = arm_revolute.shape[0], sub_revolute.shape[0], radii.shape[0]
     frames, tool, pts = np.empty((n, 4, 4)), np.empty((4, 4)), np.empty((arm_frame.shape[0], 3))
     sub_frames, sub_tool, sub_pts = np.empty((m, 4, 4)), np.empty((4, 4)), np.empty((sub_frame.shape[0], 3))
@@ -306,38 +307,16 @@ def zone_penetration(arm_consts, arm_revolute, arm_base, arm_frame, arm_local, a
                       attach, attach_after, world, base_rot, down, hook_radius, with_sub,
                       qs[i], q_subs[i], p0, p1, frames, tool, pts, sub_frames, sub_tool, sub_pts, place4)
         for k in range(kind.shape[0]):
-            total = 0.0
+            acc = 0.0 if penetrate else np.inf
             for c in range(n_cap):
                 if not _skipped(applies, arm, k, c):
-                    d = _capsule_distance(kind, center, axes, ext, normal, k, p0[c], p1[c], radii[c], True, 0.0)
-                    if d < 0.0:
-                        total += -d
-            out[i, k] = total
-
-
-@_jit
-def zone_clearances(arm_consts, arm_revolute, arm_base, arm_frame, arm_local, arm_minus, arm_seg,
-                    sub_consts, sub_revolute, sub_base, sub_frame, sub_local, sub_minus,
-                    attach, attach_after, world, base_rot, down, hook_radius, with_sub, qs, q_subs,
-                    kind, center, axes, ext, normal, applies, radii, arm, use_cutoff, cutoff, out):
-    """``out (N, Z)`` [m]: per row of ``qs`` and zone, the least signed distance of the capsules to it (inf where
-    the zone applies to none; above ``cutoff`` possibly an upper bound), capsules built and checked in one pass."""
-    n, m, n_cap = arm_revolute.shape[0], sub_revolute.shape[0], radii.shape[0]
-    frames, tool, pts = np.empty((n, 4, 4)), np.empty((4, 4)), np.empty((arm_frame.shape[0], 3))
-    sub_frames, sub_tool, sub_pts = np.empty((m, 4, 4)), np.empty((4, 4)), np.empty((sub_frame.shape[0], 3))
-    p0, p1, place4 = np.empty((n_cap, 3)), np.empty((n_cap, 3)), np.empty((4, 4))
-    for i in range(qs.shape[0]):
-        _capsules_one(arm_consts, arm_revolute, arm_base, arm_frame, arm_local, arm_minus, arm_seg,
-                      sub_consts, sub_revolute, sub_base, sub_frame, sub_local, sub_minus,
-                      attach, attach_after, world, base_rot, down, hook_radius, with_sub,
-                      qs[i], q_subs[i], p0, p1, frames, tool, pts, sub_frames, sub_tool, sub_pts, place4)
-        for k in range(kind.shape[0]):
-            least = np.inf
-            for c in range(n_cap):
-                if not _skipped(applies, arm, k, c):
-                    least = min(least, _capsule_distance(kind, center, axes, ext, normal, k, p0[c], p1[c], radii[c],
-                                                         use_cutoff, cutoff))
-            out[i, k] = least
+                    d = _capsule_distance(kind, center, axes, ext, normal, k, p0[c], p1[c], radii[c], use_cutoff,
+                                          cutoff)
+                    if not penetrate:
+                        acc = min(acc, d)
+                    elif d < 0.0:
+                        acc += -d
+            out[i, k] = acc
 
 
 @_jit
@@ -358,9 +337,8 @@ def segment_minima(kind, center, axes, ext, normal, k, p0, axis, out):
 def dispatchers() -> tuple:
     """Every compiled function of this module (the entry points and the ones they call)."""
     return (_sd, _segment_min, _capsule_distance, _skipped, _frames, _times, _points, _hanging, _capsules_one,
-            _origin, capsules, joint_levers, distances, zone_penetration, zone_clearances, signed_distances,
-            segment_minima)
+            _origin, capsules, joint_levers, distances, zone_checks, signed_distances, segment_minima)
 
 
 __all__ = ["capsules", "dispatchers", "distances", "joint_levers", "segment_minima", "signed_distances",
-           "zone_clearances", "zone_penetration"]
+           "zone_checks"]
