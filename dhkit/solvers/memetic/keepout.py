@@ -1,7 +1,8 @@
 """Keep-out zones in the memetic solver: the penalised cost and the validity rule of its later stages.
 
 The fast path (numpy or compiled) knows nothing of zones; its answer is checked once
-(:meth:`Zoned.depth`, ~0.1-0.4 ms on the shipped robots with zones). A clear answer is returned as it is
+(:meth:`Zoned.depth`, one call of the compiled keep-out core: 20-25 times cheaper than the numpy checks were,
+benchmarks/tick.py). A clear answer is returned as it is
 (the same answer as without zones); a penetrating one is no answer: the stalled point gets the
 penalised cost and the evidence check and the evolution run on :class:`Zoned`, whose costs add
 ``penalty (1 + depth / s)`` (``penalty`` = :data:`PENALTY` workspace diagonals ``s``) to a penetrating
