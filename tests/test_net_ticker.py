@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import threading
+import time
 
 import numpy as np
 
@@ -23,6 +24,11 @@ def test_a_stale_repeat_holds_the_last_place_at_zero_velocity():
 def test_a_solve_that_overruns_is_reported_once_per_period_and_its_answer_still_returned():
     release = threading.Event()
     overruns = []
+    threads = []
+
+    def quick():
+        threads.append(threading.current_thread())
+        return "quick"
 
     def slow():
         release.wait(10.0)
@@ -37,6 +43,7 @@ def test_a_solve_that_overruns_is_reported_once_per_period_and_its_answer_still_
         thread = SolveThread()
         thread.start()
         try:
+            thread._threaded = 1  # as after a solve that did not fit its tick: this one in the thread
             return await thread.within(0.01, overran, slow)
         finally:
             thread.shutdown()
@@ -44,15 +51,67 @@ def test_a_solve_that_overruns_is_reported_once_per_period_and_its_answer_still_
     assert asyncio.run(main()) == "answer" and len(overruns) >= 3
 
 
+def test_a_solve_runs_inline_while_it_fits_and_in_the_thread_for_a_while_after_one_that_did_not():
+    """Inline (no hand-off) while a call stays within its share of the period; one over it sends the next
+    INLINE_RETRY calls to the worker thread, where an overrun repeats the command stale; then inline again."""
+    from dhkit.net.ticker import INLINE_RETRY
+
+    where = []
+
+    def call(seconds):
+        where.append(threading.current_thread() is threading.main_thread())
+        time.sleep(seconds)
+        return seconds
+
+    async def main():
+        thread = SolveThread()
+        thread.start()
+        try:
+            assert await thread.within(10.0, lambda: None, call, 0.0) == 0.0  # fits: inline
+            await thread.within(0.01, lambda: None, call, 0.02)  # inline, and over its share of 10 ms
+            for _ in range(INLINE_RETRY):
+                await thread.within(10.0, lambda: None, call, 0.0)  # in the thread
+            await thread.within(10.0, lambda: None, call, 0.0)  # inline again
+        finally:
+            thread.shutdown()
+        return thread
+
+    thread = asyncio.run(main())
+    assert where == [True, True] + [False] * INLINE_RETRY + [True]
+    assert thread.inline_calls == 3 and thread.thread_calls == INLINE_RETRY
+
+
+def test_the_wake_flag_takes_the_slot_early_and_a_deadline_ends_the_wait():
+    from dhkit.net.ticker import WakeFlag
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        wake = WakeFlag()
+        start = loop.time()
+        await wake.wait_until(start + 0.01)  # the deadline ends it
+        waited = loop.time() - start
+        loop.call_soon(wake.set)
+        start = loop.time()
+        await wake.wait_until(start + 30.0)  # the set ends it, long before the deadline (a hang guard)
+        early = loop.time() - start
+        assert wake.is_set()
+        await wake.wait_until(loop.time() + 30.0)  # already set: returns at once
+        wake.clear()
+        return waited, early, wake.is_set()
+
+    waited, early, still = asyncio.run(main())
+    assert waited >= 0.01 - 1e-3 and early < 30.0 and not still
+
+
 def test_the_slot_loop_stops_when_cancelled_as_an_input_wakes_it():
     """The server's stop cancels the loop; an input setting the wake event in the same moment must not swallow
     that cancel (Python 3.11's asyncio.wait_for did: the loop ran on and stop waited for it, 60 s in tests)."""
     import asyncio
 
-    from dhkit.net.ticker import run_slots
+    from dhkit.net.ticker import WakeFlag, run_slots
 
     async def main():
-        wake, ticks = asyncio.Event(), []
+        wake, ticks = WakeFlag(), []
 
         async def tick(dt):
             ticks.append(dt)

@@ -127,9 +127,11 @@ class BranchGuard:
         if self._goal is not None:
             return self._continue_change(q_last, target, rotation, weight)
         answer = np.asarray(answer, dtype=float)
-        e_last = tool_error(self.robot, q_last, target, rotation, weight)
-        e_answer = tool_error(self.robot, answer, target, rotation, weight)
-        continuous = self.continuous(q_last, answer, target, e_last, e_answer, rotation, weight)
+        # both ends and the segment's inner points in one batch FK (a third of three calls' time at 500 Hz)
+        errors = tool_errors(self.robot, np.vstack([q_last, answer, segment(q_last, answer)]), target, rotation,
+                             weight)
+        e_last, e_answer = float(errors[0]), float(errors[1])
+        continuous = self._within_bound(errors[2:], e_last, e_answer)
         with np.errstate(divide="ignore", invalid="ignore"):
             ticks = np.where(max_step > 0, np.abs(answer - q_last) / max_step, np.inf * (answer != q_last))
         near = bool(np.nan_to_num(ticks, nan=0.0).max(initial=0.0) <= NEAR_TICKS)
@@ -161,9 +163,10 @@ class BranchGuard:
                    weight: float = 0.0) -> bool:
         """True if the straight move ``q_last -> answer`` keeps the tool within the larger end error
         (times ``1 + bulge``) plus ``slack`` of the target at every sampled point."""
-        s = np.linspace(0.0, 1.0, SEGMENT_SAMPLES + 1)[1:-1, None]
-        path = q_last[None] + s * (answer - q_last)[None]
-        errors = tool_errors(self.robot, path, target, rotation, weight)
+        return self._within_bound(tool_errors(self.robot, segment(q_last, answer), target, rotation, weight),
+                                  e_last, e_answer)
+
+    def _within_bound(self, errors: np.ndarray, e_last: float, e_answer: float) -> bool:
         bound = (1.0 + self.limits.bulge) * max(e_last, e_answer) + self.limits.slack
         return bool(np.all(errors <= bound))
 
@@ -190,6 +193,15 @@ class BranchGuard:
 
 
 # ---- kinematics helpers ------------------------------------------------------------------------------
+_SEGMENT_S = np.linspace(0.0, 1.0, SEGMENT_SAMPLES + 1)[1:-1, None]
+_SEGMENT_S.setflags(write=False)
+
+
+def segment(q_last: np.ndarray, answer: np.ndarray) -> np.ndarray:
+    """``(SEGMENT_SAMPLES - 1, n)``: the inner points of the straight joint-space move ``q_last -> answer``."""
+    return q_last[None] + _SEGMENT_S * (answer - q_last)[None]
+
+
 def tool_errors(robot, qs: np.ndarray, target, rotation=None, weight: float = 0.0) -> np.ndarray:
     """``(N,)`` [m]: the tool's distance to ``target`` at rows ``qs`` ``(N, n)``; with an orientation
     target the norm of ``(distance, weight x angle)``, the residual the local steps minimise."""

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import orjson
@@ -24,12 +25,26 @@ def _reject_constant(name: str):
 
 
 _DECODER = json.JSONDecoder(parse_constant=_reject_constant)
+_LONG_DIGITS = re.compile(rb"\d{19}")
 
 
 def decode_line(line: bytes) -> dict:
     """One line (without its newline) as a JSON object; NaN, Infinity and non-objects are refused."""
     if len(line) > MAX_LINE:
         raise ProtocolError(line_limit_message(MAX_LINE))
+    if _LONG_DIGITS.search(line):  # orjson reads an integer beyond 64 bits as a float; json keeps it exact
+        return _decode_slowly(line)
+    try:  # orjson: strict JSON (no NaN, valid UTF-8), 5x faster; what it refuses goes the long way, for its message
+        obj = orjson.loads(line)
+    except orjson.JSONDecodeError:
+        return _decode_slowly(line)
+    if not isinstance(obj, dict):
+        raise ProtocolError(f"a message is a JSON object with a 'type', got a {type(obj).__name__}")
+    return obj
+
+
+def _decode_slowly(line: bytes) -> dict:
+    """:func:`decode_line` with the standard library, whose errors name the column and the problem."""
     try:
         text = line.decode("utf-8")
     except UnicodeDecodeError as exc:

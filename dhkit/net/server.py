@@ -18,8 +18,9 @@ by the view, and sends the command to every view. Safety and robustness:
   a tick is serialised once, whatever the number of views; a watcher that reads nothing for
   ``fanout.WATCHER_STALL`` seconds is dropped; at most ``max_clients`` connections, the rest are refused;
 - a client that is gone is forgotten at once and logged once, with who it was and why it left;
-- the solver runs in a worker thread with a bounded time per tick, so the event loop keeps reading
-  sockets; if a solve still overruns, the last command is repeated (``stale``) to keep the rate;
+- the solver has a bounded time per tick; it runs inline while it fits its tick, else in a worker thread so
+  the event loop keeps reading sockets; if a solve there overruns, the last command is repeated (``stale``)
+  to keep the rate;
 - every message is validated; a bad one gets an ``error`` naming the field, never a crash; errors to
   the client that caused them are never dropped, but ``connection.MAX_ERRORS`` in a row (or
   ``MAX_UNREAD_ERRORS`` it does not read) disconnect it with a final fatal error;
@@ -53,7 +54,7 @@ from dhkit.net.notices import LagWatch, ReachWatch
 from dhkit.net.recorder import Recorder
 from dhkit.net.robot_wire import robot_file, robot_info
 from dhkit.net.session_core import Call, SessionCore
-from dhkit.net.ticker import SolveThread, run_slots, stale_repeat
+from dhkit.net.ticker import SolveThread, WakeFlag, run_slots, stale_repeat
 
 log = logging.getLogger(__name__)
 
@@ -96,12 +97,12 @@ class ControlServer:
             "watcher_drops": 0,
         }
         self.gate = TokenGate(self.config.token)
-        self.session = SessionCore(self.config.deadman, self.gate, self.stats)
+        self.session = SessionCore(self.config.deadman, self.gate, self.stats, records=bool(self.config.record))
         self._fanout = FanOut(self.config.watch_every)
         self._solver = SolveThread()
         self._server: asyncio.base_events.Server | None = None
         self._clients: set[Connection] = set()
-        self._input_event: asyncio.Event | None = None
+        self._input_event: WakeFlag | None = None
         self._last: Command | None = None
         self._loop_task: asyncio.Task | None = None
         self._recorder: Recorder | None = None
@@ -123,7 +124,7 @@ class ControlServer:
         return host, port
 
     async def start(self) -> tuple[str, int]:
-        self._input_event = asyncio.Event()
+        self._input_event = WakeFlag()
         self._stopped = asyncio.Event()
         self._solver.start()
         # The solver thread keeps the GIL up to the switch interval (5 ms) while the loop's thread waits: at

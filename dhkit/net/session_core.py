@@ -102,6 +102,9 @@ class Wake:
     """A new input: the next tick may take its slot early."""
 
 
+WAKE = Wake()  # frozen and without fields: one for every input
+
+
 @dataclass(frozen=True)
 class Deliver:
     """A message for the controller: ``mapping`` (the driver's change), ``vessel`` or ``swing`` (a view's)."""
@@ -163,8 +166,10 @@ class SessionCore:
     - the dead man: no input for ``deadman`` seconds holds the robot (so does no input client).
     """
 
-    def __init__(self, deadman: float, gate: TokenGate | None = None, stats: dict | None = None):
+    def __init__(self, deadman: float, gate: TokenGate | None = None, stats: dict | None = None, *,
+                 records: bool = True):
         self.deadman = deadman  # [s]
+        self.records = records  # False: no Record of each input and state (nobody records; 1000 a second at 500 Hz)
         self.gate = gate or TokenGate(None)
         self.stats = stats if stats is not None else {"refused": 0}
         self.driver: Peer | None = None
@@ -267,7 +272,9 @@ class SessionCore:
             return []
         self.input, self.input_seq = msg.input, msg.seq
         self.input_time = now
-        return [Record("input", {"seq": msg.seq, **proto.input_fields(msg.input)}), Wake()]
+        if not self.records:
+            return [WAKE]
+        return [Record("input", {"seq": msg.seq, **proto.input_fields(msg.input)}), WAKE]
 
     def _state(self, peer: Peer, msg: proto.StateMsg) -> list:
         if peer.role != "view":
@@ -294,8 +301,9 @@ class SessionCore:
         if peer is not self.state_from:
             return out
         self.state = msg
-        out.append(Record("state", {"seq": msg.seq, "theta_a": msg.theta_a, "thetadot_a": msg.thetadot_a,
-                                    "theta_sub_a": msg.theta_sub_a, "thetadot_sub_a": msg.thetadot_sub_a}))
+        if self.records:
+            out.append(Record("state", {"seq": msg.seq, "theta_a": msg.theta_a, "thetadot_a": msg.thetadot_a,
+                                        "theta_sub_a": msg.theta_sub_a, "thetadot_sub_a": msg.thetadot_sub_a}))
         return out
 
     def disconnect(self, peer: Peer, why: str) -> list:

@@ -100,16 +100,17 @@ class SolveStage(SetupStage):
         if not (np.any(xdot) or np.any(tick.rate)):  # a released stick stops the robot exactly where it is
             return held_arm(tick, robot, "stick released")
         h = horizon(xdot, dt, float(getattr(solver, "tolerance", 1e-3)))
+        placement = robot.fk_batch_transforms(theta_a[None])[0]  # the tool at theta_a: one FK for both uses
         rpy = None
         if tick.orientation:
-            rpy = matrix_rpy(robot.fk_batch_transforms(theta_a[None])[0, :3, :3]) + tick.rate * h
+            rpy = matrix_rpy(placement[:3, :3]) + tick.rate * h
         start = time.perf_counter()
         res = solver.velocity(theta_a, xdot, h, rpy=rpy, time_limit=self.budget(dt))
         solve_time = time.perf_counter() - start
         qdot = np.where(np.isfinite(res.qdot), res.qdot, 0.0) if res.qdot is not None else np.zeros(robot.n)
         qdot = scale_to_limits(qdot, robot.velocity_limit)
         return tick.replace(answer=robot.clamp(theta_a + qdot * dt), horizon=h, rpy=rpy, solved=True,
-                            target=robot.fk_batch(theta_a[None])[0] + xdot * dt, error=res.error,
+                            target=placement[:3, 3] + xdot * dt, error=res.error,
                             success=res.success, solve_time_s=solve_time, iterations=res.iterations)
 
 
