@@ -16,7 +16,8 @@ Printed per row, over the ticks while the input drives (the first 0.5 s of each 
 - CPU per tick [ms] (the threads' own CPU time, ``time.thread_time``): the solver, the other
   controller stages (the step less the solver), serialisation (command message + JSON), socket writes
   (every view's send), and the rest of the process (asyncio, reading inputs and states, the
-  hand-off to the solver thread: the process's CPU per tick less those four);
+  hand-off to the solver thread: the process's CPU per tick less those four); ``inline``: the share of
+  ticks whose solve ran on the loop's thread (it fitted its tick; else the worker thread's);
 - input-to-command latency p50/p99 [ms]: an input's send to the driving view's receipt of the first
   command computed from it.
 
@@ -60,7 +61,7 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
     from dhkit.net.connection import Connection
 
     clock = time.thread_time
-    ticks: list[tuple] = []  # (start monotonic, solver, controller, encode, send) CPU [s] per tick
+    ticks: list[tuple] = []  # (start monotonic, process CPU, solver, controller, encode, send CPU [s], inline)
     acc = {"solver": 0.0, "control": 0.0, "encode": 0.0, "send": 0.0}
     cpu0 = [None]
 
@@ -107,9 +108,10 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
             cpu0[0] = (time.monotonic(), time.process_time())
         start = time.monotonic()
         before = dict(acc)
+        inline = getattr(self._solver, "inline_calls", 0)
         await tick(self, dt)
         spent = (acc[k] - before[k] for k in ("solver", "control", "encode", "send"))
-        ticks.append((start, time.process_time(), *spent))
+        ticks.append((start, time.process_time(), *spent, getattr(self._solver, "inline_calls", 0) - inline))
 
     srv.ControlServer._tick = timed_tick
 
@@ -211,6 +213,7 @@ def tick_figures(ticks: np.ndarray, window: tuple[float, float], period: float) 
         "late": int(np.sum(iv > 1.5 * period)),
         "solver": solver.mean(), "stages": (control - solver).mean(), "encode": encode.mean(),
         "send": send.mean(), "rest": (total - control - encode - send).mean(), "total": total.mean(),
+        "inline": float(np.mean(inside[1:, 6])) if inside.shape[1] > 6 else 0.0,
     }
 
 
@@ -237,7 +240,7 @@ def bench_robot(name: str, rate: float, rows: list[tuple[str, str]], seconds: fl
             except subprocess.TimeoutExpired:
                 server.kill()
                 server.wait()
-        ticks = np.array(json.loads(Path(stats).read_text())["ticks"]) if os.path.exists(stats) else np.zeros((0, 6))
+        ticks = np.array(json.loads(Path(stats).read_text())["ticks"]) if os.path.exists(stats) else np.zeros((0, 7))
     for row in result:
         row.update(tick_figures(ticks, row["window"], 1.0 / rate) if len(ticks) else {})
         row["robot"] = name
@@ -251,7 +254,7 @@ def table(rows: list[dict], rate: float, watchers: int, solver: str):
     t = Table(title=f"dhkit serve --rate {rate:g} --solver {solver}: a driving view, {watchers} watchers; "
                     f"period {1e3 / rate:g} ms (tick interval and CPU per tick \\[ms], latency \\[ms])")
     cols = ("robot", "mode", "target", "ticks", "intv p50", "p99", "max", "on time", "late", "missed", "stale",
-            "cpu solver", "stages", "serialise", "send", "rest", "total", "lat p50", "lat p99")
+            "cpu solver", "stages", "serialise", "send", "rest", "total", "inline", "lat p50", "lat p99")
     for c in cols:
         t.add_column(c, justify="left" if c in ("robot", "mode", "target") else "right")
 
@@ -262,7 +265,8 @@ def table(rows: list[dict], rate: float, watchers: int, solver: str):
         t.add_row(r["robot"], r["mode"], r["target"], str(r.get("ticks", 0)), ms(r.get("p50")), ms(r.get("p99")),
                   ms(r.get("max")), f"{100 * r.get('on_time', 0.0):.1f} %", str(r.get("late", "-")), str(r["missed"]),
                   str(r["stale"]), ms(r.get("solver")), ms(r.get("stages")), ms(r.get("encode")), ms(r.get("send")),
-                  ms(r.get("rest")), ms(r.get("total")), ms(float(np.nanmedian(r["latency"]))),
+                  ms(r.get("rest")), ms(r.get("total")), f"{100 * r.get('inline', 0.0):.0f} %",
+                  ms(float(np.nanmedian(r["latency"]))),
                   ms(float(np.nanpercentile(r["latency"], 99))))
     return t
 

@@ -52,7 +52,7 @@ def test_a_solve_that_overruns_is_reported_once_per_period_and_its_answer_still_
 
 
 def test_a_solve_runs_inline_while_it_fits_and_in_the_thread_for_a_while_after_one_that_did_not():
-    """Inline (no hand-off) while a call stays within its share of the period; one over it sends the next
+    """Inline (no hand-off) while a call stays within its share of the period; one that waited sends the next
     INLINE_RETRY calls to the worker thread, where an overrun repeats the command stale; then inline again."""
     from dhkit.net.ticker import INLINE_RETRY
 
@@ -60,25 +60,33 @@ def test_a_solve_runs_inline_while_it_fits_and_in_the_thread_for_a_while_after_o
 
     def call(seconds):
         where.append(threading.current_thread() is threading.main_thread())
-        time.sleep(seconds)
+        time.sleep(seconds)  # waits: no CPU; over INLINE_STALL periods it does not fit either
         return seconds
+
+    def spin(cpu_seconds):
+        where.append(threading.current_thread() is threading.main_thread())
+        start = time.thread_time()
+        while time.thread_time() - start < cpu_seconds:
+            pass
 
     async def main():
         thread = SolveThread()
         thread.start()
         try:
             assert await thread.within(10.0, lambda: None, call, 0.0) == 0.0  # fits: inline
-            await thread.within(0.01, lambda: None, call, 0.02)  # inline, and over its share of 10 ms
+            await thread.within(0.001, lambda: None, call, 0.02)  # inline, and over INLINE_STALL periods of 1 ms
             for _ in range(INLINE_RETRY):
                 await thread.within(10.0, lambda: None, call, 0.0)  # in the thread
             await thread.within(10.0, lambda: None, call, 0.0)  # inline again
+            await thread.within(0.002, lambda: None, spin, 0.005)  # computes over its share of 2 ms
+            await thread.within(10.0, lambda: None, call, 0.0)  # in the thread
         finally:
             thread.shutdown()
         return thread
 
     thread = asyncio.run(main())
-    assert where == [True, True] + [False] * INLINE_RETRY + [True]
-    assert thread.inline_calls == 3 and thread.thread_calls == INLINE_RETRY
+    assert where == [True, True] + [False] * INLINE_RETRY + [True, True, False]
+    assert thread.inline_calls == 4 and thread.thread_calls == INLINE_RETRY + 1
 
 
 def test_the_wake_flag_takes_the_slot_early_and_a_deadline_ends_the_wait():

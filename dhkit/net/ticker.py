@@ -1,9 +1,10 @@
 """The tick scheduler: ``rate`` slots a second (an input may take its slot early) and where the solve runs.
 
-A solve that fits its tick runs inline on the loop's thread (no hand-off: at 500 Hz the thread's future,
-wake-up pipe and GIL switches cost as much as the stages); one that overran its tick sends the next ones
-to a worker thread, so the event loop keeps reading sockets and the rate is kept while it runs: a solve
-that overruns there is waited for tick by tick, and each tick missed is the caller's to fill (the stale
+A solve that fits its tick (its CPU time within ``INLINE_SHARE`` of the period) runs inline on the loop's
+thread (no hand-off: at 500 Hz the thread's future, wake-up pipe and GIL switches cost as much as the
+stages); one that did not, or that waited ``INLINE_STALL`` periods, sends the next ones to a worker
+thread, so the event loop keeps reading sockets and the rate is kept while they run: a solve that
+overruns there is waited for tick by tick, and each tick missed is the caller's to fill (the stale
 repeat). After ``INLINE_RETRY`` calls in the thread the loop tries inline again.
 """
 
@@ -17,7 +18,8 @@ from dataclasses import replace
 
 import numpy as np
 
-INLINE_SHARE = 0.75  # a solve is inline while its wall time stays within this share of the period
+INLINE_SHARE = 0.75  # a solve is inline while its own CPU time stays within this share of the period ...
+INLINE_STALL = 4.0  # ... and its wall time within this many periods (more: it sleeps or waits, not computes)
 INLINE_RETRY = 256  # calls in the thread, after one did not fit, before the next inline try
 
 
@@ -121,12 +123,15 @@ class SolveThread:
         """``fn(*args)``, inline or in the thread; ``overran()`` is called each ``period`` [s] a call in the
         thread has not answered. Its result, or what it raised."""
         if self._threaded <= 0:
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.thread_time()
             try:
                 return fn(*args)
             finally:
                 self.inline_calls += 1
-                if time.perf_counter() - start > INLINE_SHARE * period:  # did not fit: the next ones in the thread
+                # its CPU time, not its wall time: a loaded machine's preemption delays the loop's thread
+                # in either place; a solve that computes too long, or waits on something, goes to the thread
+                if (time.thread_time() - cpu > INLINE_SHARE * period
+                        or time.perf_counter() - start > INLINE_STALL * period):
                     self._threaded = INLINE_RETRY
         self._threaded -= 1
         self.thread_calls += 1
