@@ -14,7 +14,9 @@ each tick, which joints the controller moves towards (the *wanted* joints):
 2. **Nearness.** An answer further than ``NEAR_TICKS`` ticks of joint motion from ``q_last`` (the
    arm is still approaching the path, or the target jumped) is compared with the best answer near
    ``q_last``; when that one is as good (within ``slack``), it is taken: near answers are preferred,
-   so an approach from far away ends on the branch nearest to where the arm is.
+   so an approach from far away ends on the branch nearest to where the arm is. Above 50 Hz "near"
+   is ``NEAR_SECONDS`` of joint motion (the same two ticks of 50 Hz), not ever fewer milliseconds: at
+   500 Hz two ticks are closer than a solver's answers scatter, and the comparison ran on most ticks.
 3. **Cut solves.** A solve cut by its budget (``time_limit``) hands its answer over only if it is
    continuous, near, and at least as good as the best answer near ``q_last``.
 4. **Local answer.** When the solver's answer is not taken, the controller takes the best answer
@@ -41,7 +43,8 @@ SEGMENT_SAMPLES = 8  # points on the joint-space segment at which the tool's err
 LOCAL_ITERATIONS = 8  # damped least-squares steps of the local answer
 LOCAL_TRUST = 0.1  # [fraction of each joint's range] the most one local step moves a joint
 LOCAL_DAMPING = 1e-4  # [fraction of |J|^2] Levenberg-Marquardt damping of the local steps
-NEAR_TICKS = 2.0  # an answer the joints reach within this many ticks is near: taken without comparison
+NEAR_TICKS = 2.0  # an answer the joints reach within this many ticks is near: taken without comparison ...
+NEAR_SECONDS = 0.04  # [s] ... or within this long (2 ticks at 50 Hz): "near" the same at any rate above 50 Hz
 ARRIVED = 1e-6  # [fraction of each joint's range] a change of branch has arrived this close to its goal
 
 
@@ -116,10 +119,12 @@ class BranchGuard:
         return self._goal is not None
 
     # ---- the decision ------------------------------------------------------------------------------
-    def check(self, q_last, target, answer, *, cut: bool, max_step, rotation=None, weight: float = 0.0) -> Verdict:
+    def check(self, q_last, target, answer, *, cut: bool, max_step, rotation=None, weight: float = 0.0,
+              dt: float | None = None) -> Verdict:
         """The wanted joints for ``target`` ``(3,)`` given the last command ``q_last`` and the solver's
         ``answer`` ``(n,)`` (inside the limits); ``cut``: the solve stopped at its time limit;
-        ``max_step`` ``(n,)``: how far each joint moves in one tick at its velocity limit.
+        ``max_step`` ``(n,)``: how far each joint moves in one tick at its velocity limit; ``dt`` [s] the
+        tick (None: "near" is ``NEAR_TICKS`` ticks whatever the rate).
 
         ``rotation`` ``(3, 3)`` and ``weight`` [m/rad]: the orientation target, when there is one.
         """
@@ -134,7 +139,8 @@ class BranchGuard:
         continuous = self._within_bound(errors[2:], e_last, e_answer)
         with np.errstate(divide="ignore", invalid="ignore"):
             ticks = np.where(max_step > 0, np.abs(answer - q_last) / max_step, np.inf * (answer != q_last))
-        near = bool(np.nan_to_num(ticks, nan=0.0).max(initial=0.0) <= NEAR_TICKS)
+        near_ticks = NEAR_TICKS if dt is None else max(NEAR_TICKS, NEAR_SECONDS / dt)
+        near = bool(np.nan_to_num(ticks, nan=0.0).max(initial=0.0) <= near_ticks)
         if continuous and near and not cut:
             self._evidence = 0
             return Verdict(answer, "solver", e_answer)

@@ -143,7 +143,7 @@ class GuardStage(SetupStage):
         rotation = rpy_matrix(*tick.rpy) if tick.rpy is not None else None
         weight = orientation_weight(self.setup) if tick.rpy is not None else 0.0
         if tick.mode == "position":
-            verdict = self.branch.check(tick.q_last, tick.target, tick.answer, cut=tick.cut,
+            verdict = self.branch.check(tick.q_last, tick.target, tick.answer, cut=tick.cut, dt=tick.dt,
                                         max_step=robot.velocity_limit * tick.dt, rotation=rotation, weight=weight)
             changes = dict(wanted=robot.clamp(verdict.q), speed_limit=robot.velocity_limit * verdict.speed,
                            guard=verdict.source)
