@@ -191,3 +191,14 @@ def test_a_wrong_token_is_refused_counted_and_throttled():
     assert gate.delay("10.0.0.3", 0.0) > 0
     assert kinds(hello(session, Peer("10.0.0.3:2", "10.0.0.3"), "view", now=0.0, token="right"))[0] == "Welcome"
     assert gate.delay("10.0.0.3", 0.0) == 0.0  # a right token clears the address
+
+
+def test_without_a_recording_inputs_and_states_build_no_record_but_still_count():
+    """``records=False`` (the server records nothing): an input is only the wake-up, a state only taken."""
+    session = SessionCore(DEADMAN, records=False)
+    driver, robot = Peer("i:1", "i"), Peer("r:2", "r")
+    hello(session, driver, "input")
+    hello(session, robot, "view")
+    assert kinds(session.receive(driver, stick(0.3), 1.0)) == ["Wake"]
+    assert session.input.axes[0] == 0.3 and session.input_time == 1.0
+    assert session.receive(robot, state(), 1.0) == [] and session.state.theta_a is THETA

@@ -412,7 +412,7 @@ class ControlServer:
         self._emit(stale_repeat(self._last), call, stale=True)
 
     def _control(self, call: Call) -> Command:
-        """The controller's call for one tick (in the solver thread)."""
+        """The controller's call for one tick (inline on the loop's thread, or in the solver thread)."""
         if call.kind == "hold":
             return self.controller.hold(call.theta_a, call.dt, call.reason, theta_sub_a=call.theta_sub_a)
         return self.controller.step(call.input, call.theta_a, call.dt, theta_sub_a=call.theta_sub_a)
