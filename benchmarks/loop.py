@@ -115,18 +115,8 @@ def instrumented_serve(cli_args: list[str], stats_path: str) -> None:
 
     srv.ControlServer._tick = timed_tick
 
-    profile = None
-    if os.environ.get("DHKIT_LOOP_PROFILE"):  # the loop thread's cProfile, for finding where its time goes
-        import cProfile
-
-        profile = cProfile.Profile()
-        profile.enable()
-
     def dump():
         Path(stats_path).write_text(json.dumps({"ticks": ticks}))
-        if profile is not None:
-            profile.disable()
-            profile.dump_stats(os.environ["DHKIT_LOOP_PROFILE"])
 
     atexit.register(dump)
     from dhkit_cli.main import app
