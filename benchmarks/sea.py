@@ -74,14 +74,25 @@ def _cache_key(hs, tp, heading, seed, duration, rao_name) -> str:
     return f"{hs:g}/{tp:g}/{heading}/{seed}/{duration:g}/{rao_name or 'box'}"
 
 
+def _set_constants(settings: dict[str, float]) -> None:
+    """The tune mode's ``--set NAME=VALUE``: the authority's constants in this process (a pool's workers)."""
+    from dhkit.control import authority
+
+    for name, value in settings.items():
+        if not hasattr(authority, name):
+            raise SystemExit(f"--set: dhkit.control.authority has no constant {name}")
+        setattr(authority, name, value)
+
+
 def heading_table(console: Console, headings: list[int], seeds: list[int], duration: float, jobs: int,
-                  rao_name: str | None = None, off_cache: str | None = None) -> list[dict]:
+                  rao_name: str | None = None, off_cache: str | None = None, seas=SEAS,
+                  settings: dict[str, float] | None = None) -> list[dict]:
     cache = json.loads(Path(off_cache).read_text()) if off_cache and Path(off_cache).exists() else {}
     cells = [(hs, tp, h, k, duration, rao_name, cache.get(_cache_key(hs, tp, h, k, duration, rao_name)))
-             for hs, tp in SEAS for h in headings for k in seeds]
+             for hs, tp in seas for h in headings for k in seeds]
     cells.sort(key=lambda c: -c[0])  # the largest seas first; each cell is printed (stderr) as it is done
     results = []
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, initializer=_set_constants, initargs=(settings or {},)) as pool:
         for r in pool.map(heading_cell, cells):
             results.append(r)
             print(f"Hs {r['hs']:g} heading {r['heading']} seed {r['seed']}: hook_z {efficiency_text(r['hook_z'])}, "
@@ -97,7 +108,7 @@ def heading_table(console: Console, headings: list[int], seeds: list[int], durat
     for col in ("Hs [m]", "Tp [s]", "heading", *(f"seed {k}" for k in seeds)):
         table.add_column(col, justify="right")
     bad = 0
-    for hs, tp in SEAS:
+    for hs, tp in seas:
         for h in headings:
             row = [r for r in results if r["hs"] == hs and r["heading"] == h]
             cells_txt = []
@@ -112,6 +123,12 @@ def heading_table(console: Console, headings: list[int], seeds: list[int], durat
     console.print(table)
     console.print(f"goal: hook_z >= 0 %, max swing <= off's, 0 limit violations in every cell; "
                   f"{bad} of {len(results)} cells miss it (red)")
+    if settings is not None:  # the tune mode's one line: how far the worst cells are from the goal
+        z = [r["hook_z"] for r in results if r["hook_z"] is not None]
+        excess = [r["swing"] - r["swing_off"] for r in results]
+        console.print(f"tune {settings}: {bad} miss; hook_z min {100 * min(z):.1f} % mean {100 * np.mean(z):.1f} %; "
+                      f"swing - off's max {max(excess):+.1f} deg, sum of excess "
+                      f"{sum(max(e, 0) for e in excess):.1f} deg; violations {sum(r['violations'] for r in results)}")
     return results
 
 
@@ -156,12 +173,30 @@ def main() -> None:
     ap.add_argument("--heading-duration", type=float, default=120.0, help="simulated seconds per part 4 run")
     ap.add_argument("--jobs", type=int, default=2, help="processes for part 4")
     ap.add_argument("--only-headings", action="store_true", help="run part 4 only")
+    ap.add_argument("--tune", action="store_true",
+                    help="part 4 only, on the tune set (--tune-seeds, within 0-19; never the report seeds)")
+    ap.add_argument("--tune-seeds", default="0,1,2,3", help="the tune mode's seeds (from 0-19)")
+    ap.add_argument("--tune-seas", default="2.5,4", help="the tune mode's Hs [m] (of 1, 2.5, 4)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="tune mode: a constant of dhkit/control/authority.py for this run (repeatable)")
     ap.add_argument("--off-cache", default=None,
                     help="a JSON file of part 4's off runs, read and written (they do not depend on the compensation)")
     args = ap.parse_args()
     rao = None if args.rao is None else named_rao(args.rao)
     console = Console(width=150)
     headings = [int(x) for x in args.headings.split(",") if x.strip()]
+    if args.tune:
+        seeds = [int(x) for x in args.tune_seeds.split(",") if x.strip()]
+        if any(not 0 <= k <= 19 for k in seeds):
+            raise SystemExit("--tune-seeds: the tune set is seeds 0-19")
+        wanted = {float(x) for x in args.tune_seas.split(",") if x.strip()}
+        settings = {}
+        for item in args.set:
+            name, _, value = item.partition("=")
+            settings[name.strip()] = float(value)
+        heading_table(console, headings, seeds, args.heading_duration, args.jobs, args.rao, args.off_cache,
+                      seas=tuple(s for s in SEAS if s[0] in wanted), settings=settings)
+        return
     if args.only_headings:
         heading_table(console, headings, [int(x) for x in args.heading_seeds.split(",")], args.heading_duration,
                       args.jobs, args.rao, args.off_cache)

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from dhkit.control.authority import RATE_SHARE, RECOVER, SHARE, Authority
+from dhkit.control.authority import FLOOR, RATE_SHARE, RECOVER, SHARE, START_HOLD, START_RAMP, Authority
 from dhkit.control.compensation import Compensator, LimitShaper
 from dhkit.model.robot import load_robot
 from dhkit.sea.vessel import VesselState
@@ -31,24 +31,37 @@ def drive(auth: Authority, amp_h: float, amp_v: float, seconds: float, period: f
 def test_feasible_motion_is_compensated_in_full():
     auth = Authority([1.0, 1.0], [1.0, 1.0])
     gains = drive(auth, 0.2, 0.2, 40.0)  # 0.14 rad/s, 0.1 rad/s^2: well within the limits
-    assert np.all(gains == 1.0)
+    t = DT * np.arange(len(gains))
+    assert np.all(gains[t >= START_HOLD + START_RAMP] == 1.0)  # in full once the start is over
+    assert np.all(gains[t <= START_HOLD] == 0.0) and np.all(np.diff(gains, axis=0) >= 0)  # from 0 (as off), up
+    s = np.clip((t - START_HOLD) / START_RAMP, 0, 1)
+    assert np.all(gains <= (3 * s**2 - 2 * s**3)[:, None] + 1e-12)  # a smooth step: no jerk at either end
 
 
 @pytest.mark.parametrize("priority", ["vertical", "horizontal"])
 def test_too_much_motion_backs_off_the_second_axis_first_and_stays_within_the_share(priority):
-    # 1.5 m at 9 s: 1.05 rad/s and 0.73 rad/s^2 on joints with 0.5 rad/s, 1 rad/s^2
+    # 0.55 m at 9 s: 0.38 rad/s and 0.27 rad/s^2 on joints with 0.5 rad/s, 1 rad/s^2 (a gain of 0.78)
     auth = Authority([0.5, 0.5], [1.0, 1.0], priority=priority)
-    gains = drive(auth, 1.5, 1.5, 40.0)
+    amp = 0.55
+    gains = drive(auth, amp, amp, 40.0)
     k_h, k_v = gains[-1]
     w = 2 * math.pi / 9.0
-    demand = 1.5 * w / 0.5  # speed share of full compensation
+    demand = amp * w / 0.5  # speed share of full compensation
     first, second = (k_v, k_h) if priority == "vertical" else (k_h, k_v)
     assert SHARE / demand * 0.95 <= first  # as much as the joints can give...
     assert first * demand <= SHARE * 1.1  # ...and no more (the envelope decays 10 % between two peaks)
     assert second == pytest.approx(first)  # here each joint serves one axis: each gets its own joint's share
     # backing off is gradual: a change of gain moves the joints by at most RATE_SHARE of their speed
-    move = 1.5 * np.abs(np.sin(w * DT * np.arange(1, len(gains)))) / 0.5
+    move = amp * np.abs(np.sin(w * DT * np.arange(1, len(gains)))) / 0.5
     assert np.all(np.abs(np.diff(gains, axis=0)).max(axis=1) * move <= RATE_SHARE * DT * 1.01)
+
+
+def test_a_sea_far_beyond_the_joints_is_not_compensated_at_all():
+    # 1.5 m at 9 s: 1.05 rad/s on joints with 0.5 rad/s, a feasible gain of 0.29, below the floor: both axes
+    # stay as off from the start (the gains never rise: the check saw the sea before the start's ramp)
+    assert SHARE / (1.5 * 2 * math.pi / 9.0 / 0.5) < FLOOR
+    gains = drive(Authority([0.5, 0.5], [1.0, 1.0]), 1.5, 1.5, 40.0)
+    assert np.all(gains == 0.0)
 
 
 def test_a_shared_joint_serves_the_priority_axis_first():
@@ -72,11 +85,15 @@ def test_gains_recover_slowly_once_the_sea_calms():
 
 
 def test_winch_gain_backs_off_beyond_its_limits():
-    auth = Authority([1.0], [1.0], winch=(1.0, 1.0))
     w = 2 * math.pi / 9.0
-    for i in range(800):
-        k = auth.winch(3.0 * math.sin(w * i * DT), i * DT)  # 2.1 m/s: twice the winch's speed
-    assert 0.2 < k < SHARE / (3.0 * w) * 1.2  # within the share, less the envelope's decay between peaks
+    for amp in (1.07, 3.0):  # 0.75 m/s (a gain of 0.8), 2.1 m/s (twice the winch's speed: below the floor)
+        auth = Authority([1.0], [1.0], winch=(1.0, 1.0))
+        for i in range(800):
+            k = auth.winch(amp * math.sin(w * i * DT), i * DT)
+        if amp < 2:
+            assert FLOOR <= k < SHARE / (amp * w) * 1.2  # within the share, less the envelope's decay
+        else:
+            assert k == 0.0
 
 
 def test_compensated_target_lies_between_held_and_earth_fixed():
@@ -135,6 +152,7 @@ def test_the_swing_check_cuts_all_gains_while_the_compensated_hook_swings_more()
     caps = []
     for jerk in (0.0, 0.3):
         auth = Authority([1.0], [1.0], winch=(1.0, 1.0))
+        auth.k_h = auth.k_v = auth.k_w = 1.0  # compensating (the gains are the arm's and winch's, not called here)
         for i in range(int(80.0 / DT)):
             t = i * DT
             off = np.array([0.0, 1.0 * math.sin(w * t), 0.0])

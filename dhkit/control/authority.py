@@ -67,6 +67,12 @@ SWING_SHARE = 0.9  # the compensated shadow swings at most this share of the unc
 SWING_CUT = 0.1  # [1/s] the fastest the swing check lowers a cap
 SWING_START = 20.0  # [s] the swing check judges from this long after the first tick
 SWING_DAMPING = 0.02  # the shadows' damping ratio (a hook in air: a little)
+SWING_PEAK = 1.0  # the compensated shadow's swing amplitude stays within this share of the other's largest
+START_HOLD = 3.0  # [s] the gains start at 0 (what off does) and stay there while the check first sees the sea
+START_RAMP = 7.0  # [s] then they may rise to 1 over this long (a smooth step)
+FLOOR = 0.7  # a feasible gain below this is not used: the axis is not compensated at all (k = 0, as off)
+SEA_RELEASE = 300.0  # [s] the floor judges a peak-hold that decays this slowly (a sea state lasts tens of minutes)
+PEAK_FACTOR = 1.414  # the demand's expected peak: this many times its rms since the start (a sine's: sqrt 2)
 GRAVITY = 9.81  # [m/s^2]
 DAMPING = 1e-3  # [m] the pseudo-inverse's damping (near singular postures: no huge joint speeds)
 
@@ -79,14 +85,25 @@ def _pinv(jac: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
 
 class _Envelope:
-    """Peak-hold of demand shares ``(k,)``: instant attack, exponential decay with time constant ``RELEASE``."""
+    """Demand shares ``(k,)``: the larger of a peak-hold (instant attack, exponential decay with time constant
+    ``RELEASE``) and ``PEAK_FACTOR`` times their rms since the start (weights decaying over ``RELEASE``): the
+    peak a sea of that rms brings, known from its first seconds, before its largest wave has come."""
 
     def __init__(self, size: int):
         self.peak = np.zeros(size)
+        self.sea = np.zeros(size)  # the same peak-hold decaying over SEA_RELEASE: the floor's
+        self.square = np.zeros(size)
+        self.weight = 0.0
 
     def update(self, share: np.ndarray, elapsed: float) -> np.ndarray:
-        self.peak = np.maximum(np.abs(share), self.peak * math.exp(-elapsed / RELEASE))
-        return self.peak
+        share = np.abs(share)
+        decay = math.exp(-elapsed / RELEASE)
+        self.peak = np.maximum(share, self.peak * decay)
+        self.sea = np.maximum(share, self.sea * math.exp(-elapsed / SEA_RELEASE))
+        self.weight = self.weight * decay + elapsed
+        a = elapsed / self.weight if self.weight > 0 else 1.0
+        self.square = (1 - a) * self.square + a * share**2
+        return np.maximum(self.peak, PEAK_FACTOR * np.sqrt(self.square))
 
 
 class _Block:
@@ -110,6 +127,7 @@ class _Pendulum:
         self.theta, self.rate = np.zeros(2), np.zeros(2)
         self._last: tuple | None = None  # (t, pivot, velocity, rope)
         self.square = self.weight = 0.0
+        self.amplitude = self.largest = 0.0  # [rad] the swing's amplitude now (energy) and the largest so far
 
     def step(self, pivot, rope: float, now: float) -> float:
         pivot, rope = np.asarray(pivot, float), max(float(rope), 0.5)
@@ -130,6 +148,9 @@ class _Pendulum:
                                                  - (2 * rope_rate / length + 2 * SWING_DAMPING * math.sqrt(w2))
                                                  * self.rate)
             self.theta = np.clip(self.theta + h / steps * self.rate, -1.5, 1.5)
+        w2 = max(GRAVITY + acc[2], 0.1) / rope
+        self.amplitude = math.sqrt(float(self.theta @ self.theta + self.rate @ self.rate / w2))
+        self.largest = max(self.largest, self.amplitude)
         decay = math.exp(-h / SWING_WINDOW)
         self.weight = self.weight * decay + h
         a = h / self.weight
@@ -154,7 +175,7 @@ class Authority:
 
     def reset(self) -> None:
         n = self.vmax.size
-        self.k_h = self.k_v = self.k_w = 1.0
+        self.k_h = self.k_v = self.k_w = 0.0  # what off does; they rise within START_RAMP as the check allows
         self._env = {key: _Envelope(n) for key in ("vel_v", "acc_v", "vel_h", "acc_h")}
         self._winch_env = _Envelope(2)
         self._arm_last: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, qdot_v, qdot_h)
@@ -165,7 +186,7 @@ class Authority:
         self.swing_cap = {"w": 1.0, "v": 1.0, "h": 1.0}  # the swing check's caps
         self._shadows = (_Pendulum(), _Pendulum())  # (compensated, as off)
         self._hook_last: float | None = None
-        self.lowest = 1.0  # the lowest gain since the reset (reports)
+        self.lowest = 1.0  # the lowest gain since the reset, after the start (reports)
 
     # ---- the arm ----------------------------------------------------------------------------------
     def arm(self, jac: np.ndarray, delta: tuple[np.ndarray, np.ndarray], rate: tuple[np.ndarray, np.ndarray],
@@ -177,6 +198,7 @@ class Authority:
         qdot_h, qdot_v = inv @ rate[0], inv @ rate[1]
         last, self._arm_last = self._arm_last, (float(now), qdot_v, qdot_h)
         if last is None or now <= last[0]:
+            self._start(now)
             return self.k_h, self.k_v
         elapsed = float(now) - last[0]
         env = self._env
@@ -185,26 +207,35 @@ class Authority:
             acc_v = env["acc_v"].update((qdot_v - last[1]) / elapsed / self.amax, elapsed)
             vel_h = env["vel_h"].update(qdot_h / self.vmax, elapsed)
             acc_h = env["acc_h"].update((qdot_h - last[2]) / elapsed / self.amax, elapsed)
-        first, second = ((vel_v, acc_v), (vel_h, acc_h)) if self.priority == "vertical" else ((vel_h, acc_h),
-                                                                                                (vel_v, acc_v))
-        goal_1 = _gain(SHARE, np.maximum(*first))
-        room_v, room_a = SHARE - goal_1 * first[0], SHARE - goal_1 * first[1]
-        goal_2 = min(_gain(room_v, second[0]), _gain(room_a, second[1]))
-        goal_v, goal_h = (goal_1, goal_2) if self.priority == "vertical" else (goal_2, goal_1)
+        goal_v, goal_h = self._split(vel_v, acc_v, vel_h, acc_h)
+        sea_v, sea_h = self._split(*(env[key].sea for key in ("vel_v", "acc_v", "vel_h", "acc_h")))
+        goal_h, goal_v = _floor(goal_h, sea_h), _floor(goal_v, sea_v)
         if error is not None:  # the guard: compensation the joints did not follow is given up
             goal_h = min(goal_h, self._guard("h", error[0], self.k_h * np.asarray(delta[0], float), now, elapsed))
             goal_v = min(goal_v, self._guard("v", error[1], self.k_v * np.asarray(delta[1], float), now, elapsed))
-        goal_h, goal_v = min(goal_h, self.swing_cap["h"]), min(goal_v, self.swing_cap["v"])
+        start = self._start(now)
+        goal_h, goal_v = min(goal_h, self.swing_cap["h"], start), min(goal_v, self.swing_cap["v"], start)
         # a gain's own change moves the joints by k_dot * (J^+ d): keep that within RATE_SHARE of their speeds
         with np.errstate(divide="ignore", invalid="ignore"):
             move_h = float(np.max(np.abs(inv @ delta[0]) / self.vmax, initial=0.0))
             move_v = float(np.max(np.abs(inv @ delta[1]) / self.vmax, initial=0.0))
         if self.winch_limits is not None:  # the winch takes up what the arm's vertical gives up: slowly enough
             move_v = max(move_v, float(np.linalg.norm(delta[1])) / self.winch_limits[0])
-        self.k_h = _approach(self.k_h, goal_h, elapsed, move_h)
-        self.k_v = _approach(self.k_v, goal_v, elapsed, move_v)
-        self.lowest = min(self.lowest, self.k_h, self.k_v)
+        recover = math.inf if start < 1.0 else RECOVER  # the start's own ramp bounds the rise
+        self.k_h = _approach(self.k_h, goal_h, elapsed, move_h, recover)
+        self.k_v = _approach(self.k_v, goal_v, elapsed, move_v, recover)
+        if start >= 1.0:
+            self.lowest = min(self.lowest, self.k_h, self.k_v)
         return self.k_h, self.k_v
+
+    def _split(self, vel_v, acc_v, vel_h, acc_h) -> tuple[float, float]:
+        """``(goal_v, goal_h)`` from the demand shares ``(n,)``: the priority axis first, the other the rest."""
+        first, second = ((vel_v, acc_v), (vel_h, acc_h)) if self.priority == "vertical" else ((vel_h, acc_h),
+                                                                                                (vel_v, acc_v))
+        goal_1 = _gain(SHARE, np.maximum(*first))
+        room_v, room_a = SHARE - goal_1 * first[0], SHARE - goal_1 * first[1]
+        goal_2 = min(_gain(room_v, second[0]), _gain(room_a, second[1]))
+        return (goal_1, goal_2) if self.priority == "vertical" else (goal_2, goal_1)
 
     # ---- the winch --------------------------------------------------------------------------------
     def winch(self, offset: float, now: float, error: float | None = None) -> float:
@@ -225,13 +256,24 @@ class Authority:
         vmax, amax = self.winch_limits
         share = np.array([rate / vmax, 0.0 if last[2] is None else (rate - last[2]) / elapsed / amax])
         peak = self._winch_env.update(np.nan_to_num(share), elapsed)
-        goal = _gain(SHARE, np.array([peak.max()]))
+        goal = _floor(_gain(SHARE, np.array([peak.max()])), _gain(SHARE, np.array([self._winch_env.sea.max()])))
         if error is not None:
             goal = min(goal, self._guard("w", error, self.k_w * float(offset), now, elapsed))
-        goal = min(goal, self.swing_cap["w"])
-        self.k_w = _approach(self.k_w, goal, elapsed, abs(offset) / vmax)
-        self.lowest = min(self.lowest, self.k_w)
+        start = self._start(now)
+        goal = min(goal, self.swing_cap["w"], start)
+        self.k_w = _approach(self.k_w, goal, elapsed, abs(offset) / vmax, math.inf if start < 1.0 else RECOVER)
+        if start >= 1.0:
+            self.lowest = min(self.lowest, self.k_w)
         return self.k_w
+
+    def _start(self, now: float) -> float:
+        """The start's cap: 0 at the first tick, a smooth step (``3 s^2 - 2 s^3``) to 1 at ``START_RAMP``: the
+        gains' own change is slow against the hook's period, and the check has seen the sea before they rise."""
+        if self._first is None:
+            self._first = float(now)
+        s = float(now) - self._first - START_HOLD
+        s = min(max(s / START_RAMP, 0.0), 1.0) if START_RAMP > 0 else float(s >= 0)
+        return s * s * (3.0 - 2.0 * s)
 
 
     # ---- the hook's swing ---------------------------------------------------------------------------
@@ -246,9 +288,14 @@ class Authority:
             return comp / off if off > 0 else 0.0
         elapsed = float(now) - last
         caps = self.swing_cap
-        if comp > SWING_SHARE * off + 1e-3:  # all of it: the winch's, the arm's vertical and horizontal
+        shadow, other = self._shadows
+        up = max(self.k_h, self.k_v, self.k_w) > 0.05  # compensating: else both shadows hang as off does
+        worse = comp > SWING_SHARE * off + 1e-3 or shadow.amplitude > SWING_PEAK * other.largest + 1e-3
+        if up and worse:  # all of it: the winch's, the arm's vertical and horizontal
             for a in caps:
                 caps[a] = max(0.0, caps[a] - SWING_CUT * elapsed)
+        elif not up and comp > off + 1e-3:
+            pass  # off, the compensated shadow still swinging more (what an earlier cut left): wait
         else:
             for a in caps:
                 caps[a] = min(1.0, caps[a] + RECOVER * elapsed)
@@ -280,8 +327,15 @@ def _gain(room, demand: np.ndarray) -> float:
     return float(np.clip(np.nanmin(k, initial=1.0), 0.0, 1.0))
 
 
-def _approach(k: float, goal: float, elapsed: float, move: float) -> float:
-    """``k`` towards ``goal``: down at most ``RATE_SHARE / move`` per second, up at most ``RECOVER`` too."""
+def _floor(goal: float, sea: float) -> float:
+    """``goal``, or 0 where ``sea`` (the gain the slow peak-hold allows) is below ``FLOOR``: partial compensation
+    of a sea far beyond the joints swings the hook more than none (its gain keeps changing with the wave
+    groups, and each change of gain moves the tip: ``k' d'``), and such a sea lasts."""
+    return goal if sea >= FLOOR else 0.0
+
+
+def _approach(k: float, goal: float, elapsed: float, move: float, recover: float = RECOVER) -> float:
+    """``k`` towards ``goal``: down at most ``RATE_SHARE / move`` per second, up at most ``recover`` too."""
     fastest = RATE_SHARE / move if move > 1e-12 else math.inf
-    step = fastest * elapsed if goal < k else min(fastest, RECOVER) * elapsed
+    step = fastest * elapsed if goal < k else min(fastest, recover) * elapsed
     return float(np.clip(goal, k - step, k + step))
