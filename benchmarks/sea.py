@@ -17,6 +17,9 @@ while choosing them.
 Run: ``.venv/bin/python benchmarks/sea.py [--duration 120] [--seed 101] [--more-seeds 201,202,203,204,205]
 [--headings 0,30,60,90,120,150,180] [--heading-seeds 101,202,303] [--heading-duration 120] [--jobs 2]``
 (``--headings ''`` skips part 4, ``--only-headings`` runs only it).
+Tuning (``--tune``): part 4 on the tune set only (``--tune-seeds`` within 0-19, ``--tune-seas``), with the
+authority's constants set for the run (``--set FLOOR=0.7``, repeatable), and one line of the worst figures;
+the report seeds are for the table printed once at the end.
 The MRU table (hook_z against latency, noise, bias and the vendor presets; issue 21):
 ``.venv/bin/python benchmarks/sea.py mru [--seeds 101,201,202] [--duration 120] [--rows 0,1,5]``.
 """

@@ -12,8 +12,9 @@ joints can follow, the earth-frame motion left is ``(1 - k)`` times the uncompen
 The gains come from a feasibility check over the wave band. Each tick the joint speeds that full
 compensation of each part would need (``J^+ d_dot``, at the last command) and their rates of change
 (accelerations) are divided by the joints' limits; a peak-hold envelope (instant attack, decay time
-``RELEASE``, a few wave periods) keeps the largest share seen, so a gain is set for the waves of the
-last half minute, not the current sample. One axis comes first (``priority``): its gain is the
+``RELEASE``, a few wave periods) keeps the largest share seen, or ``PEAK_FACTOR`` times the share's rms
+since the start if that is more (a sine's peak: the sea's size is known before its largest wave comes),
+so a gain is set for the waves of the last half minute, not the current sample. One axis comes first (``priority``): its gain is the
 largest whose envelope stays within ``SHARE`` of every joint's speed and acceleration limit, the other
 gets what is left of each joint. Vertical first for ``tip`` compensation; with ``tip+winch`` the winch
 serves the heave, so the arm serves horizontal first (the tip's horizontal motion is what swings the
@@ -21,6 +22,19 @@ hook) and the winch takes up the height the arm gives up. The winch's gain is fo
 the rope's own speed and acceleration. A gain falls as fast as the envelope says, but its own change
 (``k_dot d``) is kept within ``RATE_SHARE`` of the joints' (and the winch's) speeds, and it recovers
 slowly (``RECOVER`` per second).
+The hook is a pendulum driven by the tip's horizontal acceleration; with a gain ``k`` the tip's earth
+motion is ``(1 - k) m`` of the uncompensated ``m``, and its acceleration ``(1 - k) m'' - 2 k' m' - k'' m``:
+a change of gain is itself an excitation, and the hook keeps what it was given (a lightly damped
+pendulum: for a minute). So: (1) the gains start at 0 (what ``off`` does) and stay there for
+``START_HOLD`` while the check first sees the sea (a quarter to a third of a wave period: the speed or
+the acceleration near its peak), then may rise along a smooth step (``3 s^2 - 2 s^3``) over
+``START_RAMP`` (at most 0.21 per second: about ``k' <= sqrt(k (2 - k)) w / 2``, under which a sine's
+``(1 - k) m'' - 2 k' m'`` is no larger than ``m''``, for an 11 s wave; below it for shorter ones), never
+from full. (2) An axis whose feasible gain is below ``FLOOR``, judged on a
+peak-hold that decays over ``SEA_RELEASE`` (a sea state lasts tens of minutes, wave groups a minute), is
+not compensated at all: a partial gain in a sea far beyond the joints keeps changing with the wave
+groups (down at once, back up at ``RECOVER``) and each change pumps the hook, so there ``k = 0`` and the
+crane does exactly what ``off`` does.
 The feasibility check is a prediction; a guard checks it against what the joints really do. Each tick
 the last command's tracking error per axis (the target less where the commanded joints put the tip;
 for the winch the wanted rope less the commanded one) is compared with the compensation that was
@@ -34,15 +48,20 @@ The hook's swing is judged the same way, by a model: two shadow pendulums (small
 length and the pivot's acceleration as commanded: ``theta'' = -((g + z'') theta + a_xy) / L - 2 (L'/L)
 theta'``) hang one from the compensated tip on the compensated rope and one from the point held on
 the vessel on the operator's rope (what ``off`` does). While the compensated one's rms swing over
-``SWING_WINDOW`` exceeds ``SWING_SHARE`` of the other's, the caps of all three gains fall together at
-``SWING_CUT`` per second (a saturated arm's jerks near the pendulum's own period and a winch paying out
-against a swinging hook both pump it up), and rise again at ``RECOVER``.
+``SWING_WINDOW`` exceeds ``SWING_SHARE`` of the other's, or its amplitude (``sqrt(theta^2 + theta'^2 /
+w^2)``: the peak, not only the rms) that of the other's largest yet (``SWING_PEAK``), the caps of all
+three gains fall together at ``SWING_CUT`` per second (a saturated arm's jerks near the pendulum's own
+period and a winch paying out against a swinging hook both pump it up), and rise again at ``RECOVER``;
+with every gain at 0 the two shadows hang as off does and the caps only rise once the compensated one
+swings no more than the other (what an earlier cut left has died away).
 Nothing integrates: the reference is the operator's point plus a share of an exact displacement, so it
 never winds up or drifts from the operator's target, whatever the shaper had to cut.
 
 Constants chosen on seeds 0-19 of the benchmark's sea states (benchmarks/sea.py), not on its report seeds
 (101, 202, 303); the guard's and the swing check's (``GUARD*``, ``CUT``, ``SWING_*``) from the reasoning
-above, checked on seed 0 (Hs 4 m, beam seas) and the tests, not tuned further.
+above, checked on seed 0 (Hs 4 m, beam seas) and the tests, not tuned further; the start and the floor
+(``START_*``, ``FLOOR``, ``SEA_RELEASE``, ``PEAK_FACTOR``) from the reasoning above, checked with
+``benchmarks/sea.py --tune`` on seeds 0-2 at 90 and 120 degrees, Hs 2.5 and 4 m (60 s runs).
 """
 
 from __future__ import annotations
