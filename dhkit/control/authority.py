@@ -14,13 +14,14 @@ compensation of each part would need (``J^+ d_dot``, at the last command) and th
 (accelerations) are divided by the joints' limits; a peak-hold envelope (instant attack, decay time
 ``RELEASE``, a few wave periods) keeps the largest share seen, or ``PEAK_FACTOR`` times the share's rms
 since the start if that is more (a sine's peak: the sea's size is known before its largest wave comes),
-so a gain is set for the waves of the last half minute, not the current sample. One axis comes first (``priority``): its gain is the
-largest whose envelope stays within ``SHARE`` of every joint's speed and acceleration limit, the other
-gets what is left of each joint. Vertical first for ``tip`` compensation; with ``tip+winch`` the winch
-serves the heave, so the arm serves horizontal first (the tip's horizontal motion is what swings the
-hook) and the winch takes up the height the arm gives up. The winch's gain is found the same way from
-the rope's own speed and acceleration. A gain falls as fast as the envelope says, but its own change
-(``k_dot d``) is kept within ``RATE_SHARE`` of the joints' (and the winch's) speeds, and it recovers
+so a gain is set for the waves of the last half minute, not the current sample. One axis comes first
+(``priority``): its gain is the largest whose envelope stays within ``SHARE`` of every joint's speed and
+acceleration limit, the other gets what is left of each joint. Vertical first for ``tip`` compensation;
+with ``tip+winch`` the winch serves the heave, so the arm serves horizontal first (the tip's horizontal
+motion is what swings the hook) and the winch takes up the height the arm gives up. The winch's gain is
+found the same way from the rope's own speed and acceleration. A gain falls as fast as the envelope
+says, but its own change (``k_dot d``) is kept within ``RATE_SHARE`` of the joints' (and the winch's)
+speeds, and it recovers
 slowly (``RECOVER`` per second).
 The hook is a pendulum driven by the tip's horizontal acceleration; with a gain ``k`` the tip's earth
 motion is ``(1 - k) m`` of the uncompensated ``m``, and its acceleration ``(1 - k) m'' - 2 k' m' - k'' m``:
