@@ -21,8 +21,7 @@ with ``tip+winch`` the winch serves the heave, so the arm serves horizontal firs
 motion is what swings the hook) and the winch takes up the height the arm gives up. The winch's gain is
 found the same way from the rope's own speed and acceleration. A gain falls as fast as the envelope
 says, but its own change (``k_dot d``) is kept within ``RATE_SHARE`` of the joints' (and the winch's)
-speeds, and it recovers
-slowly (``RECOVER`` per second).
+speeds, and it recovers slowly (``RECOVER`` per second).
 The hook is a pendulum driven by the tip's horizontal acceleration; with a gain ``k`` the tip's earth
 motion is ``(1 - k) m`` of the uncompensated ``m``, and its acceleration ``(1 - k) m'' - 2 k' m' - k'' m``:
 a change of gain is itself an excitation, and the hook keeps what it was given (a lightly damped
