@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from dhkit.control.authority import FLOOR, RATE_SHARE, RECOVER, SHARE, START_HOLD, START_RAMP, Authority
+from dhkit.control.authority import RATE_SHARE, RECOVER, SHARE, START_HOLD, START_RAMP, Authority
 from dhkit.control.compensation import Compensator, LimitShaper
 from dhkit.model.robot import load_robot
 from dhkit.sea.vessel import VesselState
@@ -56,14 +56,6 @@ def test_too_much_motion_backs_off_the_second_axis_first_and_stays_within_the_sh
     assert np.all(np.abs(np.diff(gains, axis=0)).max(axis=1) * move <= RATE_SHARE * DT * 1.01)
 
 
-def test_a_sea_far_beyond_the_joints_is_not_compensated_at_all():
-    # 1.5 m at 9 s: 1.05 rad/s on joints with 0.5 rad/s, a feasible gain of 0.29, below the floor: both axes
-    # stay as off from the start (the gains never rise: the check saw the sea before the start's ramp)
-    assert SHARE / (1.5 * 2 * math.pi / 9.0 / 0.5) < FLOOR
-    gains = drive(Authority([0.5, 0.5], [1.0, 1.0]), 1.5, 1.5, 40.0)
-    assert np.all(gains == 0.0)
-
-
 def test_a_shared_joint_serves_the_priority_axis_first():
     jac = np.array([[1.0], [0.0], [1.0]])  # one joint moves the tip horizontally and vertically
     auth = Authority([0.5], [10.0], priority="vertical")
@@ -85,15 +77,11 @@ def test_gains_recover_slowly_once_the_sea_calms():
 
 
 def test_winch_gain_backs_off_beyond_its_limits():
+    auth = Authority([1.0], [1.0], winch=(1.0, 1.0))
     w = 2 * math.pi / 9.0
-    for amp in (1.07, 3.0):  # 0.75 m/s (a gain of 0.8), 2.1 m/s (twice the winch's speed: below the floor)
-        auth = Authority([1.0], [1.0], winch=(1.0, 1.0))
-        for i in range(800):
-            k = auth.winch(amp * math.sin(w * i * DT), i * DT)
-        if amp < 2:
-            assert FLOOR <= k < SHARE / (amp * w) * 1.2  # within the share, less the envelope's decay
-        else:
-            assert k == 0.0
+    for i in range(800):
+        k = auth.winch(3.0 * math.sin(w * i * DT), i * DT)  # 2.1 m/s: twice the winch's speed
+    assert 0.2 < k < SHARE / (3.0 * w) * 1.2  # within the share, less the envelope's decay between peaks
 
 
 def test_compensated_target_lies_between_held_and_earth_fixed():
@@ -161,3 +149,25 @@ def test_the_swing_check_cuts_all_gains_while_the_compensated_hook_swings_more()
         caps.append(dict(auth.swing_cap))
     assert caps[0] == {"w": 1.0, "v": 1.0, "h": 1.0}  # half the motion, no jerk: it swings less, nothing cut
     assert all(c < 0.2 for c in caps[1].values())  # swinging more than without compensation: all cut
+
+
+def test_the_swing_check_judges_the_peak_not_only_the_rms():
+    # half a minute of compensation that halves the swing, then one jerk at the pendulum's period (5 m rope):
+    # the 30 s rms stays below 90 % of off's, but the compensated hook's amplitude passes off's largest
+    w, w0 = 2 * math.pi / 9.0, math.sqrt(9.81 / 5.0)
+    cut = {}
+    for jerk in (0.0, 0.15):
+        auth = Authority([1.0], [1.0], winch=(1.0, 1.0))
+        auth.k_h = auth.k_v = auth.k_w = 1.0  # compensating
+        ratios, lowest = [], 1.0
+        for i in range(int(70.0 / DT)):
+            t = i * DT
+            off = np.array([0.0, math.sin(w * t), 0.0])
+            on = 0.3 * off
+            if 50.0 <= t < 50.0 + 2 * math.pi / w0:
+                on = on + np.array([0.0, jerk * (1 - math.cos(w0 * (t - 50.0))), 0.0])
+            ratios.append(auth.hook(on, 5.0, off, 5.0, t))
+            lowest = min(lowest, *auth.swing_cap.values())
+        assert max(ratios[int(20.0 / DT):]) < 0.9  # the rms alone never says the hook swings more
+        cut[jerk] = lowest
+    assert cut[0.0] == 1.0 and cut[0.15] < 0.8

@@ -25,16 +25,12 @@ speeds, and it recovers slowly (``RECOVER`` per second).
 The hook is a pendulum driven by the tip's horizontal acceleration; with a gain ``k`` the tip's earth
 motion is ``(1 - k) m`` of the uncompensated ``m``, and its acceleration ``(1 - k) m'' - 2 k' m' - k'' m``:
 a change of gain is itself an excitation, and the hook keeps what it was given (a lightly damped
-pendulum: for a minute). So: (1) the gains start at 0 (what ``off`` does) and stay there for
+pendulum: for a minute). So the gains start at 0 (what ``off`` does) and stay there for
 ``START_HOLD`` while the check first sees the sea (a quarter to a third of a wave period: the speed or
 the acceleration near its peak), then may rise along a smooth step (``3 s^2 - 2 s^3``) over
 ``START_RAMP`` (at most 0.21 per second: about ``k' <= sqrt(k (2 - k)) w / 2``, under which a sine's
 ``(1 - k) m'' - 2 k' m'`` is no larger than ``m''``, for an 11 s wave; below it for shorter ones), never
-from full. (2) An axis whose feasible gain is below ``FLOOR``, judged on a
-peak-hold that decays over ``SEA_RELEASE`` (a sea state lasts tens of minutes, wave groups a minute), is
-not compensated at all: a partial gain in a sea far beyond the joints keeps changing with the wave
-groups (down at once, back up at ``RECOVER``) and each change pumps the hook, so there ``k = 0`` and the
-crane does exactly what ``off`` does.
+from full.
 The feasibility check is a prediction; a guard checks it against what the joints really do. Each tick
 the last command's tracking error per axis (the target less where the commanded joints put the tip;
 for the winch the wanted rope less the commanded one) is compared with the compensation that was
@@ -59,9 +55,10 @@ never winds up or drifts from the operator's target, whatever the shaper had to 
 
 Constants chosen on seeds 0-19 of the benchmark's sea states (benchmarks/sea.py), not on its report seeds
 (101, 202, 303); the guard's and the swing check's (``GUARD*``, ``CUT``, ``SWING_*``) from the reasoning
-above, checked on seed 0 (Hs 4 m, beam seas) and the tests, not tuned further; the start and the floor
-(``START_*``, ``FLOOR``, ``SEA_RELEASE``, ``PEAK_FACTOR``) from the reasoning above, checked with
-``benchmarks/sea.py --tune`` on seeds 0-2 at 90 and 120 degrees, Hs 2.5 and 4 m (60 s runs).
+above, checked on seed 0 (Hs 4 m, beam seas) and the tests, not tuned further; the start's
+(``START_*``, ``PEAK_FACTOR``, ``SWING_PEAK``) from the reasoning above, checked with ``benchmarks/sea.py
+--tune`` on tune seeds 0-2 (60 s runs; a floor below which an axis is not compensated at all was tried
+and dropped: it gave up the good cases, hook z 0.9 % at Hs 2.5 m / Tp 9 s, heading 150).
 """
 
 from __future__ import annotations
@@ -89,8 +86,6 @@ SWING_DAMPING = 0.02  # the shadows' damping ratio (a hook in air: a little)
 SWING_PEAK = 1.0  # the compensated shadow's swing amplitude stays within this share of the other's largest
 START_HOLD = 3.0  # [s] the gains start at 0 (what off does) and stay there while the check first sees the sea
 START_RAMP = 7.0  # [s] then they may rise to 1 over this long (a smooth step)
-FLOOR = 0.7  # a feasible gain below this is not used: the axis is not compensated at all (k = 0, as off)
-SEA_RELEASE = 300.0  # [s] the floor judges a peak-hold that decays this slowly (a sea state lasts tens of minutes)
 PEAK_FACTOR = 1.414  # the demand's expected peak: this many times its rms since the start (a sine's: sqrt 2)
 GRAVITY = 9.81  # [m/s^2]
 DAMPING = 1e-3  # [m] the pseudo-inverse's damping (near singular postures: no huge joint speeds)
@@ -110,7 +105,6 @@ class _Envelope:
 
     def __init__(self, size: int):
         self.peak = np.zeros(size)
-        self.sea = np.zeros(size)  # the same peak-hold decaying over SEA_RELEASE: the floor's
         self.square = np.zeros(size)
         self.weight = 0.0
 
@@ -118,7 +112,7 @@ class _Envelope:
         share = np.abs(share)
         decay = math.exp(-elapsed / RELEASE)
         self.peak = np.maximum(share, self.peak * decay)
-        self.sea = np.maximum(share, self.sea * math.exp(-elapsed / SEA_RELEASE))
+
         self.weight = self.weight * decay + elapsed
         a = elapsed / self.weight if self.weight > 0 else 1.0
         self.square = (1 - a) * self.square + a * share**2
@@ -226,9 +220,12 @@ class Authority:
             acc_v = env["acc_v"].update((qdot_v - last[1]) / elapsed / self.amax, elapsed)
             vel_h = env["vel_h"].update(qdot_h / self.vmax, elapsed)
             acc_h = env["acc_h"].update((qdot_h - last[2]) / elapsed / self.amax, elapsed)
-        goal_v, goal_h = self._split(vel_v, acc_v, vel_h, acc_h)
-        sea_v, sea_h = self._split(*(env[key].sea for key in ("vel_v", "acc_v", "vel_h", "acc_h")))
-        goal_h, goal_v = _floor(goal_h, sea_h), _floor(goal_v, sea_v)
+        first, second = ((vel_v, acc_v), (vel_h, acc_h)) if self.priority == "vertical" else ((vel_h, acc_h),
+                                                                                                (vel_v, acc_v))
+        goal_1 = _gain(SHARE, np.maximum(*first))
+        room_v, room_a = SHARE - goal_1 * first[0], SHARE - goal_1 * first[1]
+        goal_2 = min(_gain(room_v, second[0]), _gain(room_a, second[1]))
+        goal_v, goal_h = (goal_1, goal_2) if self.priority == "vertical" else (goal_2, goal_1)
         if error is not None:  # the guard: compensation the joints did not follow is given up
             goal_h = min(goal_h, self._guard("h", error[0], self.k_h * np.asarray(delta[0], float), now, elapsed))
             goal_v = min(goal_v, self._guard("v", error[1], self.k_v * np.asarray(delta[1], float), now, elapsed))
@@ -246,15 +243,6 @@ class Authority:
         if start >= 1.0:
             self.lowest = min(self.lowest, self.k_h, self.k_v)
         return self.k_h, self.k_v
-
-    def _split(self, vel_v, acc_v, vel_h, acc_h) -> tuple[float, float]:
-        """``(goal_v, goal_h)`` from the demand shares ``(n,)``: the priority axis first, the other the rest."""
-        first, second = ((vel_v, acc_v), (vel_h, acc_h)) if self.priority == "vertical" else ((vel_h, acc_h),
-                                                                                                (vel_v, acc_v))
-        goal_1 = _gain(SHARE, np.maximum(*first))
-        room_v, room_a = SHARE - goal_1 * first[0], SHARE - goal_1 * first[1]
-        goal_2 = min(_gain(room_v, second[0]), _gain(room_a, second[1]))
-        return (goal_1, goal_2) if self.priority == "vertical" else (goal_2, goal_1)
 
     # ---- the winch --------------------------------------------------------------------------------
     def winch(self, offset: float, now: float, error: float | None = None) -> float:
@@ -275,7 +263,7 @@ class Authority:
         vmax, amax = self.winch_limits
         share = np.array([rate / vmax, 0.0 if last[2] is None else (rate - last[2]) / elapsed / amax])
         peak = self._winch_env.update(np.nan_to_num(share), elapsed)
-        goal = _floor(_gain(SHARE, np.array([peak.max()])), _gain(SHARE, np.array([self._winch_env.sea.max()])))
+        goal = _gain(SHARE, np.array([peak.max()]))
         if error is not None:
             goal = min(goal, self._guard("w", error, self.k_w * float(offset), now, elapsed))
         start = self._start(now)
@@ -344,13 +332,6 @@ def _gain(room, demand: np.ndarray) -> float:
     with np.errstate(divide="ignore", invalid="ignore"):
         k = np.where(demand > 1e-12, room / demand, 1.0)
     return float(np.clip(np.nanmin(k, initial=1.0), 0.0, 1.0))
-
-
-def _floor(goal: float, sea: float) -> float:
-    """``goal``, or 0 where ``sea`` (the gain the slow peak-hold allows) is below ``FLOOR``: partial compensation
-    of a sea far beyond the joints swings the hook more than none (its gain keeps changing with the wave
-    groups, and each change of gain moves the tip: ``k' d'``), and such a sea lasts."""
-    return goal if sea >= FLOOR else 0.0
 
 
 def _approach(k: float, goal: float, elapsed: float, move: float, recover: float = RECOVER) -> float:
