@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from dhkit.control.authority import RATE_SHARE, RECOVER, SHARE, START_HOLD, START_RAMP, Authority
+from dhkit.control.authority import RATE_SHARE, RECOVER, SHARE, Authority
 from dhkit.control.compensation import Compensator, LimitShaper
 from dhkit.model.robot import load_robot
 from dhkit.sea.vessel import VesselState
@@ -31,28 +31,23 @@ def drive(auth: Authority, amp_h: float, amp_v: float, seconds: float, period: f
 def test_feasible_motion_is_compensated_in_full():
     auth = Authority([1.0, 1.0], [1.0, 1.0])
     gains = drive(auth, 0.2, 0.2, 40.0)  # 0.14 rad/s, 0.1 rad/s^2: well within the limits
-    t = DT * np.arange(len(gains))
-    assert np.all(gains[t >= START_HOLD + START_RAMP] == 1.0)  # in full once the start is over
-    assert np.all(gains[t <= START_HOLD] == 0.0) and np.all(np.diff(gains, axis=0) >= 0)  # from 0 (as off), up
-    s = np.clip((t - START_HOLD) / START_RAMP, 0, 1)
-    assert np.all(gains <= (3 * s**2 - 2 * s**3)[:, None] + 1e-12)  # a smooth step: no jerk at either end
+    assert np.all(gains == 1.0)
 
 
 @pytest.mark.parametrize("priority", ["vertical", "horizontal"])
 def test_too_much_motion_backs_off_the_second_axis_first_and_stays_within_the_share(priority):
-    # 0.55 m at 9 s: 0.38 rad/s and 0.27 rad/s^2 on joints with 0.5 rad/s, 1 rad/s^2 (a gain of 0.78)
+    # 1.5 m at 9 s: 1.05 rad/s and 0.73 rad/s^2 on joints with 0.5 rad/s, 1 rad/s^2
     auth = Authority([0.5, 0.5], [1.0, 1.0], priority=priority)
-    amp = 0.55
-    gains = drive(auth, amp, amp, 40.0)
+    gains = drive(auth, 1.5, 1.5, 40.0)
     k_h, k_v = gains[-1]
     w = 2 * math.pi / 9.0
-    demand = amp * w / 0.5  # speed share of full compensation
+    demand = 1.5 * w / 0.5  # speed share of full compensation
     first, second = (k_v, k_h) if priority == "vertical" else (k_h, k_v)
     assert SHARE / demand * 0.95 <= first  # as much as the joints can give...
     assert first * demand <= SHARE * 1.1  # ...and no more (the envelope decays 10 % between two peaks)
     assert second == pytest.approx(first)  # here each joint serves one axis: each gets its own joint's share
     # backing off is gradual: a change of gain moves the joints by at most RATE_SHARE of their speed
-    move = amp * np.abs(np.sin(w * DT * np.arange(1, len(gains)))) / 0.5
+    move = 1.5 * np.abs(np.sin(w * DT * np.arange(1, len(gains)))) / 0.5
     assert np.all(np.abs(np.diff(gains, axis=0)).max(axis=1) * move <= RATE_SHARE * DT * 1.01)
 
 
@@ -140,7 +135,6 @@ def test_the_swing_check_cuts_all_gains_while_the_compensated_hook_swings_more()
     caps = []
     for jerk in (0.0, 0.3):
         auth = Authority([1.0], [1.0], winch=(1.0, 1.0))
-        auth.k_h = auth.k_v = auth.k_w = 1.0  # compensating (the gains are the arm's and winch's, not called here)
         for i in range(int(80.0 / DT)):
             t = i * DT
             off = np.array([0.0, 1.0 * math.sin(w * t), 0.0])
@@ -149,25 +143,3 @@ def test_the_swing_check_cuts_all_gains_while_the_compensated_hook_swings_more()
         caps.append(dict(auth.swing_cap))
     assert caps[0] == {"w": 1.0, "v": 1.0, "h": 1.0}  # half the motion, no jerk: it swings less, nothing cut
     assert all(c < 0.2 for c in caps[1].values())  # swinging more than without compensation: all cut
-
-
-def test_the_swing_check_judges_the_peak_not_only_the_rms():
-    # half a minute of compensation that halves the swing, then one jerk at the pendulum's period (5 m rope):
-    # the 30 s rms stays below 90 % of off's, but the compensated hook's amplitude passes off's largest
-    w, w0 = 2 * math.pi / 9.0, math.sqrt(9.81 / 5.0)
-    cut = {}
-    for jerk in (0.0, 0.15):
-        auth = Authority([1.0], [1.0], winch=(1.0, 1.0))
-        auth.k_h = auth.k_v = auth.k_w = 1.0  # compensating
-        ratios, lowest = [], 1.0
-        for i in range(int(70.0 / DT)):
-            t = i * DT
-            off = np.array([0.0, math.sin(w * t), 0.0])
-            on = 0.3 * off
-            if 50.0 <= t < 50.0 + 2 * math.pi / w0:
-                on = on + np.array([0.0, jerk * (1 - math.cos(w0 * (t - 50.0))), 0.0])
-            ratios.append(auth.hook(on, 5.0, off, 5.0, t))
-            lowest = min(lowest, *auth.swing_cap.values())
-        assert max(ratios[int(20.0 / DT):]) < 0.9  # the rms alone never says the hook swings more
-        cut[jerk] = lowest
-    assert cut[0.0] == 1.0 and cut[0.15] < 0.8

@@ -23,14 +23,8 @@ def knuckle():
     return load_robot("knuckle")
 
 
-def full(comp: Compensator) -> Compensator:
-    """Full compensation from the first tick (a run's gains start at 0 and ramp: dhkit.control.authority)."""
-    comp.authority.k_h = comp.authority.k_v = comp.authority.k_w = 1.0
-    return comp
-
-
 def test_earth_target_is_the_same_earth_point_whatever_the_vessel_does(knuckle):
-    comp = full(Compensator(knuckle, "tip"))
+    comp = Compensator(knuckle, "tip")
     vessel = np.array([0.3, -0.2, 1.1, 0.04, -0.03, 0.02])
     comp.update(VesselState(0.0, vessel, np.zeros(6)), now=0.0)
     x = np.array([20.0, 5.0, 10.0])
@@ -43,7 +37,7 @@ def test_earth_target_is_the_same_earth_point_whatever_the_vessel_does(knuckle):
 
 
 def test_feed_forward_is_the_derivative_of_the_base_frame_target(knuckle):
-    comp = full(Compensator(knuckle, "tip"))
+    comp = Compensator(knuckle, "tip")
     p, v = np.array([0.1, 0.2, 0.5, 0.02, 0.01, 0.0]), np.array([0.3, -0.1, 0.8, 0.01, -0.02, 0.005])
     comp.update(VesselState(0.0, p, v), now=0.0)
     x = np.array([18.0, 3.0, 9.0])

@@ -12,25 +12,15 @@ joints can follow, the earth-frame motion left is ``(1 - k)`` times the uncompen
 The gains come from a feasibility check over the wave band. Each tick the joint speeds that full
 compensation of each part would need (``J^+ d_dot``, at the last command) and their rates of change
 (accelerations) are divided by the joints' limits; a peak-hold envelope (instant attack, decay time
-``RELEASE``, a few wave periods) keeps the largest share seen, or ``PEAK_FACTOR`` times the share's rms
-since the start if that is more (a sine's peak: the sea's size is known before its largest wave comes),
-so a gain is set for the waves of the last half minute, not the current sample. One axis comes first
-(``priority``): its gain is the largest whose envelope stays within ``SHARE`` of every joint's speed and
-acceleration limit, the other gets what is left of each joint. Vertical first for ``tip`` compensation;
-with ``tip+winch`` the winch serves the heave, so the arm serves horizontal first (the tip's horizontal
-motion is what swings the hook) and the winch takes up the height the arm gives up. The winch's gain is
-found the same way from the rope's own speed and acceleration. A gain falls as fast as the envelope
-says, but its own change (``k_dot d``) is kept within ``RATE_SHARE`` of the joints' (and the winch's)
-speeds, and it recovers slowly (``RECOVER`` per second).
-The hook is a pendulum driven by the tip's horizontal acceleration; with a gain ``k`` the tip's earth
-motion is ``(1 - k) m`` of the uncompensated ``m``, and its acceleration ``(1 - k) m'' - 2 k' m' - k'' m``:
-a change of gain is itself an excitation, and the hook keeps what it was given (a lightly damped
-pendulum: for a minute). So the gains start at 0 (what ``off`` does) and stay there for
-``START_HOLD`` while the check first sees the sea (a quarter to a third of a wave period: the speed or
-the acceleration near its peak), then may rise along a smooth step (``3 s^2 - 2 s^3``) over
-``START_RAMP`` (at most 0.21 per second: about ``k' <= sqrt(k (2 - k)) w / 2``, under which a sine's
-``(1 - k) m'' - 2 k' m'`` is no larger than ``m''``, for an 11 s wave; below it for shorter ones), never
-from full.
+``RELEASE``, a few wave periods) keeps the largest share seen, so a gain is set for the waves of the
+last half minute, not the current sample. One axis comes first (``priority``): its gain is the
+largest whose envelope stays within ``SHARE`` of every joint's speed and acceleration limit, the other
+gets what is left of each joint. Vertical first for ``tip`` compensation; with ``tip+winch`` the winch
+serves the heave, so the arm serves horizontal first (the tip's horizontal motion is what swings the
+hook) and the winch takes up the height the arm gives up. The winch's gain is found the same way from
+the rope's own speed and acceleration. A gain falls as fast as the envelope says, but its own change
+(``k_dot d``) is kept within ``RATE_SHARE`` of the joints' (and the winch's) speeds, and it recovers
+slowly (``RECOVER`` per second).
 The feasibility check is a prediction; a guard checks it against what the joints really do. Each tick
 the last command's tracking error per axis (the target less where the commanded joints put the tip;
 for the winch the wanted rope less the commanded one) is compared with the compensation that was
@@ -44,21 +34,15 @@ The hook's swing is judged the same way, by a model: two shadow pendulums (small
 length and the pivot's acceleration as commanded: ``theta'' = -((g + z'') theta + a_xy) / L - 2 (L'/L)
 theta'``) hang one from the compensated tip on the compensated rope and one from the point held on
 the vessel on the operator's rope (what ``off`` does). While the compensated one's rms swing over
-``SWING_WINDOW`` exceeds ``SWING_SHARE`` of the other's, or its amplitude (``sqrt(theta^2 + theta'^2 /
-w^2)``: the peak, not only the rms) that of the other's largest yet (``SWING_PEAK``), the caps of all
-three gains fall together at ``SWING_CUT`` per second (a saturated arm's jerks near the pendulum's own
-period and a winch paying out against a swinging hook both pump it up), and rise again at ``RECOVER``;
-with every gain at 0 the two shadows hang as off does and the caps only rise once the compensated one
-swings no more than the other (what an earlier cut left has died away).
+``SWING_WINDOW`` exceeds ``SWING_SHARE`` of the other's, the caps of all three gains fall together at
+``SWING_CUT`` per second (a saturated arm's jerks near the pendulum's own period and a winch paying out
+against a swinging hook both pump it up), and rise again at ``RECOVER``.
 Nothing integrates: the reference is the operator's point plus a share of an exact displacement, so it
 never winds up or drifts from the operator's target, whatever the shaper had to cut.
 
 Constants chosen on seeds 0-19 of the benchmark's sea states (benchmarks/sea.py), not on its report seeds
 (101, 202, 303); the guard's and the swing check's (``GUARD*``, ``CUT``, ``SWING_*``) from the reasoning
-above, checked on seed 0 (Hs 4 m, beam seas) and the tests, not tuned further; the start's
-(``START_*``, ``PEAK_FACTOR``, ``SWING_PEAK``) from the reasoning above, checked with ``benchmarks/sea.py
---tune`` on tune seeds 0-2 (60 s runs; a floor below which an axis is not compensated at all was tried
-and dropped: it gave up the good cases, hook z 0.9 % at Hs 2.5 m / Tp 9 s, heading 150).
+above, checked on seed 0 (Hs 4 m, beam seas) and the tests, not tuned further.
 """
 
 from __future__ import annotations
@@ -83,10 +67,6 @@ SWING_SHARE = 0.9  # the compensated shadow swings at most this share of the unc
 SWING_CUT = 0.1  # [1/s] the fastest the swing check lowers a cap
 SWING_START = 20.0  # [s] the swing check judges from this long after the first tick
 SWING_DAMPING = 0.02  # the shadows' damping ratio (a hook in air: a little)
-SWING_PEAK = 1.0  # the compensated shadow's swing amplitude stays within this share of the other's largest
-START_HOLD = 3.0  # [s] the gains start at 0 (what off does) and stay there while the check first sees the sea
-START_RAMP = 7.0  # [s] then they may rise to 1 over this long (a smooth step)
-PEAK_FACTOR = 1.414  # the demand's expected peak: this many times its rms since the start (a sine's: sqrt 2)
 GRAVITY = 9.81  # [m/s^2]
 DAMPING = 1e-3  # [m] the pseudo-inverse's damping (near singular postures: no huge joint speeds)
 
@@ -99,24 +79,14 @@ def _pinv(jac: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
 
 class _Envelope:
-    """Demand shares ``(k,)``: the larger of a peak-hold (instant attack, exponential decay with time constant
-    ``RELEASE``) and ``PEAK_FACTOR`` times their rms since the start (weights decaying over ``RELEASE``): the
-    peak a sea of that rms brings, known from its first seconds, before its largest wave has come."""
+    """Peak-hold of demand shares ``(k,)``: instant attack, exponential decay with time constant ``RELEASE``."""
 
     def __init__(self, size: int):
         self.peak = np.zeros(size)
-        self.square = np.zeros(size)
-        self.weight = 0.0
 
     def update(self, share: np.ndarray, elapsed: float) -> np.ndarray:
-        share = np.abs(share)
-        decay = math.exp(-elapsed / RELEASE)
-        self.peak = np.maximum(share, self.peak * decay)
-
-        self.weight = self.weight * decay + elapsed
-        a = elapsed / self.weight if self.weight > 0 else 1.0
-        self.square = (1 - a) * self.square + a * share**2
-        return np.maximum(self.peak, PEAK_FACTOR * np.sqrt(self.square))
+        self.peak = np.maximum(np.abs(share), self.peak * math.exp(-elapsed / RELEASE))
+        return self.peak
 
 
 class _Block:
@@ -140,7 +110,6 @@ class _Pendulum:
         self.theta, self.rate = np.zeros(2), np.zeros(2)
         self._last: tuple | None = None  # (t, pivot, velocity, rope)
         self.square = self.weight = 0.0
-        self.amplitude = self.largest = 0.0  # [rad] the swing's amplitude now (energy) and the largest so far
 
     def step(self, pivot, rope: float, now: float) -> float:
         pivot, rope = np.asarray(pivot, float), max(float(rope), 0.5)
@@ -161,9 +130,6 @@ class _Pendulum:
                                                  - (2 * rope_rate / length + 2 * SWING_DAMPING * math.sqrt(w2))
                                                  * self.rate)
             self.theta = np.clip(self.theta + h / steps * self.rate, -1.5, 1.5)
-        w2 = max(GRAVITY + acc[2], 0.1) / rope
-        self.amplitude = math.sqrt(float(self.theta @ self.theta + self.rate @ self.rate / w2))
-        self.largest = max(self.largest, self.amplitude)
         decay = math.exp(-h / SWING_WINDOW)
         self.weight = self.weight * decay + h
         a = h / self.weight
@@ -188,7 +154,7 @@ class Authority:
 
     def reset(self) -> None:
         n = self.vmax.size
-        self.k_h = self.k_v = self.k_w = 0.0  # what off does; they rise within START_RAMP as the check allows
+        self.k_h = self.k_v = self.k_w = 1.0
         self._env = {key: _Envelope(n) for key in ("vel_v", "acc_v", "vel_h", "acc_h")}
         self._winch_env = _Envelope(2)
         self._arm_last: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, qdot_v, qdot_h)
@@ -199,7 +165,7 @@ class Authority:
         self.swing_cap = {"w": 1.0, "v": 1.0, "h": 1.0}  # the swing check's caps
         self._shadows = (_Pendulum(), _Pendulum())  # (compensated, as off)
         self._hook_last: float | None = None
-        self.lowest = 1.0  # the lowest gain since the reset, after the start (reports)
+        self.lowest = 1.0  # the lowest gain since the reset (reports)
 
     # ---- the arm ----------------------------------------------------------------------------------
     def arm(self, jac: np.ndarray, delta: tuple[np.ndarray, np.ndarray], rate: tuple[np.ndarray, np.ndarray],
@@ -211,7 +177,6 @@ class Authority:
         qdot_h, qdot_v = inv @ rate[0], inv @ rate[1]
         last, self._arm_last = self._arm_last, (float(now), qdot_v, qdot_h)
         if last is None or now <= last[0]:
-            self._start(now)
             return self.k_h, self.k_v
         elapsed = float(now) - last[0]
         env = self._env
@@ -229,19 +194,16 @@ class Authority:
         if error is not None:  # the guard: compensation the joints did not follow is given up
             goal_h = min(goal_h, self._guard("h", error[0], self.k_h * np.asarray(delta[0], float), now, elapsed))
             goal_v = min(goal_v, self._guard("v", error[1], self.k_v * np.asarray(delta[1], float), now, elapsed))
-        start = self._start(now)
-        goal_h, goal_v = min(goal_h, self.swing_cap["h"], start), min(goal_v, self.swing_cap["v"], start)
+        goal_h, goal_v = min(goal_h, self.swing_cap["h"]), min(goal_v, self.swing_cap["v"])
         # a gain's own change moves the joints by k_dot * (J^+ d): keep that within RATE_SHARE of their speeds
         with np.errstate(divide="ignore", invalid="ignore"):
             move_h = float(np.max(np.abs(inv @ delta[0]) / self.vmax, initial=0.0))
             move_v = float(np.max(np.abs(inv @ delta[1]) / self.vmax, initial=0.0))
         if self.winch_limits is not None:  # the winch takes up what the arm's vertical gives up: slowly enough
             move_v = max(move_v, float(np.linalg.norm(delta[1])) / self.winch_limits[0])
-        recover = math.inf if start < 1.0 else RECOVER  # the start's own ramp bounds the rise
-        self.k_h = _approach(self.k_h, goal_h, elapsed, move_h, recover)
-        self.k_v = _approach(self.k_v, goal_v, elapsed, move_v, recover)
-        if start >= 1.0:
-            self.lowest = min(self.lowest, self.k_h, self.k_v)
+        self.k_h = _approach(self.k_h, goal_h, elapsed, move_h)
+        self.k_v = _approach(self.k_v, goal_v, elapsed, move_v)
+        self.lowest = min(self.lowest, self.k_h, self.k_v)
         return self.k_h, self.k_v
 
     # ---- the winch --------------------------------------------------------------------------------
@@ -266,21 +228,10 @@ class Authority:
         goal = _gain(SHARE, np.array([peak.max()]))
         if error is not None:
             goal = min(goal, self._guard("w", error, self.k_w * float(offset), now, elapsed))
-        start = self._start(now)
-        goal = min(goal, self.swing_cap["w"], start)
-        self.k_w = _approach(self.k_w, goal, elapsed, abs(offset) / vmax, math.inf if start < 1.0 else RECOVER)
-        if start >= 1.0:
-            self.lowest = min(self.lowest, self.k_w)
+        goal = min(goal, self.swing_cap["w"])
+        self.k_w = _approach(self.k_w, goal, elapsed, abs(offset) / vmax)
+        self.lowest = min(self.lowest, self.k_w)
         return self.k_w
-
-    def _start(self, now: float) -> float:
-        """The start's cap: 0 at the first tick, a smooth step (``3 s^2 - 2 s^3``) to 1 at ``START_RAMP``: the
-        gains' own change is slow against the hook's period, and the check has seen the sea before they rise."""
-        if self._first is None:
-            self._first = float(now)
-        s = float(now) - self._first - START_HOLD
-        s = min(max(s / START_RAMP, 0.0), 1.0) if START_RAMP > 0 else float(s >= 0)
-        return s * s * (3.0 - 2.0 * s)
 
 
     # ---- the hook's swing ---------------------------------------------------------------------------
@@ -295,14 +246,9 @@ class Authority:
             return comp / off if off > 0 else 0.0
         elapsed = float(now) - last
         caps = self.swing_cap
-        shadow, other = self._shadows
-        up = max(self.k_h, self.k_v, self.k_w) > 0.05  # compensating: else both shadows hang as off does
-        worse = comp > SWING_SHARE * off + 1e-3 or shadow.amplitude > SWING_PEAK * other.largest + 1e-3
-        if up and worse:  # all of it: the winch's, the arm's vertical and horizontal
+        if comp > SWING_SHARE * off + 1e-3:  # all of it: the winch's, the arm's vertical and horizontal
             for a in caps:
                 caps[a] = max(0.0, caps[a] - SWING_CUT * elapsed)
-        elif not up and comp > off + 1e-3:
-            pass  # off, the compensated shadow still swinging more (what an earlier cut left): wait
         else:
             for a in caps:
                 caps[a] = min(1.0, caps[a] + RECOVER * elapsed)
@@ -334,8 +280,8 @@ def _gain(room, demand: np.ndarray) -> float:
     return float(np.clip(np.nanmin(k, initial=1.0), 0.0, 1.0))
 
 
-def _approach(k: float, goal: float, elapsed: float, move: float, recover: float = RECOVER) -> float:
-    """``k`` towards ``goal``: down at most ``RATE_SHARE / move`` per second, up at most ``recover`` too."""
+def _approach(k: float, goal: float, elapsed: float, move: float) -> float:
+    """``k`` towards ``goal``: down at most ``RATE_SHARE / move`` per second, up at most ``RECOVER`` too."""
     fastest = RATE_SHARE / move if move > 1e-12 else math.inf
-    step = fastest * elapsed if goal < k else min(fastest, recover) * elapsed
+    step = fastest * elapsed if goal < k else min(fastest, RECOVER) * elapsed
     return float(np.clip(goal, k - step, k + step))
