@@ -31,7 +31,7 @@ def _check_q(q, n: int, what: str = "q") -> np.ndarray:
     arr = np.asarray(q, dtype=float)
     if arr.shape != (n,):
         raise InvalidConfigurationError(f"{what} has shape {arr.shape}; expected ({n},)")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise InvalidConfigurationError(f"{what} has a non-finite value: {arr.tolist()}")
     return arr
 
@@ -262,7 +262,8 @@ class Robot(Chain):
         return _check_q(q, self.n)
 
     def clamp(self, q) -> np.ndarray:
-        return np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
+        # = np.clip, without its Python-level wrapper (a few µs per call on the solvers' path)
+        return np.minimum(np.maximum(np.asarray(q, dtype=float), self.lower), self.upper)
 
     def within_limits(self, q, tol: float = 1e-9) -> bool:
         q = np.asarray(q, dtype=float)

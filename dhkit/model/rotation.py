@@ -9,6 +9,8 @@ position and rotation. Errors are :class:`~dhkit.errors.InvalidParameterError` n
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from dhkit.errors import InvalidParameterError
@@ -58,10 +60,10 @@ _EYE = np.eye(3)
 
 
 def _checked_matrix(m: np.ndarray, what: str) -> np.ndarray:
-    if not np.all(np.isfinite(m)):
+    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
+    if not math.isfinite(a + b + c + d + e + f + g + h + i) and not np.isfinite(m).all():  # (a sum that overflowed)
         raise InvalidParameterError(f"{what} has a non-finite value")
     off = float(np.abs(m.T @ m - _EYE).max())
-    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
     det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
     if off > ORTHONORMAL_TOL or det < 0:
         raise InvalidParameterError(f"{what} is not a rotation matrix (R^T R = I and det R = +1 within "

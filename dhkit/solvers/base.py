@@ -198,19 +198,24 @@ class Solver(ABC):
             or orientation_error <= self.orientation_tolerance
 
     def _result(self, request: SolveRequest, q, iterations: int, reason: str, start: float) -> IKResult:
-        q = self.robot.clamp(np.asarray(q, dtype=float).reshape(self.robot.n))
-        if not np.all(np.isfinite(q)):  # a solver that diverged falls back to where it started
+        # numpy's ufuncs and methods rather than its Python-level wrappers (np.clip, np.all, np.trace,
+        # np.linalg.norm: a few µs each, a tenth of a 0.1 ms solve); the same numbers bit for bit
+        robot = self.robot
+        q = np.minimum(np.maximum(np.asarray(q, dtype=float).reshape(robot.n), robot.lower), robot.upper)
+        if not np.isfinite(q).all():  # a solver that diverged falls back to where it started
             q, reason = request.q_seed.copy(), "diverged"
-        placement = self.robot.fk(q)  # Pinocchio: ~3 µs, a tenth of the numpy batch path for one q
+        placement = robot.fk(q)  # Pinocchio: ~3 µs, a tenth of the numpy batch path for one q
         position = placement[:3, 3]
-        error = float(np.linalg.norm(request.target - position))
+        delta = request.target - position
+        error = math.sqrt(delta @ delta)  # = np.linalg.norm (sqrt of the dot product)
         weighted_error = None
         if request.weights is not None:
-            weighted_error = float(np.linalg.norm(request.weights * (request.target - position)))
+            delta = request.weights * delta
+            weighted_error = math.sqrt(delta @ delta)
         orientation_error = None
         if request.rotation is not None:
-            delta = request.rotation.T @ placement[:3, :3]
-            orientation_error = float(np.arccos(np.clip((np.trace(delta) - 1) / 2, -1.0, 1.0)))
+            cos = ((request.rotation.T @ placement[:3, :3]).trace() - 1) / 2
+            orientation_error = math.acos(min(max(cos, -1.0), 1.0))
         # zones_hit says where the answer is whatever the solver kept out of: also with zones=False (then it
         # does not count against success: the zones were not asked for)
         zones_hit = self.zone_check.hits(q) if self.zone_check else self.zone_check.report(q)
@@ -306,7 +311,7 @@ def _vector(value, n: int, what: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (n,):
         raise InvalidParameterError(f"{what} has shape {arr.shape}; expected ({n},)")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise InvalidParameterError(f"{what} has a non-finite value: {arr.tolist()}")
     return arr
 
