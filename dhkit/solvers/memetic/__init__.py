@@ -215,9 +215,8 @@ class MemeticSolver(Solver):
         """A pose target's first starts, in one compiled call: the archive cell's optima and the seed
         (when warm), nearest in full pose (position and orientation) first, up to ``POSE_STARTS`` of
         them, until one reaches the goal: ``(q, error, stationary, iterations, reached)``."""
-        cand_q, cand_p, cand_r = self._archive.pose_cell(self.robot.workspace, request.target)
-        return self._compiled.pose_starts(cand_q, cand_p, cand_r, request.q_seed, not self._cold, request,
-                                          self.fast_iterations, self.damping, POSE_STARTS)
+        return self._compiled.pose_solve(self._archive, self.robot.workspace, request.q_seed, not self._cold, request,
+                                         self.fast_iterations, self.damping, POSE_STARTS)
 
     @cached_property
     def _compiled(self):

@@ -446,10 +446,32 @@ def pose_starts(consts, revolute, lower, upper, span, cand_q, cand_p, cand_r, se
     return best_q, best_err, best_stat, its, False
 
 
+@njit(cache=True)
+def pose_solve(consts, revolute, lower, upper, span, all_q, all_p, all_r, ws_lower, ws_extent, grid, seed_q, use_seed,
+               target, rot, weight, wts, steps, damping, goal, orientation_goal, ftol, max_starts):
+    """:func:`pose_starts` on the archive cell around ``target`` (``all_q`` ``(cells, 8 K, n)``, ``all_p``,
+    ``all_r``: every cell's optima, tool points and rotations; the cell found as
+    :meth:`~dhkit.solvers.memetic.archive.Archive.pose_cell` finds it), in one call."""
+    g = grid
+    index = 0
+    for a in range(3):
+        c = math.floor((target[a] - ws_lower[a]) / max(ws_extent[a], 1e-12) * (g - 1))
+        c = min(max(c, 0.0), g - 2.0)
+        index = index * (g - 1) + int(c)
+    return pose_starts(consts, revolute, lower, upper, span, all_q[index], all_p[index], all_r[index], seed_q, use_seed,
+                       target, rot, weight, wts, steps, damping, goal, orientation_goal, ftol, max_starts)
+
+
 # numba compiles one version per array type, and a read-only array (the archive's rows, a previous
 # answer) is another type: every argument is made a writable C array, so one version serves all.
 _WRITABLE = ("C", "W")
+_EYE = np.eye(3)
 _ONES = np.ones(3)  # the weights of an unweighted request (w * x == x exactly: the same answers bit for bit)
+
+
+def _c(a) -> np.ndarray:
+    """A writable C-contiguous float64 copy of ``a`` (cheaper than ``np.require`` for these small arrays)."""
+    return np.array(a, dtype=np.float64, order="C")
 
 
 class Compiled:
@@ -463,20 +485,35 @@ class Compiled:
         self.lower = np.ascontiguousarray(robot.lower, dtype=np.float64)
         self.upper = np.ascontiguousarray(robot.upper, dtype=np.float64)
         self.span = np.ascontiguousarray(kin.span, dtype=np.float64)
+        self._archive = None  # the archive whose cells self._cells copies (pose_solve)
+        self._cells = None
 
     def _args(self, request):
         pose = request.rotation is not None
-        rot = np.require(request.rotation if pose else np.eye(3), np.float64, _WRITABLE)
+        rot = _c(request.rotation) if pose else _EYE
         goal_r = self.kin.orientation_goal if (pose and self.kin.orientation_goal is not None) else -1.0
-        wts = _ONES if request.weights is None else np.require(request.weights, np.float64, _WRITABLE)
-        return (np.require(request.target, np.float64, _WRITABLE), rot, float(request.orientation_weight),
-                pose, wts, goal_r)
+        wts = _ONES if request.weights is None else _c(request.weights)
+        return _c(request.target), rot, float(request.orientation_weight), pose, wts, goal_r
+
+    def pose_solve(self, archive, workspace, seed_q, use_seed: bool, request, steps: int, damping: float,
+                   max_starts: int):
+        """:func:`pose_solve`: the pose start on ``archive``'s cell around the target, in one call:
+        ``(q, error, stationary, iterations, reached)``."""
+        if self._archive is not archive:  # writable float64 copies, once per archive
+            self._archive = archive
+            self._cells = (np.array(archive.optima), np.array(archive.points),
+                           np.array(archive.rotations, dtype=np.float64), _c(workspace.lower), _c(workspace.extent))
+        all_q, all_p, all_r, ws_lower, ws_extent = self._cells
+        target, rot, weight, _pose, wts, goal_r = self._args(request)
+        return pose_solve(self.consts, self.revolute, self.lower, self.upper, self.span, all_q, all_p, all_r, ws_lower,
+                          ws_extent, int(archive.grid), _c(seed_q), bool(use_seed), target, rot, weight, wts, int(steps),
+                          float(damping), self.kin.goal, goal_r, self.kin.ftol, int(max_starts))
 
     def refine(self, q0, request, steps: int, damping: float):
         """``(q, error, stationary, iterations, reached)`` from ``q0``."""
         target, rot, weight, pose, wts, goal_r = self._args(request)
         return refine(self.consts, self.revolute, self.lower, self.upper, self.span,
-                      np.require(q0, np.float64, _WRITABLE), target, rot, weight, pose, wts, int(steps),
+                      _c(q0), target, rot, weight, pose, wts, int(steps),
                       float(damping), self.kin.goal, goal_r, self.kin.ftol)
 
     def pose_starts(self, cand_q, cand_p, cand_r, seed_q, use_seed: bool, request, steps: int, damping: float,
@@ -484,12 +521,12 @@ class Compiled:
         """:func:`pose_starts` for a pose ``request``: ``(q, error, stationary, iterations, reached)``."""
         target, rot, weight, _pose, wts, goal_r = self._args(request)
         return pose_starts(self.consts, self.revolute, self.lower, self.upper, self.span, cand_q, cand_p, cand_r,
-                           np.require(seed_q, np.float64, _WRITABLE), bool(use_seed), target, rot, weight, wts,
+                           _c(seed_q), bool(use_seed), target, rot, weight, wts,
                            int(steps), float(damping), self.kin.goal, goal_r, self.kin.ftol, int(max_starts))
 
     def refine_many(self, starts, request, steps: int, damping: float, stop_at_first: bool):
         """``(qs, errors, stationary, iterations, reached, rows done)`` from each row of ``starts``."""
         target, rot, weight, pose, wts, goal_r = self._args(request)
         return refine_many(self.consts, self.revolute, self.lower, self.upper, self.span,
-                           np.require(starts, np.float64, _WRITABLE), target, rot, weight, pose, wts, int(steps),
+                           _c(starts), target, rot, weight, pose, wts, int(steps),
                            float(damping), self.kin.goal, goal_r, self.kin.ftol, bool(stop_at_first))
