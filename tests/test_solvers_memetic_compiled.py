@@ -11,6 +11,7 @@ import dhkit
 from dhkit.solvers.base import SolveRequest
 from dhkit.solvers.memetic import POSE_STARTS, MemeticSolver
 from dhkit.solvers.memetic import compiled as c
+from dhkit.solvers.memetic import compiled_pose as cp
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +34,7 @@ def test_pose_residual_equals_the_general_one(panda_solver):
         r_a, jac_a, jac6 = np.empty(6), np.empty((6, n)), np.empty((6, n))
         c._residual(comp.consts, comp.revolute, q, target, rot, 0.3, True, wts, r_a, jac6, jac_a)
         r_b, jac_b = np.empty(6), np.empty((6, n))
-        c._pose_residual(comp.consts, comp.revolute, q, target, rot, 0.3, wts, r_b, jac_b, np.empty((4, 4)),
+        cp._pose_residual(comp.consts, comp.revolute, q, target, rot, 0.3, wts, r_b, jac_b, np.empty((4, 4)),
                          np.empty((4, 4)), np.empty((n, 3)), np.empty((n, 3)))
         np.testing.assert_allclose(r_b, r_a, rtol=0, atol=1e-12)
         np.testing.assert_allclose(jac_b, jac_a, rtol=0, atol=1e-12)
@@ -46,10 +47,10 @@ def test_cholesky_solve_equals_lapack_and_refuses_an_indefinite_matrix():
         a = a.T @ a + 1e-3 * np.eye(n)
         b = rng.normal(size=n)
         x = np.empty(n)
-        assert c._cholesky_solve(a.copy(), b, x)
+        assert cp._cholesky_solve(a.copy(), b, x)
         np.testing.assert_allclose(x, np.linalg.solve(a, b), rtol=1e-9, atol=1e-12)
     x = np.empty(2)
-    assert not c._cholesky_solve(np.array([[1.0, 2.0], [2.0, 1.0]]), np.ones(2), x)
+    assert not cp._cholesky_solve(np.array([[1.0, 2.0], [2.0, 1.0]]), np.ones(2), x)
 
 
 def test_pose_solve_finds_the_cell_pose_cell_finds(panda_solver):
