@@ -17,7 +17,7 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	bash scripts/ensure-chromium.sh
-	$(PY) -m pytest -q -n 2  # pytest-xdist: two workers on the two cores
+	$(PY) -m pytest -q -n 2 --dist worksteal --durations=25  # two xdist workers (an idle one takes tests from the other), the 25 slowest printed
 
 bench: $(STAMP)
 	$(PY) benchmarks/fk.py

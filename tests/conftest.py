@@ -2,9 +2,37 @@
 
 from __future__ import annotations
 
+import sys
+
 import pytest
 
 import dhkit
+
+
+def pytest_configure(config):
+    """Under pytest-xdist the controller compiles the memetic fast path (numba, ``cache=True``) once, before
+    the workers start: on a fresh clone each worker compiled it in its first memetic test (the same ~50 s CPU
+    on a loaded machine, twice at once, and every ``dhkit`` subprocess started before either had written
+    the cache compiled it again). The workers and subprocesses then load it from the on-disk cache."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    from dhkit.solvers.base import make_solver
+
+    robot = dhkit.load_robot("ur5e")
+    solver = make_solver("memetic", robot)
+    q = robot.lower + 0.4 * (robot.upper - robot.lower)
+    solver.position(robot.position(q))  # the position path: refine
+    solver.position(robot.fk(q), q_seed=robot.home)  # a full pose: pose_starts, refine_many (restarts)
+
+
+@pytest.fixture(autouse=True)
+def _switch_interval_restored():
+    """A server (or ``dhkit run``) lowers the process's GIL switch interval (to 0.2 ms at 500 Hz) and leaves it
+    so: every later threaded test of that worker then handed the GIL over up to 25x as often. Each test
+    starts at the interval it found."""
+    before = sys.getswitchinterval()
+    yield
+    sys.setswitchinterval(before)
 
 
 @pytest.fixture(scope="session")
