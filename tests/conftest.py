@@ -28,8 +28,8 @@ def pytest_configure(config):
 @pytest.fixture(autouse=True)
 def _switch_interval_restored():
     """A server (or ``dhkit run``) lowers the process's GIL switch interval (to 0.2 ms at 500 Hz) and leaves it
-    so: every later threaded test of that worker then handed the GIL over up to 25x as often. Each test
-    starts at the interval it found."""
+    so: every later threaded test of that worker ran with it, the tests depending on their order. Each test
+    starts at the interval it found (isolation; test_net_server.py's CPU time was the same at 0.2 and 5 ms)."""
     before = sys.getswitchinterval()
     yield
     sys.setswitchinterval(before)
