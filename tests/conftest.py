@@ -10,7 +10,7 @@ import dhkit
 
 
 def pytest_configure(config):
-    """Under pytest-xdist the controller compiles the memetic fast path (numba, ``cache=True``) once, before
+    """Under pytest-xdist the controller compiles the memetic fast path and the keep-out kernels (numba, ``cache=True``) once, before
     the workers start: on a fresh clone each worker compiled it in its first memetic test (the same ~50 s CPU
     on a loaded machine, twice at once, and every ``dhkit`` subprocess started before either had written
     the cache compiled it again). The workers and subprocesses then load it from the on-disk cache."""
@@ -22,7 +22,10 @@ def pytest_configure(config):
     solver = make_solver("memetic", robot)
     q = robot.lower + 0.4 * (robot.upper - robot.lower)
     solver.position(robot.position(q))  # the position path: refine
-    solver.position(robot.fk(q), q_seed=robot.home)  # a full pose: pose_starts, refine_many (restarts)
+    solver.position(robot.fk(q), q_seed=robot.home)  # a full pose: pose_solve, refine_many (restarts)
+    from dhkit.model.keepout_arrays import warm_up
+
+    warm_up()  # the keep-out kernels (dhkit/model/keepout_core.py), the same way
 
 
 @pytest.fixture(autouse=True)
