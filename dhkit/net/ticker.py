@@ -19,7 +19,8 @@ from dataclasses import replace
 import numpy as np
 
 INLINE_SHARE = 0.75  # a solve is inline while its own CPU time stays within this share of the period ...
-INLINE_STALL = 4.0  # ... and its wall time within this many periods (more: it sleeps or waits, not computes)
+INLINE_STALL = 1.0  # ... and its wall time within this many periods: a solve that held the loop past its tick
+# (it waited, or the machine preempted it) goes to the thread, where the stale repeat keeps the command rate
 INLINE_RETRY = 256  # calls in the thread, after one did not fit, before the next inline try
 
 
@@ -128,8 +129,8 @@ class SolveThread:
                 return fn(*args)
             finally:
                 self.inline_calls += 1
-                # its CPU time, not its wall time: a loaded machine's preemption delays the loop's thread
-                # in either place; a solve that computes too long, or waits on something, goes to the thread
+                # a solve that computes too long, or held the loop's thread (and so the command stream) past
+                # its tick, goes to the thread: there the loop keeps sending while it runs
                 if (time.thread_time() - cpu > INLINE_SHARE * period
                         or time.perf_counter() - start > INLINE_STALL * period):
                     self._threaded = INLINE_RETRY
