@@ -143,7 +143,7 @@ class PlcBridge:
         client = await connect(self.endpoint, self.security)
         try:
             nodes = await resolve(client, self.map)
-            link = PlcLink(client, nodes, self.map, self.robot, publish_period=min(0.02, self.period / 2),
+            link = PlcLink(client, nodes, self.map, self.robot, publish_period=min(0.01, self.period / 4),
                            alarm=self._fault_event.set)
             await link.start()
         except BaseException:
