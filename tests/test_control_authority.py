@@ -143,3 +143,21 @@ def test_the_swing_check_cuts_all_gains_while_the_compensated_hook_swings_more()
         caps.append(dict(auth.swing_cap))
     assert caps[0] == {"w": 1.0, "v": 1.0, "h": 1.0}  # half the motion, no jerk: it swings less, nothing cut
     assert all(c < 0.2 for c in caps[1].values())  # swinging more than without compensation: all cut
+
+
+# Hs 2.5 m / Tp 9 s, heading 150 deg: the docs' headline kind of sea, on a tune seed (0-19, not a report seed).
+# Without the authority (arm, winch and hook checks off) the same 120 s run's hook z is 99.3 % (measured).
+NO_AUTHORITY_HOOK_Z = 0.993
+
+
+def test_the_authority_does_not_cut_compensation_the_joints_can_follow():
+    # A peak-hold envelope at 60 % of the limits cut the arm's vertical to 0 and the winch after it from
+    # in the last half minute of this record (hook z 87.7 %): the joints could follow it (no authority: 99.3 %).
+    from dhkit.reports.sea import efficiency, run_at_sea
+    from dhkit.sea.spectrum import SeaState
+
+    robot, sea = load_robot("knuckle"), SeaState(2.5, 9.0, heading=math.radians(150.0))
+    off = run_at_sea(robot, sea, compensation="off", duration=120.0, seed=3)
+    on = run_at_sea(robot, sea, compensation="tip+winch", duration=120.0, seed=3)
+    assert efficiency(on, off)["hook_z"] >= NO_AUTHORITY_HOOK_Z - 0.02
+    assert on.limit_violations == 0

@@ -288,7 +288,8 @@ def test_at_sea_a_hold_keeps_the_winch_where_its_last_compensated_command_left_i
     last = None
     for k in range(150):
         t = k * DT
-        heave, rate = 0.8 * np.sin(2 * np.pi * t / 8.0), 0.8 * 2 * np.pi / 8.0 * np.cos(2 * np.pi * t / 8.0)
+        # 1.5 m: more than the arm's vertical takes (0.8 m it takes in full), so the winch pays out
+        heave, rate = 1.5 * np.sin(2 * np.pi * t / 8.0), 1.5 * 2 * np.pi / 8.0 * np.cos(2 * np.pi * t / 8.0)
         ctl.receive_vessel(VesselState(t, np.array([0.0, 0.0, heave, 0.0, 0.0, 0.0]),
                                        np.array([0.0, 0.0, rate, 0.0, 0.0, 0.0])))
         last = ctl.step(ControlInput(np.zeros(3)), plant.theta, DT, theta_sub_a=plant.theta_sub)

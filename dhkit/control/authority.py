@@ -11,14 +11,19 @@ joints can follow, the earth-frame motion left is ``(1 - k)`` times the uncompen
 
 The gains come from a feasibility check over the wave band. Each tick the joint speeds that full
 compensation of each part would need (``J^+ d_dot``, at the last command) and their rates of change
-(accelerations) are divided by the joints' limits; a peak-hold envelope (instant attack, decay time
-``RELEASE``, a few wave periods) keeps the largest share seen, so a gain is set for the waves of the
-last half minute, not the current sample. One axis comes first (``priority``): its gain is the
+(accelerations) are divided by the joints' limits; the envelope is ``CREST`` (sqrt 2: a sine's peak) times
+their rms over an exponential window of ``RELEASE`` seconds (a few wave periods), so a gain is set for
+the waves of the last half minute, not the current sample, and not for its single largest wave. (A
+peak-hold envelope, judged at 60 % of the limits, cut what the joints could follow: in the docs' headline
+case, Hs 2.5 m / Tp 9 s, heading 150 deg, seed 101, it took hook z from 99.3 % without the authority to
+67 %, the arm's vertical gain to 0 for half a minute, and the winch, taking up what the arm gave up, to
+0.4; the joints saturate a few per cent of the time on the wave crests and still follow, and the guard
+and the swing check catch what they do not.) One axis comes first (``priority``): its gain is the
 largest whose envelope stays within ``SHARE`` of every joint's speed and acceleration limit, the other
 gets what is left of each joint. Vertical first for ``tip`` compensation; with ``tip+winch`` the winch
 serves the heave, so the arm serves horizontal first (the tip's horizontal motion is what swings the
 hook) and the winch takes up the height the arm gives up. The winch's gain is found the same way from
-the rope's own speed and acceleration. A gain falls as fast as the envelope says, but its own change
+the rope's own speed and acceleration (``WINCH_SHARE``). A gain falls as fast as the envelope says, but its own change
 (``k_dot d``) is kept within ``RATE_SHARE`` of the joints' (and the winch's) speeds, and it recovers
 slowly (``RECOVER`` per second).
 The feasibility check is a prediction; a guard checks it against what the joints really do. Each tick
@@ -52,7 +57,9 @@ import math
 import numpy as np
 
 SHARE = 0.6  # the envelope of the compensation's demand stays within this share of each speed/acceleration limit
-RELEASE = 30.0  # [s] decay time of the demand's peak-hold envelope (several wave periods)
+WINCH_SHARE = 0.6  # the same for the rope's speed and acceleration
+CREST = 1.41  # the envelope is this many times the demand's rms (a sine's peak: sqrt 2)
+RELEASE = 30.0  # [s] the time constant of the demand's mean square (several wave periods)
 RECOVER = 0.05  # [1/s] the fastest a gain rises again (0 to 1 in 20 s)
 RATE_SHARE = 0.1  # a gain's own change moves the joints by at most this share of their speed limits
 SMOOTHING = 0.2  # [s] low-pass of the rope rate estimate (the wave band is below 0.5 Hz)
@@ -79,14 +86,18 @@ def _pinv(jac: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
 
 class _Envelope:
-    """Peak-hold of demand shares ``(k,)``: instant attack, exponential decay with time constant ``RELEASE``."""
+    """``CREST`` times the rms of demand shares ``(k,)`` over an exponential window of time constant ``RELEASE``
+    (weighted from the first sample on, so the start is not read as a calm sea)."""
 
     def __init__(self, size: int):
-        self.peak = np.zeros(size)
+        self.square = np.zeros(size)
+        self.weight = 0.0
 
     def update(self, share: np.ndarray, elapsed: float) -> np.ndarray:
-        self.peak = np.maximum(np.abs(share), self.peak * math.exp(-elapsed / RELEASE))
-        return self.peak
+        self.weight = self.weight * math.exp(-elapsed / RELEASE) + elapsed
+        a = elapsed / self.weight
+        self.square = (1 - a) * self.square + a * np.square(np.nan_to_num(share))
+        return CREST * np.sqrt(self.square)
 
 
 class _Block:
@@ -225,7 +236,7 @@ class Authority:
         vmax, amax = self.winch_limits
         share = np.array([rate / vmax, 0.0 if last[2] is None else (rate - last[2]) / elapsed / amax])
         peak = self._winch_env.update(np.nan_to_num(share), elapsed)
-        goal = _gain(SHARE, np.array([peak.max()]))
+        goal = _gain(WINCH_SHARE, np.array([peak.max()]))
         if error is not None:
             goal = min(goal, self._guard("w", error, self.k_w * float(offset), now, elapsed))
         goal = min(goal, self.swing_cap["w"])
