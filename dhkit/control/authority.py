@@ -18,14 +18,17 @@ peak-hold envelope, judged at 60 % of the limits, cut what the joints could foll
 case, Hs 2.5 m / Tp 9 s, heading 150 deg, seed 101, it took hook z from 99.3 % without the authority to
 67 %, the arm's vertical gain to 0 for half a minute, and the winch, taking up what the arm gave up, to
 0.4; the joints saturate a few per cent of the time on the wave crests and still follow, and the guard
-and the swing check catch what they do not.) One axis comes first (``priority``): its gain is the
-largest whose envelope stays within ``SHARE`` of every joint's speed and acceleration limit, the other
-gets what is left of each joint. Vertical first for ``tip`` compensation; with ``tip+winch`` the winch
-serves the heave, so the arm serves horizontal first (the tip's horizontal motion is what swings the
-hook) and the winch takes up the height the arm gives up. The winch's gain is found the same way from
-the rope's own speed and acceleration (``WINCH_SHARE``). A gain falls as fast as the envelope says, but its own change
-(``k_dot d``) is kept within ``RATE_SHARE`` of the joints' (and the winch's) speeds, and it recovers
-slowly (``RECOVER`` per second).
+and the swing check catch what they do not. With the rms envelope, 120 s runs on seed 101: hook z 99.4 %
+there, 45 % in the issue's beam seas, heading 90 deg (peak-hold 29 %, no authority 16 % with a limit
+violation), 55 % at Hs 4 m / Tp 11 s (peak-hold 37 %, no authority 48 % and a swing above off's).)
+One axis comes first (``priority``): its gain is the largest whose envelope stays within ``SHARE`` of
+every joint's speed and acceleration limit, the other gets what is left of each joint. Vertical first for
+``tip`` compensation; with ``tip+winch`` the winch serves the heave, so the arm serves horizontal first
+(the tip's horizontal motion is what swings the hook) and the winch takes up the height the arm gives up.
+The winch's gain is found the same way from the rope's own speed and acceleration (``WINCH_SHARE``: 0.95
+let the beam seas' swing grow above off's on tune seeds). A gain falls as fast as the envelope says, but
+its own change (``k_dot d``) is kept within ``RATE_SHARE`` of the joints' (and the winch's) speeds, and
+it recovers slowly (``RECOVER`` per second).
 The feasibility check is a prediction; a guard checks it against what the joints really do. Each tick
 the last command's tracking error per axis (the target less where the commanded joints put the tip;
 for the winch the wanted rope less the commanded one) is compared with the compensation that was
