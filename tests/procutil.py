@@ -3,9 +3,17 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import time
 from pathlib import Path
+
+
+def interruptible() -> None:
+    """``preexec_fn`` for a child that a test stops with SIGINT as Ctrl-C does: a test run started in the
+    background (``cmd &`` in a script) ignores SIGINT, its children inherit that, and Python then installs no
+    KeyboardInterrupt handler, so the signal would be lost whatever the code under test does."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def children(parent: int) -> set[int]:

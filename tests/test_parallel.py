@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 from dhkit.parallel import Executor, ExecutorError, run_parallel
 from dhkit.reports.bench import run_benchmark
 from dhkit_cli.main import app
-from tests.procutil import children
+from tests.procutil import children, interruptible
 
 HANG_GUARD = 120  # [s]
 # Ctrl-C must stop a parallel grid report "within a second" (issue 15; it took ~12 s). On this shared,
@@ -73,7 +73,7 @@ def test_grid_report_jobs_2_stops_at_once_on_ctrl_c(tmp_path):
     env = {**os.environ, "MPLBACKEND": "Agg"}
     args = [sys.executable, "-m", "dhkit_cli.main", "grid-report", "-r", "youbot", "-s", "ga", "--n", "8",
             "--jobs", "2", "--out", str(tmp_path / "grid")]
-    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=interruptible)
     try:
         deadline = time.monotonic() + HANG_GUARD
         workers: set[int] = set()

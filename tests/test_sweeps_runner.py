@@ -19,6 +19,7 @@ from dhkit.parallel import Executor
 from dhkit.sweeps.cells import study_cells
 from dhkit.sweeps.runner import run_cell, run_study, write_cell, write_results
 from dhkit.sweeps.study import parse_study
+from tests.procutil import interruptible
 
 pytestmark = pytest.mark.slow
 
@@ -55,9 +56,6 @@ max_generations = 80
 target_cost = 0.0
 time_limit = 30.0
 """
-# 24 cells: enough that a Ctrl-C after the second stored cell lands mid-study (12 finished first once the GA
-# got faster)
-MANY = SLOWER.replace("seeds = [0, 1, 2, 3]", "seeds = [0, 1, 2, 3, 4, 5, 6, 7]")
 MACHINE_DEPENDENT = ["time_s"]
 
 
@@ -163,11 +161,11 @@ def _sweep(args: list[str], cwd: Path) -> list[str]:
 
 
 def test_ctrl_c_then_rerun_computes_only_the_missing_cells(tmp_path):
-    (tmp_path / "slower.toml").write_text(MANY, encoding="utf-8")
+    (tmp_path / "slower.toml").write_text(SLOWER, encoding="utf-8")
     out = tmp_path / "out"
     env = {**os.environ, "MPLBACKEND": "Agg"}
     proc = subprocess.Popen(_sweep(["slower.toml", "--out", str(out), "--workers", "2"], tmp_path), cwd=tmp_path,
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=interruptible)
     try:
         deadline = time.monotonic() + HANG_GUARD
         while len(list((out / "cells").glob("*.parquet"))) < 2 and time.monotonic() < deadline:
@@ -182,13 +180,13 @@ def test_ctrl_c_then_rerun_computes_only_the_missing_cells(tmp_path):
     assert proc.returncode == 130, err.decode()
     assert "cells are stored in" in err.decode() and "rerun the same command to resume" in err.decode()
     stored = {p.stem for p in (out / "cells").glob("*.parquet")}
-    assert 2 <= len(stored) < 24  # interrupted mid-study, whole cells only
+    assert 2 <= len(stored) < 12  # interrupted mid-study, whole cells only
     assert not list((out / "cells").glob(".*tmp"))  # no half-written cell
     rerun = subprocess.run(_sweep(["slower.toml", "--out", str(out), "--json"], tmp_path), cwd=tmp_path, env=env,
                            capture_output=True, text=True, timeout=HANG_GUARD)
     assert rerun.returncode == 0, rerun.stderr
     result = json.loads(rerun.stdout)
-    assert result["cells"] == 24 and result["cached"] == len(stored) and result["computed"] == 24 - len(stored)
+    assert result["cells"] == 12 and result["cached"] == len(stored) and result["computed"] == 12 - len(stored)
     assert result["failed"] == 0 and Path(result["results"]).is_file()
     assert (out / "report.html").is_file()
 
