@@ -10,10 +10,11 @@ import dhkit
 
 
 def pytest_configure(config):
-    """Under pytest-xdist the controller compiles the memetic fast path and the keep-out kernels (numba, ``cache=True``) once, before
-    the workers start: on a fresh clone each worker compiled it in its first memetic test (the same ~50 s CPU
-    on a loaded machine, twice at once, and every ``dhkit`` subprocess started before either had written
-    the cache compiled it again). The workers and subprocesses then load it from the on-disk cache."""
+    """Under pytest-xdist the controller compiles the memetic fast path and the keep-out kernels (numba,
+    ``cache=True``) once, before the workers start: on a fresh clone each worker compiled them in its first
+    test that used them (~50 s CPU on a loaded machine, twice at once, and every ``dhkit`` subprocess started
+    before either had written the cache compiled them again). The workers and subprocesses then load them
+    from the on-disk cache."""
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return
     from dhkit.solvers.base import make_solver

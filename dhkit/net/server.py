@@ -18,9 +18,8 @@ by the view, and sends the command to every view. Safety and robustness:
   a tick is serialised once, whatever the number of views; a watcher that reads nothing for
   ``fanout.WATCHER_STALL`` seconds is dropped; at most ``max_clients`` connections, the rest are refused;
 - a client that is gone is forgotten at once and logged once, with who it was and why it left;
-- the solver has a bounded time per tick; it runs inline while it fits its tick, else in a worker thread so
-  the event loop keeps reading sockets; if a solve there overruns, the last command is repeated (``stale``)
-  to keep the rate;
+- the solver has a bounded time per tick, inline while it fits, else in a worker thread (the loop keeps
+  reading); a solve there that overruns repeats the last command (``stale``) to keep the rate;
 - every message is validated; a bad one gets an ``error`` naming the field, never a crash; errors to
   the client that caused them are never dropped, but ``connection.MAX_ERRORS`` in a row (or
   ``MAX_UNREAD_ERRORS`` it does not read) disconnect it with a final fatal error;
@@ -28,8 +27,8 @@ by the view, and sends the command to every view. Safety and robustness:
   TLS (``tls_cert``/``tls_key``) so that the token never travels in clear; wrong tokens from one
   address are answered ever more slowly and logged.
 
-Ticks run at ``rate`` Hz, input or not; an input arriving between two ticks may take the next
-tick's slot early, so it does not wait for the timer (still at most ``rate`` ticks per second).
+Ticks run at ``rate`` Hz, input or not; an input between two ticks may take the next tick's slot early, so
+it does not wait for the timer (still at most ``rate`` ticks per second).
 """
 
 from __future__ import annotations
@@ -86,16 +85,8 @@ class ControlServer:
         budget = self.config.time_budget if self.config.time_budget is not None else 0.5 * self.config.period
         self.controller = controller or Controller(robot, solver, mapping, mode=mode, time_budget=budget)
         self.dims = proto.Dimensions.for_robot(robot)
-        self.stats = {
-            "ticks": 0,
-            "overruns": 0,
-            "stale": 0,
-            "late": 0,
-            "errors": 0,
-            "refused": 0,
-            "full": 0,
-            "watcher_drops": 0,
-        }
+        self.stats = dict.fromkeys(("ticks", "overruns", "stale", "late", "errors", "refused", "full",
+                                    "watcher_drops"), 0)
         self.gate = TokenGate(self.config.token)
         self.session = SessionCore(self.config.deadman, self.gate, self.stats, records=bool(self.config.record))
         self._fanout = FanOut(self.config.watch_every)
