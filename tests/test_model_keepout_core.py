@@ -249,15 +249,9 @@ def test_path_penetration_and_segment_hit_equal_the_reference(case):
 
 def ref_braking_distance(guard, q, qdot, q_sub=None, qdot_sub=None):
     """KeepOutGuard.braking_distance as it was: levers from the numpy frames and SubChain.pose."""
-    from dhkit.control.keepout import BRAKING_SHARE
+    from dhkit.control.keepout import braking_travel as travel  # the joints' travel; the levers are the reference
 
     robot = guard.robot
-
-    def travel(chain, v):
-        a = BRAKING_SHARE * np.asarray(chain.acceleration_limit, dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(np.isfinite(a) & (a > 0), v * v / (2.0 * a), 0.0)
-
     d = travel(robot, np.asarray(qdot, dtype=float))
     total = 0.0
     if np.any(d > 0):

@@ -58,6 +58,14 @@ class KeepOutVerdict:
         return self.zone is not None
 
 
+def braking_travel(chain, v) -> np.ndarray:
+    """Each joint's travel ``(n,)`` while it brakes from speed ``v`` to rest at ``BRAKING_SHARE`` of its
+    acceleration limit (0 for a joint without one)."""
+    a = BRAKING_SHARE * np.asarray(chain.acceleration_limit, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(np.isfinite(a) & (a > 0), v * v / (2.0 * a), 0.0)
+
+
 class KeepOutGuard:
     """Stops a commanded step at the first keep-out zone on its way (see the module's docstring)."""
 
@@ -88,13 +96,7 @@ class KeepOutGuard:
         """An upper bound [m] of how far any point of the robot moves while its joints brake from ``qdot``
         (and ``qdot_sub``) to rest at ``BRAKING_SHARE`` of their acceleration limits (0 without limits)."""
         robot = self.robot
-
-        def travel(chain, v):
-            a = BRAKING_SHARE * np.asarray(chain.acceleration_limit, dtype=float)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                return np.where(np.isfinite(a) & (a > 0), v * v / (2.0 * a), 0.0)
-
-        d = travel(robot, np.asarray(qdot, dtype=float))
+        d = braking_travel(robot, np.asarray(qdot, dtype=float))
         total = 0.0
         if np.any(d > 0):
             levers = self.keepout.joint_levers(q, q_sub)
@@ -105,7 +107,7 @@ class KeepOutGuard:
                 else:
                     total += float(d[i])
         if q_sub is not None and qdot_sub is not None and robot.end_effector is not None:
-            total += float(np.sum(travel(robot.end_effector, np.asarray(qdot_sub, dtype=float))))
+            total += float(np.sum(braking_travel(robot.end_effector, np.asarray(qdot_sub, dtype=float))))
         return total
 
     def envelope(self, q_ref, q, dt, q_sub_ref=None, q_sub=None) -> tuple[float, str | None]:
